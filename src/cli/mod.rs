@@ -1,0 +1,74 @@
+//! Subcommands, one file each: argument parsing and printing only; the work happens in the library.
+
+mod synth;
+mod inspect;
+mod train;
+mod predict;
+mod import_torch;
+mod bench;
+mod eval;
+mod tune;
+mod config;
+mod run;
+mod extract;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "diverlink", version, about = "Diver hand signals -> BlueROV2 commands", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate synthetic divers in the SDG11 layout
+    Synth(synth::Args),
+    /// Summarise an SDG11-layout keypoint folder: clips, frames, detection coverage, defects
+    Inspect(inspect::Args),
+    /// Train the ST-TR and MLP pair (or one model) into a model bundle
+    Train(train::Args),
+    /// Batch inference: windows or frames from .npy to raw logits .npy
+    Predict(predict::Args),
+    /// Import an ST-TR saved from the authors' PyTorch ActionTransformer
+    ImportTorch(import_torch::Args),
+    /// Measure batch-1 inference latency of a bundle's models on this machine
+    Bench(bench::Args),
+    /// Evaluate recognisers and the fused engine on SDG11-layout data
+    Eval(eval::Args),
+    /// Fit temperatures, fusion weights and thresholds on a validation split
+    Tune(tune::Args),
+    /// Print or check engine configuration files
+    Config(config::Args),
+    /// Run the mission: keypoints -> engine -> mission -> BlueROV2 over MAVLink
+    Run(run::Args),
+    /// Extract keypoints from video into the SDG11 layout
+    Extract(extract::Args),
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Synth(args) => synth::run(args),
+        Command::Inspect(args) => inspect::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::ImportTorch(args) => import_torch::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Tune(args) => tune::run(args),
+        Command::Config(args) => config::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Extract(args) => extract::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,10 @@
+//! Keypoint frames in the authors' layouts: which value is which landmark, which parts are present,
+//! and the statistics (coverage, bounding box, normalisation) computed from them.
+
+pub mod frame;
+pub mod layout;
+pub mod normalise;
+
+pub use frame::{BBox, Coverage, Frame, FrameError};
+pub use layout::{HANDS_LEN, HOLISTIC_LEN, Layout, Part};
+pub use normalise::Normaliser;
