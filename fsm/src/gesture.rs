@@ -117,11 +117,9 @@ impl Gesture {
             | Gesture::Level
             | Gesture::Me
             | Gesture::None => Kind::Static,
-            Gesture::BuddyUp
-            | Gesture::FollowMe
-            | Gesture::Left
-            | Gesture::Right
-            | Gesture::You => Kind::Dynamic,
+            Gesture::BuddyUp | Gesture::FollowMe | Gesture::Left | Gesture::Right | Gesture::You => {
+                Kind::Dynamic
+            }
         }
     }
 
@@ -209,15 +207,27 @@ mod tests {
     #[test]
     fn unknown_name_lists_known_names() {
         let err = "WAVE".parse::<Gesture>().unwrap_err().to_string();
-        assert!(err.contains("WAVE") && err.contains("BUDDY_UP") && err.contains("LEVEL"), "{err}");
+        assert!(
+            err.contains("WAVE") && err.contains("BUDDY_UP") && err.contains("LEVEL"),
+            "{err}"
+        );
     }
 
     #[test]
     fn kinds_follow_the_paper() {
-        let dynamic: Vec<_> = Gesture::SDG11.iter().filter(|g| g.default_kind() == Kind::Dynamic).collect();
+        let dynamic: Vec<_> = Gesture::SDG11
+            .iter()
+            .filter(|g| g.default_kind() == Kind::Dynamic)
+            .collect();
         assert_eq!(
             dynamic,
-            [&Gesture::Right, &Gesture::BuddyUp, &Gesture::FollowMe, &Gesture::Left, &Gesture::You]
+            [
+                &Gesture::Right,
+                &Gesture::BuddyUp,
+                &Gesture::FollowMe,
+                &Gesture::Left,
+                &Gesture::You
+            ]
         );
     }
 }

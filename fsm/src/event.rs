@@ -1,0 +1,113 @@
+//! What the mission hears: gesture decisions, diver observations, vehicle status, operator input and time.
+
+use serde::{Deserialize, Serialize};
+
+use crate::gesture::Gesture;
+
+/// One input to [`crate::Mission::handle`].
+///
+/// Time only moves with [`Event::Tick`]; every other event is stamped with the latest tick's time (events
+/// that arrive before the first tick are stamped with the first tick's time).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Event {
+    /// A fused, debounced decision from the arbitration engine (`Gesture::None` = no gesture).
+    Decision { gesture: Gesture, confidence: f32 },
+    /// The decision stream stalled (the engine produced its "no decision" state).
+    NoDecision,
+    /// The diver's bounding box in this camera frame, or `None` when no diver is detected.
+    Diver(Option<DiverBox>),
+    /// The vehicle link's view of the vehicle.
+    Vehicle(VehicleStatus),
+    /// The human operator (surface supervisor).
+    Operator(Operator),
+    /// The periodic control tick, with the current time in seconds (any monotonic origin).
+    Tick { now: f64 },
+}
+
+/// A diver's bounding box in normalised image coordinates: centre `(cx, cy)` and size `(w, h)`, all in
+/// [0, 1], with y growing downwards as in image rows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DiverBox {
+    pub cx: f64,
+    pub cy: f64,
+    pub w: f64,
+    pub h: f64,
+}
+
+impl DiverBox {
+    /// The box from its corners (e.g. a keypoint frame's extent), clipped to the image; `None` when
+    /// nothing of it lies inside the image or a corner is not finite.
+    pub fn from_corners(x_min: f64, y_min: f64, x_max: f64, y_max: f64) -> Option<DiverBox> {
+        if ![x_min, y_min, x_max, y_max].iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let (x0, x1) = (x_min.clamp(0.0, 1.0), x_max.clamp(0.0, 1.0));
+        let (y0, y1) = (y_min.clamp(0.0, 1.0), y_max.clamp(0.0, 1.0));
+        (x1 > x0 && y1 > y0).then(|| DiverBox {
+            cx: (x0 + x1) / 2.0,
+            cy: (y0 + y1) / 2.0,
+            w: x1 - x0,
+            h: y1 - y0,
+        })
+    }
+
+    /// The box's linear size, `sqrt(w * h)`: proportional to 1 / distance for a diver of fixed size, so a
+    /// proportional controller on it behaves the same near and far (the box area would not).
+    pub fn size(&self) -> f64 {
+        (self.w * self.h).sqrt()
+    }
+
+    /// True when every field is finite, the centre lies in the image and the size is positive and at most
+    /// the whole image. A box failing this is treated as "no diver" (and noted in the log).
+    pub fn is_valid(&self) -> bool {
+        let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
+        unit(self.cx) && unit(self.cy) && unit(self.w) && unit(self.h) && self.w > 0.0 && self.h > 0.0
+    }
+}
+
+/// The vehicle as the MAVLink link sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VehicleStatus {
+    pub armed: bool,
+    /// ArduSub custom mode number from the vehicle's HEARTBEAT, when known.
+    pub mode: Option<u32>,
+    /// False once the vehicle has been silent for the link's vehicle timeout.
+    pub link_alive: bool,
+}
+
+/// Commands from the operator at the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Operator {
+    /// Start (or restart after Stopped / Failsafe): the mission goes to Search once its inputs are live.
+    Start,
+    /// Abort: stop and hold, whatever the mission is doing; only a new `Start` leaves.
+    Abort,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corners_are_clipped_to_the_image() {
+        let b = DiverBox::from_corners(-0.2, 0.1, 0.6, 1.3).unwrap();
+        assert!(
+            (b.cx - 0.3).abs() < 1e-12 && (b.w - 0.6).abs() < 1e-12 && (b.h - 0.9).abs() < 1e-12,
+            "{b:?}"
+        );
+        assert!(b.is_valid());
+        assert_eq!(DiverBox::from_corners(1.2, 0.1, 1.5, 0.5), None);
+        assert_eq!(DiverBox::from_corners(0.1, f64::NAN, 0.5, 0.5), None);
+        assert!(
+            !DiverBox {
+                cx: 0.5,
+                cy: 0.5,
+                w: 0.0,
+                h: 0.2
+            }
+            .is_valid()
+        );
+    }
+}

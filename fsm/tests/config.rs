@@ -1,0 +1,76 @@
+//! Loading and validating mission configs: defaults, unknown keys, ranges and the gesture mapping.
+
+use std::path::Path;
+
+use diverlink_fsm::{Behaviour, Gesture, MissionConfig};
+
+#[test]
+fn default_is_valid_and_round_trips() {
+    let cfg = MissionConfig::default();
+    cfg.validate().unwrap();
+    let text = cfg.to_toml_string();
+    assert_eq!(MissionConfig::from_toml_str(&text).unwrap(), cfg);
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let err = MissionConfig::from_toml_str("[follow]\nstandof_size = 0.4\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("standof_size"), "{err}");
+}
+
+#[test]
+fn out_of_range_names_the_key() {
+    let err = MissionConfig::from_toml_str("[limits]\nspeed_cap = 1.5\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("limits.speed_cap") && err.contains("1.5"), "{err}");
+    let err = MissionConfig::from_toml_str("[follow]\ntarget_size = 0.5\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("follow.target_size"), "{err}");
+}
+
+#[test]
+fn unreachable_engage_size_is_rejected() {
+    let err = MissionConfig::from_toml_str("[approach]\nengage_size = 0.3\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("approach.engage_size") && err.contains("target_size"),
+        "{err}"
+    );
+}
+
+#[test]
+fn mapping_overrides_and_errors() {
+    let cfg = MissionConfig::from_toml_str("[gestures]\nYOU = \"back\"\nbuddy_up = \"follow\"\n").unwrap();
+    assert_eq!(cfg.behaviour(Gesture::You), Behaviour::Back);
+    assert_eq!(cfg.behaviour(Gesture::BuddyUp), Behaviour::Follow);
+    assert_eq!(cfg.behaviour(Gesture::Ascend), Behaviour::Ascend);
+    let err = MissionConfig::from_toml_str("[gestures]\nWAVE = \"left\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("gestures.WAVE"), "{err}");
+    let err = MissionConfig::from_toml_str("[gestures]\nSTOP = \"left\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("gestures.STOP"), "{err}");
+    let err = MissionConfig::from_toml_str("[gestures]\nOKAY = \"left\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("gestures.OKAY"), "{err}");
+    let err = MissionConfig::from_toml_str("[gestures]\nLEFT = \"jump\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("jump"), "{err}");
+}
+
+#[test]
+fn file_errors_name_the_file() {
+    let err = MissionConfig::from_file(Path::new("no/such/mission.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no/such/mission.toml"), "{err}");
+}
