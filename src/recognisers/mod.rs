@@ -37,6 +37,9 @@ impl From<candle_core::Error> for RecogniserError {
     }
 }
 
+pub mod batch;
+pub mod bench;
+pub mod bundle;
 pub mod config;
 pub mod kernels;
 pub mod lstm;
@@ -44,7 +47,44 @@ pub mod mlp;
 mod nn;
 pub mod runtime;
 pub mod sttr;
+pub mod torch_import;
+pub mod train;
 pub mod weights;
 
+pub use bundle::{Bundle, BundleError, BundleMeta, default_bundle_dir};
 pub use config::{LstmConfig, MlpConfig, Pooling, SttrConfig, SttrPreset};
 pub use nn::{TrainRng, seeded_init};
+
+/// The three recognisers a bundle can hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// The spatio-temporal transformer over a window.
+    Sttr,
+    /// The per-frame MLP.
+    Mlp,
+    /// The LSTM baseline over a window.
+    Lstm,
+}
+
+impl ModelKind {
+    pub const ALL: [ModelKind; 3] = [ModelKind::Sttr, ModelKind::Mlp, ModelKind::Lstm];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Sttr => "sttr",
+            ModelKind::Mlp => "mlp",
+            ModelKind::Lstm => "lstm",
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ModelKind::Sttr => "ST-TR",
+            ModelKind::Mlp => "MLP",
+            ModelKind::Lstm => "LSTM",
+        })
+    }
+}

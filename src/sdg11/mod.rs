@@ -15,6 +15,56 @@ use serde::{Deserialize, Serialize};
 use crate::gesture::Gesture;
 use crate::keypoints::{Frame, Layout};
 
+pub mod augment;
+mod clip;
+mod error;
+pub mod length;
+mod load;
+mod manifest;
+pub mod npy;
+pub mod split;
+mod stream;
+pub mod summary;
+pub mod write;
+
+pub use error::Sdg11Error;
+pub use length::LengthPolicy;
+pub use load::{ClipInfo, Loaded, load, load_detailed};
+pub use stream::read_recording;
+pub use write::{write_array_npy, write_frame, write_frame_npy, write_values_npy};
+
+/// The length every clip is brought to by default: 60 frames, 2 s at 30 FPS, as in the paper.
+pub const CLIP_LEN: usize = 60;
+/// Frame rate of the recordings in `streams/` (the authors' camera rate).
+pub const STREAM_FPS: f64 = 30.0;
+
+/// How [`load`] reads a tree.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Frames per clip after length handling (60).
+    pub target_len: usize,
+    /// What to do with clips of another length.
+    pub length_policy: LengthPolicy,
+    /// Skip defective clips (listed in [`LoadReport::rejected`]) instead of failing.
+    pub lenient: bool,
+    /// Skip folders that are not a class name (with a warning) instead of failing.
+    pub skip_unknown_classes: bool,
+    /// Insist on one layout; `None` takes the layout of the majority of clips.
+    pub layout: Option<Layout>,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            target_len: CLIP_LEN,
+            length_policy: LengthPolicy::Resample,
+            lenient: false,
+            skip_unknown_classes: false,
+            layout: None,
+        }
+    }
+}
+
 /// One labelled gesture clip.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Clip {

@@ -1,0 +1,49 @@
+//! `diverlink bench`: batch-1 latency of a bundle's models on this machine.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use diverlink::recognisers::bench::{self, BenchOptions, Latency};
+use diverlink::recognisers::{Bundle, default_bundle_dir};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Bundle directory (default: the committed default bundle).
+    #[arg(long)]
+    bundle: Option<PathBuf>,
+    /// Run this many copies at once, one per thread (latency under load); the figures are the slowest
+    /// thread's. The models themselves are single-threaded.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Timed calls per model (after 10% as warm-up).
+    #[arg(long, default_value_t = 2000)]
+    calls: usize,
+    /// Print JSON: {"sttr": {"median_us": x, "p99_us": x, "calls": n}, ...}.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Extra per-call measurements beyond the bundle's models, each under its own key. The engine adds
+/// its per-frame figure here (key "engine"), timed with `bench::time_calls` so all figures compare.
+fn extra_entries(_bundle: &Bundle, _opts: &BenchOptions) -> anyhow::Result<Vec<(String, Latency)>> {
+    Ok(Vec::new())
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.threads >= 1 && args.calls >= 10, "--threads must be >= 1 and --calls >= 10");
+    let dir = args.bundle.clone().unwrap_or_else(default_bundle_dir);
+    let bundle = Bundle::load(&dir)?;
+    let opts = BenchOptions { warmup: (args.calls / 10).max(10), calls: args.calls, threads: args.threads };
+    let mut results: BTreeMap<String, Latency> = bench::bench_bundle(&bundle, &opts);
+    results.extend(extra_entries(&bundle, &opts)?);
+    if args.json {
+        println!("{}", serde_json::to_string(&results)?);
+    } else {
+        println!("bundle {} (sha256 {}), {} thread(s)", dir.display(), &bundle.hash()[..16], args.threads);
+        for (k, v) in &results {
+            println!("{k:<7} median {:>9.1} us   p99 {:>9.1} us   ({} calls)", v.median_us, v.p99_us, v.calls);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,55 @@
+//! `diverlink config`: print the default engine config, or check files.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use diverlink::config::Config;
+use diverlink::recognisers::bundle::default_bundle_dir;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Print the default config: the default bundle's engine.toml when present, else the built-in one
+    #[arg(long, conflicts_with = "check")]
+    print_default: bool,
+    /// Print the built-in defaults instead of the bundle's tuned config
+    #[arg(long, requires = "print_default")]
+    builtin: bool,
+    /// Validate config files; exit status 1 if any is invalid
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    check: Vec<PathBuf>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if args.print_default {
+        if args.builtin {
+            print!("{}", Config::default().to_toml_string());
+            return Ok(ExitCode::SUCCESS);
+        }
+        let dir = default_bundle_dir();
+        let path = dir.join(diverlink::config::BUNDLE_CONFIG_FILE);
+        if path.exists() {
+            // The shipped file, comments (what it was tuned on) included; validated first.
+            Config::from_file(&path)?;
+            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+            print!("{text}");
+        } else {
+            print!("{}", Config::default().to_toml_string());
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    if args.check.is_empty() {
+        anyhow::bail!("nothing to do: pass --print-default or --check FILE");
+    }
+    let mut bad = 0;
+    for path in &args.check {
+        match Config::from_file(path) {
+            Ok(_) => println!("{}: ok", path.display()),
+            Err(e) => {
+                eprintln!("{e}");
+                bad += 1;
+            }
+        }
+    }
+    Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}

@@ -1,0 +1,51 @@
+//! `diverlink import-torch`: an ST-TR state dict saved from PyTorch (safetensors) into a bundle.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use diverlink::keypoints::Layout;
+use diverlink::recognisers::torch_import::{self, ImportOptions};
+use diverlink::recognisers::{Bundle, SttrPreset};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The state dict as safetensors, with PyTorch's parameter names.
+    #[arg(long)]
+    weights: PathBuf,
+    /// Which variant the weights are.
+    #[arg(long, value_enum)]
+    preset: SttrPreset,
+    /// Values per frame: 225 (holistic) or 126 (hands).
+    #[arg(long)]
+    features: usize,
+    /// Frames per window.
+    #[arg(long, default_value_t = 60)]
+    window: usize,
+    /// Normalisation statistics (.npz with arrays `mu` and `std`).
+    #[arg(long)]
+    norm: Option<PathBuf>,
+    /// Bundle directory to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let layout = Layout::from_len(args.features)
+        .ok_or_else(|| anyhow::anyhow!("--features must be 225 (holistic) or 126 (hands), got {}", args.features))?;
+    let norm = args.norm.as_deref().map(|p| torch_import::read_norm_npz(p, layout)).transpose()?;
+    let opts = ImportOptions { preset: args.preset, features: args.features, window: args.window };
+    let (meta, weights) = torch_import::import_sttr(&args.weights, &opts, norm)?;
+    Bundle::write(&args.out, &meta, &torch_import::weights_map(weights))?;
+    let bundle = Bundle::load(&args.out)?;
+    println!(
+        "imported {} ({} preset, {} classes, {} layout{}) into {}  sha256 {}",
+        args.weights.display(),
+        args.preset.name(),
+        bundle.classes().len(),
+        layout.name(),
+        if bundle.normaliser().is_some() { ", with normalisation" } else { "" },
+        args.out.display(),
+        &bundle.hash()[..16]
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,178 @@
+//! `diverlink train`: train the ST-TR + MLP pair (or one model) on an SDG11-layout folder into a bundle.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use diverlink::keypoints::Layout;
+use diverlink::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
+use diverlink::recognisers::{ModelKind, SttrPreset};
+use diverlink::sdg11::augment::Augment;
+use diverlink::sdg11::{self, LoadOptions};
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum AugmentArg {
+    /// Jitter 0.01, scale 0.9..1.1, time warp 0.9 or 1.1 (the paper's recipe).
+    Paper,
+    /// The paper's recipe plus bursty hand drop-out and 15 FPS duplication.
+    Underwater,
+    None,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LayoutArg {
+    Holistic,
+    Hands,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// SDG11-layout data root (class folders, optional streams/ and manifest.csv).
+    #[arg(long)]
+    data: PathBuf,
+    /// Bundle directory to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Train only this model (default: the ST-TR and MLP pair).
+    #[arg(long, value_enum)]
+    model: Option<ModelKind>,
+    /// ST-TR variant.
+    #[arg(long, value_enum, default_value = "paper")]
+    preset: SttrPreset,
+    /// Epochs of the sequence models.
+    #[arg(long, default_value_t = 100)]
+    epochs: usize,
+    /// Epochs of the per-frame MLP.
+    #[arg(long, default_value_t = 30)]
+    mlp_epochs: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value_t = 64)]
+    batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    #[arg(long, value_enum, default_value = "adam")]
+    optimiser: OptimiserKind,
+    /// Decoupled weight decay (AdamW only).
+    #[arg(long, default_value_t = 0.01)]
+    weight_decay: f64,
+    #[arg(long, value_enum, default_value = "constant")]
+    schedule: Schedule,
+    /// Warm-up epochs of the cosine schedule.
+    #[arg(long, default_value_t = 5)]
+    warmup: usize,
+    #[arg(long, default_value_t = 0.0)]
+    label_smoothing: f64,
+    /// Clip the gradient norm to this value.
+    #[arg(long)]
+    grad_clip: Option<f64>,
+    /// Stop after this many epochs without a better validation accuracy.
+    #[arg(long)]
+    patience: Option<usize>,
+    /// Share of clips held out as a test split, reported at the end and never used for training or
+    /// selection (0 to train on everything but validation).
+    #[arg(long, default_value_t = 0.2)]
+    holdout: f64,
+    /// Share of the remaining clips used for validation (model selection, calibration).
+    #[arg(long, default_value_t = 0.15)]
+    val_frac: f64,
+    #[arg(long, value_enum, default_value = "paper")]
+    augment: AugmentArg,
+    /// Keep the sequence models at the 11 SDG11 classes even when recordings offer idle windows.
+    #[arg(long)]
+    no_sequence_none: bool,
+    /// Train on this layout (holistic data can be reduced to hands).
+    #[arg(long, value_enum)]
+    layout: Option<LayoutArg>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    for (name, v) in [("--holdout", args.holdout), ("--val-frac", args.val_frac)] {
+        anyhow::ensure!((0.0..0.9).contains(&v), "{name} must be in [0, 0.9), got {v}");
+    }
+    anyhow::ensure!(args.batch > 0 && args.epochs > 0, "--batch and --epochs must be positive");
+    let layout = args.layout.map(|l| match l {
+        LayoutArg::Holistic => Layout::Holistic,
+        LayoutArg::Hands => Layout::Hands,
+    });
+    let mut ds = sdg11::load(&args.data, &LoadOptions::default())
+        .with_context(|| format!("loading training data from {}", args.data.display()))?;
+    if layout == Some(Layout::Hands) && ds.layout == Layout::Holistic {
+        for c in &mut ds.clips {
+            c.frames = c.frames.iter().map(|f| f.to_hands()).collect();
+        }
+        for r in &mut ds.recordings {
+            r.frames = r.frames.iter().map(|f| f.to_hands()).collect();
+        }
+        ds.layout = Layout::Hands;
+    } else if let Some(l) = layout {
+        anyhow::ensure!(l == ds.layout, "the data is {}, cannot train a {} model on it", ds.layout.name(), l.name());
+    }
+    let models = match args.model {
+        Some(m) => vec![m],
+        None => vec![ModelKind::Sttr, ModelKind::Mlp],
+    };
+    let augment = match args.augment {
+        AugmentArg::Paper => Augment::paper(),
+        AugmentArg::Underwater => Augment::underwater(),
+        AugmentArg::None => Augment::none(),
+    };
+    let created_by = std::env::args().collect::<Vec<_>>().join(" ");
+    let opts = TrainOptions {
+        models,
+        preset: args.preset,
+        fit: FitOptions {
+            epochs: args.epochs,
+            batch: args.batch,
+            lr: args.lr,
+            optimiser: args.optimiser,
+            weight_decay: args.weight_decay,
+            schedule: args.schedule,
+            warmup_epochs: args.warmup,
+            label_smoothing: args.label_smoothing,
+            patience: args.patience,
+            grad_clip: args.grad_clip,
+            seed: args.seed,
+            progress: !args.quiet,
+        },
+        mlp_epochs: args.mlp_epochs,
+        holdout: args.holdout,
+        val_frac: args.val_frac,
+        augment,
+        sequence_none: !args.no_sequence_none,
+        mlp_idle_share: 0.25,
+        source: args.data.display().to_string(),
+        created_by,
+    };
+    eprintln!(
+        "train: {} clips, {} recordings, {} layout, seed {}",
+        ds.clips.len(),
+        ds.recordings.len(),
+        ds.layout.name(),
+        args.seed
+    );
+    let reports = train::train(&ds, &opts, &args.out)?;
+    for r in &reports {
+        let test = r
+            .test
+            .as_ref()
+            .map(|t| format!("test acc {:.3} ({} samples)", t.accuracy, t.samples))
+            .unwrap_or_else(|| "no test split".into());
+        println!(
+            "{:<5} {:>7} params  val acc {:.3} ({} samples, best epoch {})  {test}  T={:.3}  {:.1} s ({:.2} s/epoch)",
+            r.kind.name(),
+            r.params,
+            r.validation.accuracy,
+            r.validation.samples,
+            r.validation.best_epoch,
+            r.temperature,
+            r.seconds,
+            r.seconds_per_epoch
+        );
+    }
+    println!("wrote {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,360 @@
+//! Engine configuration (TOML): windows, stream limits, calibration, fusion weights, decision thresholds
+//! and the class-kind table. Validated on load; every field is documented in `docs/config.md`.
+//!
+//! Every section and field may be omitted (it takes its default), but unknown keys, wrong types,
+//! out-of-range values and thresholds that can never fire are errors naming the key.
+
+mod validate;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use serde::{Deserialize, Serialize};
+
+use crate::gesture::{Gesture, Kind};
+
+pub use validate::Resolved;
+
+/// Name of the tuned config inside a model bundle.
+pub const BUNDLE_CONFIG_FILE: &str = "engine.toml";
+
+/// Why a configuration was rejected. `key` is the dotted TOML path of the offending value.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("config{at}: {message}", at = at(.path))]
+    Parse { path: Option<PathBuf>, message: String },
+    #[error("config{at}: `{key}` {message}", at = at(.path))]
+    Invalid { path: Option<PathBuf>, key: String, message: String },
+}
+
+fn at(path: &Option<PathBuf>) -> String {
+    path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default()
+}
+
+impl ConfigError {
+    pub(crate) fn invalid(key: impl Into<String>, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid { path: None, key: key.into(), message: message.into() }
+    }
+
+    fn with_path(self, p: &Path) -> ConfigError {
+        match self {
+            ConfigError::Parse { message, .. } => ConfigError::Parse { path: Some(p.to_path_buf()), message },
+            ConfigError::Invalid { key, message, .. } => {
+                ConfigError::Invalid { path: Some(p.to_path_buf()), key, message }
+            }
+            e => e,
+        }
+    }
+
+    /// The dotted key the error is about, when it is about one value.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigError::Invalid { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+}
+
+/// The whole engine configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub window: WindowConfig,
+    pub stream: StreamConfig,
+    pub calibration: CalibrationConfig,
+    pub fusion: FusionConfig,
+    pub policy: PolicyConfig,
+    /// Class name -> `static` | `dynamic`. Classes left out keep their default kind.
+    pub kinds: BTreeMap<String, Kind>,
+}
+
+/// The rolling window the ST-TR sees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindowConfig {
+    /// Frames per ST-TR window; must equal the bundle's window length.
+    pub len: usize,
+    /// Frames between two decision steps (ST-TR runs); 1 = every frame.
+    pub stride: usize,
+    /// Frames that must have arrived since the start (or a reset) before the first step; the rest of
+    /// the window is padded with empty frames.
+    pub min_frames: usize,
+}
+
+/// Stream health: gaps, stalls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StreamConfig {
+    /// Seconds without a frame after which the engine reports a stalled stream (no decision).
+    pub stall_after_s: f64,
+    /// A gap between two frames longer than this (seconds) empties the window: frames from before it no
+    /// longer describe the same gesture.
+    pub reset_after_gap_s: f64,
+}
+
+/// Temperatures dividing each model's logits before the softmax. Absent: the bundle's fitted value.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationConfig {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sttr_temperature: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mlp_temperature: Option<f32>,
+}
+
+/// How the two recognisers' probabilities are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FusionMethod {
+    /// Log-linear pool with kind-, confidence- and coverage-dependent weights (docs/arbiter.md).
+    KindAware,
+    /// The ST-TR alone.
+    SttrOnly,
+    /// The MLP alone (pooled over the span).
+    MlpOnly,
+    /// Plain average of the two distributions.
+    Average,
+    /// The distribution of whichever model has the higher top probability.
+    MaxConfidence,
+}
+
+impl FusionMethod {
+    pub const ALL: [FusionMethod; 5] = [
+        FusionMethod::KindAware,
+        FusionMethod::SttrOnly,
+        FusionMethod::MlpOnly,
+        FusionMethod::Average,
+        FusionMethod::MaxConfidence,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FusionMethod::KindAware => "kind_aware",
+            FusionMethod::SttrOnly => "sttr_only",
+            FusionMethod::MlpOnly => "mlp_only",
+            FusionMethod::Average => "average",
+            FusionMethod::MaxConfidence => "max_confidence",
+        }
+    }
+}
+
+/// How a model's confidence is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConfidenceMeasure {
+    /// The top probability.
+    MaxProb,
+    /// 1 - H(p) / ln K (1 for a one-hot distribution, 0 for a uniform one).
+    Entropy,
+}
+
+/// How the MLP's per-frame distributions are pooled over the span.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pool {
+    /// Arithmetic mean of the probabilities.
+    Mean,
+    /// Normalised geometric mean (mean of log probabilities).
+    LogMean,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionConfig {
+    pub method: FusionMethod,
+    pub confidence: ConfidenceMeasure,
+    /// Prior share of the ST-TR in the pool for static classes (the MLP gets the rest).
+    pub sttr_weight_static: f32,
+    /// Prior share of the ST-TR in the pool for dynamic classes.
+    pub sttr_weight_dynamic: f32,
+    /// Exponent on each model's confidence in its weight (0 = ignore confidence).
+    pub confidence_power: f32,
+    /// Exponent on each model's coverage in its weight (0 = ignore coverage).
+    pub coverage_power: f32,
+    /// Most recent frames whose MLP outputs are pooled.
+    pub mlp_span: usize,
+    /// Fewest usable frames (a hand present) in the span for the MLP to have a say.
+    pub mlp_min_usable: usize,
+    pub mlp_pool: Pool,
+}
+
+/// Decision thresholds for one class.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassPolicy {
+    /// Fused probability needed to become a candidate.
+    pub enter: f32,
+    /// Fused probability below which an active gesture is released (hysteresis; below `enter`).
+    pub exit: f32,
+    /// Lead over the runner-up class needed to become a candidate.
+    pub margin: f32,
+    /// Consecutive candidate steps before the gesture fires.
+    pub hold: u32,
+    /// Seconds after a gesture is released before it may fire again.
+    pub refractory_s: f64,
+}
+
+/// A per-class override: fields left out keep `policy.default`'s values.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassPolicyPatch {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enter: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exit: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub margin: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hold: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refractory_s: Option<f64>,
+}
+
+impl ClassPolicyPatch {
+    pub fn apply(&self, base: ClassPolicy) -> ClassPolicy {
+        ClassPolicy {
+            enter: self.enter.unwrap_or(base.enter),
+            exit: self.exit.unwrap_or(base.exit),
+            margin: self.margin.unwrap_or(base.margin),
+            hold: self.hold.unwrap_or(base.hold),
+            refractory_s: self.refractory_s.unwrap_or(base.refractory_s),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    pub default: ClassPolicy,
+    /// Class name -> override (e.g. faster settings for STOP).
+    pub class: BTreeMap<String, ClassPolicyPatch>,
+}
+
+impl Default for WindowConfig {
+    fn default() -> Self {
+        WindowConfig { len: 60, stride: 1, min_frames: 20 }
+    }
+}
+
+impl Default for StreamConfig {
+    fn default() -> Self {
+        StreamConfig { stall_after_s: 0.5, reset_after_gap_s: 1.0 }
+    }
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            method: FusionMethod::KindAware,
+            confidence: ConfidenceMeasure::MaxProb,
+            sttr_weight_static: 0.35,
+            sttr_weight_dynamic: 0.8,
+            confidence_power: 1.0,
+            coverage_power: 1.0,
+            mlp_span: 10,
+            mlp_min_usable: 3,
+            mlp_pool: Pool::Mean,
+        }
+    }
+}
+
+impl Default for ClassPolicy {
+    fn default() -> Self {
+        ClassPolicy { enter: 0.6, exit: 0.35, margin: 0.2, hold: 4, refractory_s: 2.0 }
+    }
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        // STOP is the safety gesture: it fires sooner and may repeat sooner.
+        let stop = ClassPolicyPatch {
+            enter: Some(0.5),
+            hold: Some(2),
+            refractory_s: Some(1.0),
+            ..ClassPolicyPatch::default()
+        };
+        PolicyConfig { default: ClassPolicy::default(), class: BTreeMap::from([("STOP".to_string(), stop)]) }
+    }
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            window: WindowConfig::default(),
+            stream: StreamConfig::default(),
+            calibration: CalibrationConfig::default(),
+            fusion: FusionConfig::default(),
+            policy: PolicyConfig::default(),
+            kinds: Gesture::SDG11.iter().map(|g| (g.name().to_string(), g.default_kind())).collect(),
+        }
+    }
+}
+
+impl Config {
+    /// Parse and validate TOML text.
+    pub fn from_toml_str(s: &str) -> Result<Config, ConfigError> {
+        let config: Config =
+            toml::from_str(s).map_err(|e| ConfigError::Parse { path: None, message: e.to_string() })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Read, parse and validate a TOML file.
+    pub fn from_file(p: &Path) -> Result<Config, ConfigError> {
+        let text =
+            std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: p.to_path_buf(), source })?;
+        Self::from_toml_str(&text).map_err(|e| e.with_path(p))
+    }
+
+    /// The config shipped in a bundle directory (`<dir>/engine.toml`), or the built-in default when the
+    /// bundle has none. A present but invalid file is an error, never silently replaced.
+    pub fn for_bundle_dir(dir: &Path) -> Result<Config, ConfigError> {
+        let p = dir.join(BUNDLE_CONFIG_FILE);
+        if p.exists() { Self::from_file(&p) } else { Ok(Config::default()) }
+    }
+
+    /// The TOML text of this config (stable key order).
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises: all maps have string keys")
+    }
+
+    /// Check every value; `Ok` means the engine can run it and every class threshold can fire.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.resolve().map(|_| ())
+    }
+
+    /// Validate and resolve per-class tables (policy and kind by class index).
+    pub fn resolve(&self) -> Result<Resolved, ConfigError> {
+        validate::resolve(self)
+    }
+}
+
+/// Watches a config file by polling its modification time; the engine's owner calls
+/// [`ConfigWatcher::poll`] now and then and hands a new config to `Engine::set_config`.
+#[derive(Debug)]
+pub struct ConfigWatcher {
+    path: PathBuf,
+    seen: Option<SystemTime>,
+}
+
+impl ConfigWatcher {
+    /// Start watching; the file's current version counts as seen.
+    pub fn new(path: &Path) -> ConfigWatcher {
+        let seen = std::fs::metadata(path).and_then(|m| m.modified()).ok();
+        ConfigWatcher { path: path.to_path_buf(), seen }
+    }
+
+    /// `Some(result)` when the file changed since the last poll: the new config or why it is invalid
+    /// (the caller keeps its current config then). `None` when unchanged or unreadable.
+    pub fn poll(&mut self) -> Option<Result<Config, ConfigError>> {
+        let modified = std::fs::metadata(&self.path).and_then(|m| m.modified()).ok()?;
+        if self.seen == Some(modified) {
+            return None;
+        }
+        self.seen = Some(modified);
+        Some(Config::from_file(&self.path))
+    }
+}

@@ -1,0 +1,224 @@
+//! The engine's half after the recognisers: calibration, MLP pooling, fusion and the policy. It sees only
+//! logits, so tuning can replay recorded model outputs through it under many configs.
+
+use std::ops::Range;
+
+use crate::arbiter::{CLASSES, Evidence, Fuser, Policy, softmax_into, top2};
+use crate::config::{Config, FusionMethod, Pool, Resolved};
+use crate::gesture::Gesture;
+use crate::keypoints::Coverage;
+
+use super::{ClipLogits, ClipScores, Decision};
+use super::window::LogitRing;
+
+/// Calibrated, pooled, fused and decided: the state behind every decision step.
+#[derive(Debug, Clone)]
+pub struct Decider {
+    config: Config,
+    temps: (f32, f32),
+    bundle_temps: (f32, f32),
+    sttr_classes: usize,
+    mlp_classes: usize,
+    fuser: Fuser,
+    policy: Policy,
+    mlp: LogitRing,
+}
+
+/// What one decision step rests on besides the logits.
+#[derive(Debug, Clone)]
+pub struct StepInput<'a> {
+    pub sttr_logits: Option<&'a [f32]>,
+    /// Share of the window with any keypoints.
+    pub sttr_coverage: f32,
+    pub coverage: Coverage,
+    pub frames: Range<u64>,
+    pub t: f64,
+}
+
+fn top(p: &[f32; CLASSES]) -> (Gesture, f32) {
+    let (i, p1, _) = top2(p);
+    (Gesture::ALL[i], p1)
+}
+
+impl Decider {
+    /// `bundle_temps`: the (ST-TR, MLP) temperatures fitted into the bundle, used where the config leaves
+    /// them out. `config` must have been validated.
+    pub fn new(
+        config: &Config,
+        resolved: &Resolved,
+        bundle_temps: (f32, f32),
+        sttr_classes: usize,
+        mlp_classes: usize,
+    ) -> Decider {
+        let c = &config.calibration;
+        Decider {
+            config: config.clone(),
+            temps: (c.sttr_temperature.unwrap_or(bundle_temps.0), c.mlp_temperature.unwrap_or(bundle_temps.1)),
+            bundle_temps,
+            sttr_classes,
+            mlp_classes,
+            fuser: Fuser::new(&config.fusion, &resolved.kinds),
+            policy: Policy::new(resolved),
+            mlp: LogitRing::new(config.fusion.mlp_span, mlp_classes),
+        }
+    }
+
+    /// Swap the config, keeping the MLP history and the policy's state.
+    pub fn set_config(&mut self, config: &Config, resolved: &Resolved) {
+        let c = &config.calibration;
+        self.temps =
+            (c.sttr_temperature.unwrap_or(self.bundle_temps.0), c.mlp_temperature.unwrap_or(self.bundle_temps.1));
+        self.fuser = Fuser::new(&config.fusion, &resolved.kinds);
+        self.policy.set_table(resolved);
+        if config.fusion.mlp_span != self.mlp.capacity() {
+            self.mlp = self.mlp.resized(config.fusion.mlp_span);
+        }
+        self.config = config.clone();
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The temperatures in use (ST-TR, MLP).
+    pub fn temperatures(&self) -> (f32, f32) {
+        self.temps
+    }
+
+    /// Whether the method needs the model's output at all (lets the engine skip the other model).
+    pub fn needs_sttr(&self) -> bool {
+        self.config.fusion.method != FusionMethod::MlpOnly
+    }
+
+    pub fn needs_mlp(&self) -> bool {
+        // An 11-class ST-TR cannot say `None` on its own; the MLP supplies it even for `sttr_only`.
+        self.config.fusion.method != FusionMethod::SttrOnly || self.sttr_classes < CLASSES
+    }
+
+    /// Record one frame's MLP logits (`None`: no usable hand, or the MLP was skipped).
+    pub fn push_mlp(&mut self, logits: Option<&[f32]>) {
+        self.mlp.push(logits);
+    }
+
+    /// Forget the MLP history and release the active gesture (a reset window or a stall).
+    pub fn reset(&mut self) {
+        self.mlp.clear();
+        self.policy.release();
+    }
+
+    /// Calibrated ST-TR distribution over `Gesture::ALL`.
+    pub fn sttr_probs(&self, logits: &[f32]) -> [f32; CLASSES] {
+        let mut p = [0.0; CLASSES];
+        softmax_into(logits, self.temps.0, &mut p[..logits.len()]);
+        p
+    }
+
+    /// Pool calibrated MLP distributions; `None` when fewer than `mlp_min_usable` frames are given.
+    /// Returns the pooled distribution and the number of frames pooled.
+    pub fn pool_mlp<'a>(&self, frames: impl Iterator<Item = &'a [f32]>) -> Option<([f32; CLASSES], usize)> {
+        let mut acc = [0.0f32; CLASSES];
+        let mut p = [0.0f32; CLASSES];
+        let mut n = 0usize;
+        let k = self.mlp_classes;
+        for logits in frames {
+            softmax_into(logits, self.temps.1, &mut p[..k]);
+            match self.config.fusion.mlp_pool {
+                Pool::Mean => acc[..k].iter_mut().zip(&p[..k]).for_each(|(a, v)| *a += v),
+                Pool::LogMean => {
+                    acc[..k].iter_mut().zip(&p[..k]).for_each(|(a, v)| *a += v.max(crate::arbiter::fusion::PROB_FLOOR).ln())
+                }
+            }
+            n += 1;
+        }
+        if n < self.config.fusion.mlp_min_usable {
+            return None;
+        }
+        match self.config.fusion.mlp_pool {
+            Pool::Mean => acc[..k].iter_mut().for_each(|a| *a /= n as f32),
+            Pool::LogMean => {
+                let max = acc[..k].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let mut sum = 0.0;
+                for a in &mut acc[..k] {
+                    *a = ((*a - max) / n as f32).exp();
+                    sum += *a;
+                }
+                acc[..k].iter_mut().for_each(|a| *a /= sum);
+            }
+        }
+        Some((acc, n))
+    }
+
+    /// Fuse precomputed distributions (clip classification, tuning). Returns the fused distribution.
+    pub fn fuse(
+        &mut self,
+        sttr: Option<&[f32; CLASSES]>,
+        sttr_coverage: f32,
+        mlp: Option<&[f32; CLASSES]>,
+        mlp_coverage: f32,
+    ) -> [f32; CLASSES] {
+        let ev = Evidence {
+            sttr,
+            sttr_has_none: self.sttr_classes >= CLASSES,
+            sttr_coverage,
+            mlp,
+            mlp_coverage,
+        };
+        let mut out = [0.0; CLASSES];
+        self.fuser.fuse(&ev, &mut out);
+        out
+    }
+
+    /// One decision step over the MLP history and this step's ST-TR logits.
+    pub fn step(&mut self, input: &StepInput) -> Decision {
+        let span = self.config.fusion.mlp_span;
+        let pooled = self.pool_mlp(self.mlp.recent(span));
+        let mlp_cov = pooled.as_ref().map_or(0.0, |(_, n)| *n as f32 / span as f32);
+        let sttr = input.sttr_logits.map(|l| self.sttr_probs(l));
+        let mlp = pooled.map(|(p, _)| p);
+        let fused = self.fuse(sttr.as_ref(), input.sttr_coverage, mlp.as_ref(), mlp_cov);
+        let step = self.policy.step(&fused, input.t);
+        let shown = if step.gesture == Gesture::None { top2(&fused).0 } else { step.gesture.index() };
+        let w = self.fuser.weights(shown);
+        Decision {
+            gesture: step.gesture,
+            confidence: step.confidence,
+            t: input.t,
+            sttr: sttr.as_ref().map_or((Gesture::None, 0.0), top),
+            mlp: mlp.as_ref().map_or((Gesture::None, 0.0), top),
+            weights: (w.sttr, w.mlp),
+            coverage: input.coverage,
+            frames: input.frames.clone(),
+            fired: step.fired,
+            stalled: false,
+        }
+    }
+
+    /// The no-decision state of a stalled stream.
+    pub fn stalled(&mut self, t: f64, frames: Range<u64>) -> Decision {
+        self.reset();
+        Decision {
+            gesture: Gesture::None,
+            confidence: 0.0,
+            t,
+            sttr: (Gesture::None, 0.0),
+            mlp: (Gesture::None, 0.0),
+            weights: (0.0, 0.0),
+            coverage: Coverage::default(),
+            frames,
+            fired: false,
+            stalled: true,
+        }
+    }
+
+    /// Scores of one clip from its raw model outputs (the whole clip is the MLP's span).
+    pub fn clip_scores(&mut self, c: &ClipLogits) -> ClipScores {
+        let sttr = c.sttr.as_deref().map(|l| self.sttr_probs(l));
+        let mlp = self.pool_mlp(c.mlp.chunks_exact(self.mlp_classes.max(1))).map(|(p, _)| p);
+        let fused = self.fuse(sttr.as_ref(), c.sttr_coverage, mlp.as_ref(), c.mlp_coverage);
+        ClipScores {
+            sttr: sttr.map_or_else(|| vec![0.0; CLASSES], |p| p.to_vec()),
+            mlp: mlp.map_or_else(|| vec![0.0; CLASSES], |p| p.to_vec()),
+            fused: fused.to_vec(),
+        }
+    }
+}

@@ -1,0 +1,192 @@
+//! Windowing logic against tiny deterministic classifiers (the real bundle is in tests/engine_*.rs).
+
+use super::*;
+use crate::recognisers::RecogniserError;
+
+const LEN: usize = 8;
+
+/// Votes for the class whose index is the window's mean left-hand value (rounded); `None` when no hand.
+struct MeanSeq;
+impl SequenceClassifier for MeanSeq {
+    fn layout(&self) -> Layout {
+        Layout::Hands
+    }
+    fn window_len(&self) -> usize {
+        LEN
+    }
+    fn num_classes(&self) -> usize {
+        CLASSES
+    }
+    fn logits_into(&mut self, window: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
+        let f = Layout::Hands.len();
+        if window.len() != LEN * f {
+            return Err(RecogniserError::InputShape { expected: LEN * f, found: window.len(), what: "window" });
+        }
+        let rows: Vec<f32> = window.chunks_exact(f).map(|r| r[0]).filter(|v| *v > 0.0).collect();
+        let c = if rows.is_empty() {
+            Gesture::None.index()
+        } else {
+            (rows.iter().sum::<f32>() / rows.len() as f32).round() as usize
+        };
+        out.fill(0.0);
+        out[c.min(CLASSES - 1)] = 8.0;
+        Ok(())
+    }
+}
+
+/// Votes for the class whose index is the frame's left-hand value.
+struct ValueFrame;
+impl FrameClassifier for ValueFrame {
+    fn layout(&self) -> Layout {
+        Layout::Hands
+    }
+    fn num_classes(&self) -> usize {
+        CLASSES
+    }
+    fn logits_into(&mut self, frame: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
+        out.fill(0.0);
+        out[(frame[0].round() as usize).min(CLASSES - 1)] = 8.0;
+        Ok(())
+    }
+}
+
+fn config() -> Config {
+    let mut c = Config::default();
+    c.window.len = LEN;
+    c.window.min_frames = 4;
+    c.window.stride = 2;
+    c.fusion.mlp_span = 4;
+    c.fusion.mlp_min_usable = 2;
+    c
+}
+
+fn engine(c: Config) -> Engine {
+    let models = Models {
+        layout: Layout::Hands,
+        window_len: LEN,
+        sttr: Some(Box::new(MeanSeq)),
+        mlp: Some(Box::new(ValueFrame)),
+        normaliser: None,
+        temperatures: (1.0, 1.0),
+    };
+    Engine::from_models(models, c).unwrap()
+}
+
+fn showing(g: Gesture) -> Frame {
+    let mut f = Frame::empty(Layout::Hands);
+    f.set_part(Part::LeftHand, &[g.index() as f32 + 0.0001; 63]);
+    f
+}
+
+#[test]
+fn steps_follow_min_frames_and_stride() {
+    let mut e = engine(config());
+    let mut steps = Vec::new();
+    for i in 0..12 {
+        if let Some(d) = e.push(&showing(Gesture::Okay), i as f64 / 30.0).unwrap() {
+            steps.push((i, d.frames.clone()));
+        }
+    }
+    // min_frames 4 -> first step on the 4th frame, then every 2nd.
+    let at: Vec<usize> = steps.iter().map(|s| s.0).collect();
+    assert_eq!(at, [3, 5, 7, 9, 11]);
+    assert_eq!(steps[0].1, 0..4);
+    assert_eq!(steps[4].1, 4..12, "the window holds the last {LEN} frames");
+    let s = e.stats();
+    assert_eq!((s.frames_accepted, s.decisions, s.sttr_runs, s.mlp_runs), (12, 5, 5, 12));
+}
+
+#[test]
+fn consistent_evidence_fires_once_and_reports_both_models() {
+    let mut e = engine(config());
+    let decisions: Vec<Decision> =
+        (0..40).filter_map(|i| e.push(&showing(Gesture::Stop), i as f64 / 30.0).unwrap()).collect();
+    let fired: Vec<&Decision> = decisions.iter().filter(|d| d.fired).collect();
+    assert_eq!(fired.len(), 1);
+    let d = fired[0];
+    assert_eq!(d.gesture, Gesture::Stop);
+    assert_eq!(d.sttr.0, Gesture::Stop);
+    assert_eq!(d.mlp.0, Gesture::Stop);
+    assert!(d.confidence > 0.5 && d.weights.0 > 0.0 && d.weights.1 > 0.0, "{d:?}");
+    assert!(decisions.last().unwrap().gesture == Gesture::Stop && !decisions.last().unwrap().fired);
+}
+
+#[test]
+fn bad_input_is_counted_never_fatal() {
+    let mut e = engine(config());
+    e.push(&showing(Gesture::Okay), 0.0).unwrap();
+    assert!(e.push(&showing(Gesture::Okay), 0.0).unwrap().is_none(), "same timestamp");
+    assert!(e.push(&showing(Gesture::Okay), -1.0).unwrap().is_none(), "earlier timestamp");
+    assert!(e.push(&showing(Gesture::Okay), f64::NAN).unwrap().is_none());
+    let mut nan = Frame::empty(Layout::Hands);
+    nan.set_part(Part::RightHand, &[f32::NAN; 63]);
+    e.push(&nan, 0.1).unwrap();
+    e.push(&Frame::empty(Layout::Hands), 0.2).unwrap();
+    // A holistic frame is converted to the model's hands layout.
+    let mut holistic = Frame::empty(Layout::Holistic);
+    holistic.set_part(Part::LeftHand, &[3.0; 63]);
+    holistic.set_part(Part::Pose, &[0.5; 99]);
+    e.push(&holistic, 0.3).unwrap();
+    let s = e.stats();
+    assert_eq!(s.out_of_order, 2);
+    assert_eq!(s.bad_timestamps, 1);
+    assert_eq!(s.non_finite_parts, 1);
+    assert_eq!(s.empty_frames, 2, "the NaN-only frame and the empty one");
+    assert_eq!(s.frames_accepted, 4);
+    assert_eq!(s.mlp_runs, 2);
+}
+
+#[test]
+fn stall_gives_no_decision_and_gap_resets_the_window() {
+    let mut e = engine(config());
+    assert!(e.tick(10.0).is_none(), "nothing to stall before the first frame");
+    for i in 0..10 {
+        e.push(&showing(Gesture::Stop), i as f64 / 30.0).unwrap();
+    }
+    let last = 9.0 / 30.0;
+    assert!(e.tick(last + 0.1).is_none());
+    let d = e.tick(last + 0.6).unwrap();
+    assert!(d.stalled && d.gesture == Gesture::None && !d.fired);
+    assert!(e.tick(last + 0.7).unwrap().stalled);
+    assert_eq!(e.stats().stalls, 1);
+    // 0.6 s is under the 1 s reset gap: the window is kept and the next frame gives a live step.
+    let d = e.push(&showing(Gesture::Stop), last + 0.65).unwrap();
+    assert!(d.is_some_and(|d| !d.stalled && d.frames == 3..11));
+    // A long gap empties the window: no step until min_frames again.
+    assert!(e.push(&showing(Gesture::Stop), last + 5.0).unwrap().is_none());
+    assert_eq!(e.stats().gap_resets, 1);
+}
+
+#[test]
+fn set_config_keeps_the_window_and_rejects_bad_configs() {
+    let mut e = engine(config());
+    for i in 0..8 {
+        e.push(&showing(Gesture::Okay), i as f64 / 30.0).unwrap();
+    }
+    let mut c = config();
+    c.window.stride = 1;
+    c.fusion.mlp_span = 6;
+    e.set_config(c).unwrap();
+    // Full window kept: the very next frame is a step with the whole window behind it.
+    let d = e.push(&showing(Gesture::Okay), 8.0 / 30.0).unwrap().unwrap();
+    assert_eq!(d.frames, 1..9);
+    let mut bad = config();
+    bad.window.len = 60;
+    let err = e.set_config(bad).unwrap_err();
+    assert_eq!(err.key(), Some("window.len"));
+    assert_eq!(e.config().window.stride, 1, "the old config stays");
+    assert_eq!(e.stats().config_reloads, 1);
+}
+
+#[test]
+fn classify_clip_scores_each_model_and_leaves_the_stream_alone() {
+    let mut e = engine(config());
+    let frames: Vec<Frame> = (0..LEN).map(|_| showing(Gesture::Level)).collect();
+    let s = e.classify_clip(&frames).unwrap();
+    for p in [&s.sttr, &s.mlp, &s.fused] {
+        assert_eq!(p.len(), CLASSES);
+        assert_eq!(crate::arbiter::top2(p).0, Gesture::Level.index());
+    }
+    assert_eq!(e.stats().frames_in, 0);
+    assert!(matches!(e.classify_clip(&[]), Err(EngineError::EmptyClip)));
+}

@@ -1,0 +1,599 @@
+//! The evaluation protocols behind `diverlink eval`.
+//!
+//! - **Training protocol** (`data` without `bundle`): the paper's stratified 80/20 split (grouped by
+//!   diver or recording day when the data has a manifest), repeated over `runs` seeds; each run trains
+//!   the ST-TR, MLP and LSTM on its training side only and tests the three and the fused engine.
+//! - **Bundle protocol** (`bundle` given, or no data at all): one bundle on every clip of the data (or
+//!   on a synthetic set generated in memory with a seed of its own).
+//!
+//! Continuous recordings are scored with the engine's streaming decisions; in the training protocol
+//! each run's recordings are split like the clips, so the engine never streams what it trained on.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use sha2::{Digest, Sha256};
+
+use super::EvalError;
+use super::clips::{ClipEvaluator, ClipOutcome, evaluate};
+use super::metrics::Confusion;
+use super::plots::{self, Drawn, Series};
+use super::report::{BundleInfo, Model, ModelReport, Report, StreamsReport, SweepReport};
+use super::streams::{self, StreamMetrics, StreamOptions};
+use super::sweep::{self, Corruption, HAND_DROPOUT_LEVELS, JITTER_LEVELS};
+use crate::config::Config;
+use crate::engine::Engine;
+use crate::keypoints::Layout;
+use crate::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
+use crate::recognisers::{Bundle, ModelKind, SttrPreset, default_bundle_dir};
+use crate::sdg11::augment::Augment;
+use crate::sdg11::{self, Clip, Dataset, LoadOptions, LoadReport, Recording};
+use crate::synth::{self, Degrade, SynthOptions};
+
+/// Seed of the built-in synthetic test set; the default bundle is trained on other seeds.
+pub const SYNTH_EVAL_SEED: u64 = 0x5EED_E7A1;
+
+/// The built-in synthetic test set used when no data is given: small, so the run stays well under a
+/// minute in release mode, and deterministic.
+pub fn synthetic_test_options() -> SynthOptions {
+    SynthOptions {
+        seed: SYNTH_EVAL_SEED,
+        clips_per_class: 8,
+        divers: 4,
+        degrade: Degrade::Tank,
+        streams: 2,
+        stream_secs: (45.0, 60.0),
+        ..SynthOptions::default()
+    }
+}
+
+/// Everything an evaluation needs.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// SDG11-layout root; `None` evaluates on the built-in synthetic set.
+    pub data: Option<PathBuf>,
+    /// Evaluate this bundle instead of training (the default bundle when `data` is `None`).
+    pub bundle: Option<PathBuf>,
+    /// Engine config; default: the bundle's `engine.toml`, else the built-in default.
+    pub config: Option<PathBuf>,
+    pub runs: usize,
+    pub seed: u64,
+    pub test_frac: f64,
+    /// Epochs of the sequence models and of the MLP in the training protocol.
+    pub epochs: usize,
+    pub mlp_epochs: usize,
+    pub preset: SttrPreset,
+    pub sweep: bool,
+    /// Skip defective clips instead of failing.
+    pub lenient: bool,
+    /// Synthetic set used when `data` is `None`.
+    pub synthetic: SynthOptions,
+    /// Where report.md, report.json, the PNGs and each run's bundle go.
+    pub out: PathBuf,
+    pub progress: bool,
+    /// The command line, for the report.
+    pub command: String,
+}
+
+impl EvalOptions {
+    pub fn new(out: PathBuf) -> EvalOptions {
+        EvalOptions {
+            data: None,
+            bundle: None,
+            config: None,
+            runs: 5,
+            seed: 0,
+            test_frac: 0.2,
+            epochs: 20,
+            mlp_epochs: 10,
+            preset: SttrPreset::Paper,
+            sweep: false,
+            lenient: false,
+            synthetic: synthetic_test_options(),
+            out,
+            progress: false,
+            command: String::new(),
+        }
+    }
+}
+
+/// A finished evaluation: the report (already written) and every clip's outcome.
+pub struct Evaluation {
+    pub report: Report,
+    pub outcomes: Vec<ClipOutcome>,
+}
+
+fn bar(len: u64, msg: &str, show: bool) -> ProgressBar {
+    let pb = ProgressBar::with_draw_target(
+        Some(len),
+        if show {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
+    );
+    if let Ok(style) = ProgressStyle::with_template("{msg:>12} [{bar:30}] {pos}/{len} {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(msg.to_string());
+    pb
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn load_config(explicit: Option<&Path>, bundle_dir: &Path) -> Result<(Config, String, String), EvalError> {
+    let (config, source) = match explicit {
+        Some(p) => (Config::from_file(p)?, p.display().to_string()),
+        None => {
+            let own = bundle_dir.join("engine.toml");
+            let source = if own.exists() {
+                own.display().to_string()
+            } else {
+                "built-in default".into()
+            };
+            (Config::for_bundle_dir(bundle_dir)?, source)
+        }
+    };
+    let hash = sha256_hex(config.to_toml_string().as_bytes());
+    Ok((config, source, hash))
+}
+
+/// Stream every recording through a fresh engine and score its decisions.
+pub fn score_recordings(
+    bundle: &Bundle,
+    config: &Config,
+    recordings: &[&Recording],
+    opts: &StreamOptions,
+    pb: &ProgressBar,
+) -> Result<StreamMetrics, EvalError> {
+    let mut total = StreamMetrics::default();
+    for rec in recordings {
+        let mut engine = Engine::new(bundle, config.clone())?;
+        let fps = if rec.fps > 0.0 && rec.fps.is_finite() {
+            rec.fps
+        } else {
+            sdg11::STREAM_FPS
+        };
+        let mut steps = Vec::with_capacity(rec.frames.len());
+        for (i, frame) in rec.frames.iter().enumerate() {
+            if let Some(d) = engine.push(frame, i as f64 / fps)? {
+                steps.push(streams::Step::from(&d));
+            }
+        }
+        total.merge(&streams::score_steps(rec, &steps, opts));
+        pb.inc(1);
+    }
+    Ok(total)
+}
+
+struct Loaded {
+    clips: Vec<Clip>,
+    recordings: Vec<Recording>,
+    layout: Layout,
+    root: PathBuf,
+    description: String,
+    notes: Vec<String>,
+}
+
+fn load_data(opts: &EvalOptions, synth_layout: Layout) -> Result<Loaded, EvalError> {
+    match &opts.data {
+        Some(dir) => {
+            let lo = LoadOptions {
+                lenient: opts.lenient,
+                ..LoadOptions::default()
+            };
+            let ds = sdg11::load(dir, &lo)?;
+            let mut notes = Vec::new();
+            if !ds.report.rejected.is_empty() {
+                notes.push(format!(
+                    "{} clips rejected while loading (lenient mode)",
+                    ds.report.rejected.len()
+                ));
+            }
+            Ok(Loaded {
+                clips: ds.clips,
+                recordings: ds.recordings,
+                layout: ds.layout,
+                root: ds.root,
+                description: dir.display().to_string(),
+                notes,
+            })
+        }
+        None => {
+            let s = &opts.synthetic;
+            s.validate()?;
+            let description = format!(
+                "synthetic divers generated in memory: seed {}, {} clips per class, {} divers, {:?} degradation, \
+                 {} recordings of {:.0}-{:.0} s",
+                s.seed, s.clips_per_class, s.divers, s.degrade, s.streams, s.stream_secs.0, s.stream_secs.1
+            );
+            Ok(Loaded {
+                clips: synth::clips(s, synth_layout),
+                recordings: synth::recordings(s, synth_layout),
+                layout: synth_layout,
+                root: PathBuf::from("<synthetic>"),
+                description,
+                notes: vec![format!(
+                    "no --data: the test set is synthetic (seed {}), generated on the fly with a seed different \
+                     from the bundle's training data",
+                    s.seed
+                )],
+            })
+        }
+    }
+}
+
+fn draw_figures(report: &mut Report, out: &Path) -> Result<(), EvalError> {
+    let mut without_text = false;
+    for (key, m) in report.models.clone() {
+        let name = format!("confusion_{key}.png");
+        let title = format!("{} - summed over {} run(s)", model_title(&key), report.runs);
+        let drawn = plots::confusion_png(&m.pooled_confusion(), &title, &out.join(&name))?;
+        without_text |= drawn == Drawn::WithoutText;
+        report.figures.push(name);
+    }
+    if let Some(sw) = report.sweep.clone() {
+        for (points, name, title, x) in [
+            (
+                &sw.hand_dropout,
+                "sweep_hand_dropout.png",
+                "Accuracy under hand drop-out",
+                "share of frames without hands",
+            ),
+            (
+                &sw.jitter,
+                "sweep_jitter.png",
+                "Accuracy under keypoint jitter",
+                "jitter sigma",
+            ),
+        ] {
+            if points.is_empty() {
+                continue;
+            }
+            let series: Vec<Series> = Model::ALL
+                .iter()
+                .filter(|m| points[0].accuracy.contains_key(m.key()))
+                .map(|m| Series {
+                    name: m.title().to_string(),
+                    points: points.iter().map(|p| (p.level, p.accuracy[m.key()])).collect(),
+                })
+                .collect();
+            let drawn = plots::curves_png(&series, title, x, "accuracy", &out.join(name))?;
+            without_text |= drawn == Drawn::WithoutText;
+            report.figures.push(name.to_string());
+        }
+    }
+    if without_text {
+        report
+            .notes
+            .push("no usable font was found: the PNG figures were drawn without labels".into());
+    }
+    Ok(())
+}
+
+fn model_title(key: &str) -> &'static str {
+    Model::ALL
+        .iter()
+        .find(|m| m.key() == key)
+        .map_or("model", |m| m.title())
+}
+
+fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x5157)));
+    let k = if n == 0 {
+        0
+    } else {
+        ((n as f64 * test_frac).round() as usize).clamp(1, n)
+    };
+    let test = idx[..k].to_vec();
+    let train = idx[k..].to_vec();
+    (train, test)
+}
+
+/// Run an evaluation and write report.json, report.md and the figures into `opts.out`.
+pub fn run(opts: &EvalOptions) -> Result<Evaluation, EvalError> {
+    let started = Instant::now();
+    std::fs::create_dir_all(&opts.out).map_err(|source| EvalError::Io {
+        path: opts.out.clone(),
+        source,
+    })?;
+    let fixed_bundle = match (&opts.bundle, &opts.data) {
+        (Some(b), _) => Some(b.clone()),
+        (None, None) => Some(default_bundle_dir()),
+        (None, Some(_)) => None,
+    };
+    match fixed_bundle {
+        Some(dir) => run_bundle(opts, &dir, started),
+        None => run_training(opts, started),
+    }
+}
+
+fn sweeps(
+    eval: &mut ClipEvaluator,
+    clips: &[&Clip],
+    seed: u64,
+    show: bool,
+) -> Result<SweepReport, EvalError> {
+    let pb = bar(
+        ((HAND_DROPOUT_LEVELS.len() + JITTER_LEVELS.len()) * clips.len()) as u64,
+        "sweep",
+        show,
+    );
+    let hand_dropout = sweep::sweep(
+        eval,
+        clips,
+        &HAND_DROPOUT_LEVELS,
+        Corruption::HandDropout,
+        seed,
+        || pb.inc(1),
+    )?;
+    let jitter = sweep::sweep(
+        eval,
+        clips,
+        &JITTER_LEVELS,
+        Corruption::Jitter,
+        seed ^ 0x7177,
+        || pb.inc(1),
+    )?;
+    pb.finish_and_clear();
+    Ok(SweepReport { hand_dropout, jitter })
+}
+
+fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Result<Evaluation, EvalError> {
+    let bundle = Bundle::load(dir)?;
+    let (config, config_source, config_hash) = load_config(opts.config.as_deref(), dir)?;
+    let data = load_data(opts, bundle.layout())?;
+    if data.clips.is_empty() {
+        return Err(EvalError::NoData(format!(
+            "{} holds no clips",
+            data.root.display()
+        )));
+    }
+    let mut notes = data.notes.clone();
+    let mut eval = ClipEvaluator::new(&bundle, config.clone())?;
+    for m in Model::ALL {
+        if !eval.models().contains(&m) {
+            notes.push(format!("{} left out: the bundle lacks it", m.title()));
+        }
+    }
+    if let Some(src) = bundle
+        .meta
+        .data
+        .as_ref()
+        .map(|d| d.source.clone())
+        .filter(|s| !s.is_empty())
+    {
+        notes.push(format!("bundle trained on: {src}"));
+    }
+    let clips: Vec<&Clip> = data.clips.iter().collect();
+    let pb = bar(clips.len() as u64, "clips", opts.progress);
+    let results = evaluate(&mut eval, &clips, 0, || pb.inc(1))?;
+    pb.finish_and_clear();
+
+    let recs: Vec<&Recording> = data.recordings.iter().collect();
+    let stream_opts = StreamOptions::default();
+    let streams = if recs.is_empty() {
+        None
+    } else {
+        let pb = bar(recs.len() as u64, "streams", opts.progress);
+        let m = score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?;
+        pb.finish_and_clear();
+        Some(StreamsReport::new(&m, stream_opts.late_s))
+    };
+    let sweep = if opts.sweep {
+        Some(sweeps(&mut eval, &clips, opts.seed, opts.progress)?)
+    } else {
+        None
+    };
+
+    let models = results
+        .confusion
+        .iter()
+        .map(|(m, c)| {
+            (
+                m.key().to_string(),
+                ModelReport::from_runs(std::slice::from_ref(c)),
+            )
+        })
+        .collect();
+    let mut report = Report {
+        data: data.description,
+        split: "none: the bundle is evaluated on every clip".into(),
+        runs: 1,
+        seeds: if opts.data.is_none() {
+            vec![opts.synthetic.seed]
+        } else {
+            Vec::new()
+        },
+        bundle: Some(BundleInfo {
+            dir: bundle.dir.display().to_string(),
+            hash: bundle.hash(),
+        }),
+        trained_bundles: Vec::new(),
+        config_hash,
+        config_source,
+        layout: data.layout.name().to_string(),
+        test_clips: clips.len(),
+        models,
+        streams,
+        sweep,
+        figures: Vec::new(),
+        notes,
+        seconds: 0.0,
+        command: opts.command.clone(),
+    };
+    finish(opts, &mut report, started)?;
+    Ok(Evaluation {
+        report,
+        outcomes: results.outcomes,
+    })
+}
+
+fn finish(opts: &EvalOptions, report: &mut Report, started: Instant) -> Result<(), EvalError> {
+    draw_figures(report, &opts.out)?;
+    report.seconds = started.elapsed().as_secs_f64();
+    report.write(&opts.out)?;
+    Ok(())
+}
+
+fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
+    TrainOptions {
+        models: vec![ModelKind::Sttr, ModelKind::Mlp, ModelKind::Lstm],
+        preset: opts.preset,
+        fit: FitOptions {
+            epochs: opts.epochs,
+            batch: 64,
+            lr: 1e-3,
+            optimiser: OptimiserKind::Adam,
+            weight_decay: 0.01,
+            schedule: Schedule::Constant,
+            warmup_epochs: 5,
+            label_smoothing: 0.0,
+            patience: None,
+            grad_clip: None,
+            seed,
+            progress: opts.progress,
+        },
+        mlp_epochs: opts.mlp_epochs,
+        // The split is made here; training carves only its validation side from the training clips.
+        holdout: 0.0,
+        val_frac: 0.15,
+        augment: Augment::paper(),
+        sequence_none: true,
+        mlp_idle_share: 0.25,
+        source: source.to_string(),
+        created_by: opts.command.clone(),
+    }
+}
+
+fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evaluation, EvalError> {
+    let data = load_data(opts, Layout::Holistic)?;
+    if data.clips.is_empty() {
+        return Err(EvalError::NoData(format!(
+            "{} holds no clips",
+            data.root.display()
+        )));
+    }
+    let runs = opts.runs.max(1);
+    let grouped = data.clips.iter().all(|c| c.group.is_some());
+    let seeds: Vec<u64> = (0..runs as u64).map(|r| opts.seed.wrapping_add(r)).collect();
+    let mut per_model: Vec<(Model, Vec<Confusion>)> = Vec::new();
+    let mut outcomes = Vec::new();
+    let mut stream_total = StreamMetrics::default();
+    let stream_opts = StreamOptions::default();
+    let mut trained = Vec::new();
+    let mut sweep_report = None;
+    let mut config_hashes = Vec::new();
+    let mut config_source = String::new();
+    let mut test_clips = 0;
+    for (run, &seed) in seeds.iter().enumerate() {
+        let split = if grouped {
+            sdg11::split::grouped(&data.clips, opts.test_frac, seed)
+        } else {
+            sdg11::split::stratified(&data.clips, opts.test_frac, seed)
+        };
+        let (rec_train, rec_test) = split_recordings(data.recordings.len(), opts.test_frac, seed);
+        let train_ds = Dataset {
+            root: data.root.clone(),
+            layout: data.layout,
+            clips: split.train.iter().map(|&i| data.clips[i].clone()).collect(),
+            recordings: rec_train.iter().map(|&i| data.recordings[i].clone()).collect(),
+            report: LoadReport::default(),
+        };
+        let bundle_dir = opts.out.join("runs").join(format!("run-{run}"));
+        let source = format!(
+            "{} (eval run {run}, training side, seed {seed})",
+            data.description
+        );
+        train::train(&train_ds, &train_options(opts, seed, &source), &bundle_dir)?;
+        let bundle = Bundle::load(&bundle_dir)?;
+        trained.push(bundle.hash());
+        let (config, src, hash) = load_config(opts.config.as_deref(), &bundle_dir)?;
+        config_source = src;
+        config_hashes.push(hash);
+
+        let test: Vec<&Clip> = split.test.iter().map(|&i| &data.clips[i]).collect();
+        test_clips = test.len();
+        let mut eval = ClipEvaluator::new(&bundle, config.clone())?;
+        let pb = bar(
+            test.len() as u64,
+            &format!("run {}/{runs}", run + 1),
+            opts.progress,
+        );
+        let results = evaluate(&mut eval, &test, run, || pb.inc(1))?;
+        pb.finish_and_clear();
+        for (m, c) in results.confusion {
+            match per_model.iter_mut().find(|(k, _)| *k == m) {
+                Some((_, v)) => v.push(c),
+                None => per_model.push((m, vec![c])),
+            }
+        }
+        outcomes.extend(results.outcomes);
+        let recs: Vec<&Recording> = rec_test.iter().map(|&i| &data.recordings[i]).collect();
+        if !recs.is_empty() {
+            let pb = bar(recs.len() as u64, "streams", opts.progress);
+            stream_total.merge(&score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?);
+            pb.finish_and_clear();
+        }
+        if opts.sweep && run == 0 {
+            sweep_report = Some(sweeps(&mut eval, &test, seed, opts.progress)?);
+        }
+    }
+    let split = format!(
+        "{} {:.0}/{:.0} split of {} clips, one per seed; recordings split {:.0}/{:.0} by the same seed; \
+         validation (model selection, calibration) carved from the training side only",
+        if grouped {
+            "grouped (manifest groups never on both sides)"
+        } else {
+            "stratified"
+        },
+        (1.0 - opts.test_frac) * 100.0,
+        opts.test_frac * 100.0,
+        data.clips.len(),
+        (1.0 - opts.test_frac) * 100.0,
+        opts.test_frac * 100.0,
+    );
+    config_hashes.dedup();
+    let mut notes = data.notes.clone();
+    notes.push(format!(
+        "each run trains ST-TR ({} preset, {} epochs), MLP ({} epochs) and LSTM ({} epochs) from scratch",
+        opts.preset.name(),
+        opts.epochs,
+        opts.mlp_epochs,
+        opts.epochs
+    ));
+    if opts.sweep {
+        notes.push("the robustness sweep uses the first run's models and test split".into());
+    }
+    let mut report = Report {
+        data: data.description,
+        split,
+        runs,
+        seeds,
+        bundle: None,
+        trained_bundles: trained,
+        config_hash: config_hashes.join(","),
+        config_source,
+        layout: data.layout.name().to_string(),
+        test_clips,
+        models: per_model
+            .iter()
+            .map(|(m, runs)| (m.key().to_string(), ModelReport::from_runs(runs)))
+            .collect(),
+        streams: (stream_total.recordings > 0).then(|| StreamsReport::new(&stream_total, stream_opts.late_s)),
+        sweep: sweep_report,
+        figures: Vec::new(),
+        notes,
+        seconds: 0.0,
+        command: opts.command.clone(),
+    };
+    finish(opts, &mut report, started)?;
+    Ok(Evaluation { report, outcomes })
+}

@@ -1,0 +1,297 @@
+//! The optimisation loop shared by the three models: mini-batches, label-smoothed cross-entropy, Adam or
+//! AdamW with an optional cosine schedule and warm-up, gradient clipping, model selection on the
+//! validation split, temperature calibration.
+
+use std::cell::RefCell;
+use std::time::Instant;
+
+use candle_core::{D, DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::data::Samples;
+use crate::recognisers::nn::TrainRng;
+
+/// Optimiser choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimiserKind {
+    /// Adam (the paper's), no weight decay.
+    Adam,
+    /// AdamW with decoupled weight decay.
+    Adamw,
+}
+
+/// Learning-rate schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// The same rate throughout (the paper's).
+    Constant,
+    /// Linear warm-up, then cosine decay to zero.
+    Cosine,
+}
+
+/// Hyperparameters of one optimisation run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub optimiser: OptimiserKind,
+    pub weight_decay: f64,
+    pub schedule: Schedule,
+    pub warmup_epochs: usize,
+    pub label_smoothing: f64,
+    /// Stop when validation accuracy has not improved for this many epochs.
+    pub patience: Option<usize>,
+    /// Clip the global gradient norm to this value.
+    pub grad_clip: Option<f64>,
+    pub seed: u64,
+    pub progress: bool,
+}
+
+/// One line of the training log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub lr: f64,
+    pub train_loss: f64,
+    pub train_accuracy: f64,
+    pub val_loss: f64,
+    pub val_accuracy: f64,
+    pub seconds: f64,
+}
+
+/// What a run produced. The model's variables hold the selected (best-validation) weights afterwards.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    pub log: Vec<EpochLog>,
+    pub best_epoch: usize,
+    pub best_val_accuracy: f64,
+    pub seconds: f64,
+}
+
+/// Anything trainable: logits (B, C) from a batch tensor, dropout when `rng` is given.
+pub trait Trainable {
+    fn logits(&self, x: &Tensor, rng: Option<&TrainRng>) -> candle_core::Result<Tensor>;
+    /// Per-sample tensor shape (without the batch dimension).
+    fn sample_shape(&self) -> Vec<usize>;
+}
+
+/// `log_softmax` with a detached max (see `nn::softmax_last_dim`).
+fn log_softmax(x: &Tensor) -> candle_core::Result<Tensor> {
+    let max = x.max_keepdim(D::Minus1)?.detach();
+    let s = x.broadcast_sub(&max)?;
+    s.broadcast_sub(&s.exp()?.sum_keepdim(D::Minus1)?.log()?)
+}
+
+/// Mean label-smoothed cross-entropy (PyTorch semantics: the smoothing mass spread over all classes).
+pub fn cross_entropy(logits: &Tensor, y: &Tensor, smoothing: f64) -> candle_core::Result<Tensor> {
+    let lp = log_softmax(logits)?;
+    let nll = lp.gather(&y.unsqueeze(1)?, 1)?.squeeze(1)?.neg()?.mean_all()?;
+    if smoothing <= 0.0 {
+        return Ok(nll);
+    }
+    let uniform = (lp.mean(D::Minus1)?.neg()?.mean_all()? * smoothing)?;
+    (nll * (1.0 - smoothing))? + uniform
+}
+
+fn batch_tensor(s: &Samples, idx: &[usize], shape: &[usize], dev: &Device) -> candle_core::Result<(Tensor, Tensor)> {
+    let mut x = Vec::with_capacity(idx.len() * s.len);
+    let mut y = Vec::with_capacity(idx.len());
+    for &i in idx {
+        x.extend_from_slice(&s.x[i * s.len..(i + 1) * s.len]);
+        y.push(s.y[i]);
+    }
+    let mut dims = vec![idx.len()];
+    dims.extend_from_slice(shape);
+    Ok((Tensor::from_vec(x, dims, dev)?, Tensor::from_vec(y, idx.len(), dev)?))
+}
+
+/// Logits of every sample, in inference mode, in batches. Row-major (n, classes).
+pub fn predict_all(model: &dyn Trainable, s: &Samples, batch: usize, dev: &Device) -> candle_core::Result<Vec<f32>> {
+    let shape = model.sample_shape();
+    let mut out = Vec::new();
+    let idx: Vec<usize> = (0..s.n()).collect();
+    for chunk in idx.chunks(batch.max(1)) {
+        let (x, _) = batch_tensor(s, chunk, &shape, dev)?;
+        out.extend(model.logits(&x, None)?.flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok(out)
+}
+
+/// Accuracy and mean NLL of logits (divided by `temperature`) against labels.
+pub fn score(logits: &[f32], y: &[u32], temperature: f32) -> (f64, f64) {
+    if y.is_empty() {
+        return (0.0, 0.0);
+    }
+    let c = logits.len() / y.len();
+    let (mut correct, mut nll) = (0usize, 0f64);
+    for (row, &label) in logits.chunks_exact(c).zip(y) {
+        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let arg = row.iter().position(|v| *v == max).unwrap_or(0);
+        correct += usize::from(arg == label as usize);
+        let lse: f64 = row.iter().map(|v| (((v - max) / temperature) as f64).exp()).sum::<f64>().ln();
+        nll += lse - ((row[label as usize] - max) / temperature) as f64;
+    }
+    (correct as f64 / y.len() as f64, nll / y.len() as f64)
+}
+
+/// The temperature minimising validation NLL (golden-section search on log T in [-3, 3]); 1.0 without
+/// validation data.
+pub fn fit_temperature(logits: &[f32], y: &[u32]) -> f32 {
+    if y.is_empty() {
+        return 1.0;
+    }
+    let f = |log_t: f64| score(logits, y, log_t.exp() as f32).1;
+    let (mut a, mut b) = (-3.0f64, 3.0f64);
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..60 {
+        let c = b - g * (b - a);
+        let d = a + g * (b - a);
+        if f(c) < f(d) { b = d } else { a = c }
+    }
+    ((a + b) / 2.0).exp() as f32
+}
+
+fn lr_at(opts: &FitOptions, step: usize, steps_per_epoch: usize) -> f64 {
+    match opts.schedule {
+        Schedule::Constant => opts.lr,
+        Schedule::Cosine => {
+            let warm = opts.warmup_epochs * steps_per_epoch;
+            let total = (opts.epochs * steps_per_epoch).max(1);
+            if step < warm {
+                opts.lr * (step + 1) as f64 / warm as f64
+            } else {
+                let p = (step - warm) as f64 / (total - warm).max(1) as f64;
+                opts.lr * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos())
+            }
+        }
+    }
+}
+
+fn snapshot(vars: &[(String, Var)]) -> candle_core::Result<Vec<Tensor>> {
+    vars.iter().map(|(_, v)| v.as_tensor().copy()).collect()
+}
+
+/// A progress bar on a terminal, nothing otherwise.
+pub fn progress_bar(len: u64, label: &str, show: bool) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    if !show || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        pb.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    let style = ProgressStyle::with_template("{prefix:>6} [{bar:30}] {pos}/{len} epochs {msg} ({elapsed})")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    pb.set_style(style);
+    pb.set_prefix(label.to_string());
+    pb
+}
+
+/// Train `model` (whose variables live in `varmap`) for up to `opts.epochs` epochs. `train` is called
+/// once per epoch to produce that epoch's (augmented) samples.
+pub fn fit(
+    model: &dyn Trainable,
+    varmap: &VarMap,
+    mut train: impl FnMut(usize) -> Samples,
+    val: &Samples,
+    opts: &FitOptions,
+    label: &str,
+) -> candle_core::Result<FitResult> {
+    let dev = Device::Cpu;
+    let mut vars: Vec<(String, Var)> = varmap.data().lock().expect("varmap lock").clone().into_iter().collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    let params = ParamsAdamW {
+        lr: opts.lr,
+        weight_decay: if opts.optimiser == OptimiserKind::Adamw { opts.weight_decay } else { 0.0 },
+        ..ParamsAdamW::default()
+    };
+    let mut opt = AdamW::new(vars.iter().map(|(_, v)| v.clone()).collect(), params)?;
+    let rng = RefCell::new(ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed));
+    let mut shuffle_rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(31).wrapping_add(7));
+    let shape = model.sample_shape();
+    let pb = progress_bar(opts.epochs as u64, label, opts.progress);
+    let start = Instant::now();
+    let (mut best_acc, mut best_loss, mut best_epoch) = (-1.0f64, f64::INFINITY, 0usize);
+    let mut best = snapshot(&vars)?;
+    let mut log = Vec::new();
+    let mut step = 0usize;
+    for epoch in 1..=opts.epochs {
+        let t0 = Instant::now();
+        let samples = train(epoch);
+        let mut idx: Vec<usize> = (0..samples.n()).collect();
+        idx.shuffle(&mut shuffle_rng);
+        let steps = samples.n().div_ceil(opts.batch.max(1));
+        let (mut loss_sum, mut correct, mut seen) = (0f64, 0usize, 0usize);
+        let mut lr = opts.lr;
+        for chunk in idx.chunks(opts.batch.max(1)) {
+            lr = lr_at(opts, step, steps);
+            opt.set_learning_rate(lr);
+            let (x, y) = batch_tensor(&samples, chunk, &shape, &dev)?;
+            let logits = model.logits(&x, Some(&rng))?;
+            let loss = cross_entropy(&logits, &y, opts.label_smoothing)?;
+            let mut grads = loss.backward()?;
+            if let Some(max_norm) = opts.grad_clip {
+                let mut sq = 0f64;
+                for (_, v) in &vars {
+                    if let Some(g) = grads.get(v.as_tensor()) {
+                        sq += g.sqr()?.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+                    }
+                }
+                let norm = sq.sqrt();
+                if norm > max_norm {
+                    for (_, v) in &vars {
+                        if let Some(g) = grads.remove(v.as_tensor()) {
+                            grads.insert(v.as_tensor(), (g * (max_norm / norm))?);
+                        }
+                    }
+                }
+            }
+            opt.step(&grads)?;
+            loss_sum += loss.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+            let pred = logits.argmax(D::Minus1)?.to_vec1::<u32>()?;
+            correct += pred.iter().zip(y.to_vec1::<u32>()?).filter(|(p, t)| **p == *t).count();
+            seen += chunk.len();
+            step += 1;
+        }
+        let (val_acc, val_loss) = if val.n() > 0 {
+            let logits = predict_all(model, val, 256, &dev)?;
+            score(&logits, &val.y, 1.0)
+        } else {
+            (correct as f64 / seen.max(1) as f64, loss_sum / seen.max(1) as f64)
+        };
+        let entry = EpochLog {
+            epoch,
+            lr,
+            train_loss: loss_sum / seen.max(1) as f64,
+            train_accuracy: correct as f64 / seen.max(1) as f64,
+            val_loss,
+            val_accuracy: val_acc,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        if val_acc > best_acc || (val_acc == best_acc && val_loss < best_loss) {
+            best_acc = val_acc;
+            best_loss = val_loss;
+            best_epoch = epoch;
+            best = snapshot(&vars)?;
+        }
+        pb.set_message(format!("loss {:.3} val acc {:.3} (best {:.3} @{})", entry.train_loss, val_acc, best_acc, best_epoch));
+        pb.inc(1);
+        log.push(entry);
+        if let Some(p) = opts.patience
+            && epoch - best_epoch >= p
+        {
+            break;
+        }
+    }
+    pb.finish_and_clear();
+    for ((_, v), t) in vars.iter().zip(&best) {
+        v.set(t)?;
+    }
+    Ok(FitResult { log, best_epoch, best_val_accuracy: best_acc.max(0.0), seconds: start.elapsed().as_secs_f64() })
+}

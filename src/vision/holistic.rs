@@ -1,0 +1,195 @@
+//! Holistic extraction (pose + both hands from the pose), as MediaPipe's holistic_landmark graph without
+//! the face branch: 225-value frames.
+
+use opencv::core::Mat;
+
+use super::hand::{HandLandmarker, HandLandmarks, HandRecrop, pose_hand_roi};
+use super::pose::{POSE_LANDMARKS, PoseDetector, PoseLandmarker, detection_roi, image_size};
+use super::roi::{ImageSize, NormRect};
+use super::smoothing::LandmarkSmoother;
+use super::{Extraction, Landmark, PipelineOptions, VisionError, to_rgb};
+use crate::keypoints::{Frame, Layout, Part};
+
+/// Hand landmarks are predicted only where the pose wrist is at least this visible.
+const WRIST_VISIBILITY: f32 = 0.1;
+/// Hand presence needed to report a hand.
+const HAND_PRESENCE: f32 = 0.5;
+/// RoiTrackingCalculator limits in Holistic's hand tracking: rotation (degrees), translation and scale
+/// relative to the re-crop rect, and the margin by which previous landmarks must lie inside it.
+const TRACK_ROTATION_DEG: f32 = 40.0;
+const TRACK_TRANSLATION: f32 = 0.2;
+const TRACK_SCALE: f32 = 0.4;
+const TRACK_LANDMARK_MARGIN: f32 = -0.2;
+
+/// Pose wrist, pinky and index landmarks of the person's left and right hand.
+const HAND_POSE_POINTS: [[usize; 3]; 2] = [[15, 17, 19], [16, 18, 20]];
+
+/// The Holistic extractor, with its tracking state.
+pub struct Holistic {
+    opts: PipelineOptions,
+    detector: PoseDetector,
+    pose: PoseLandmarker,
+    recrop: HandRecrop,
+    hand: HandLandmarker,
+    rgb: Mat,
+    pose_roi: Option<NormRect>,
+    prev_hands: [Option<HandLandmarks>; 2],
+    smoothers: [LandmarkSmoother; 3],
+    /// Frames on which the pose detector ran (the rest were tracked).
+    pub detector_runs: u64,
+}
+
+impl Holistic {
+    pub fn new(opts: PipelineOptions) -> Result<Holistic, VisionError> {
+        let dir = opts.model_dir.clone();
+        let t = opts.threads;
+        let smooth = opts.smoothing.unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
+        Ok(Holistic {
+            detector: PoseDetector::load(&dir, t, opts.min_detection_confidence)?,
+            pose: PoseLandmarker::load(&dir, t)?,
+            recrop: HandRecrop::load(&dir, t)?,
+            hand: HandLandmarker::load(&dir, false, t)?,
+            rgb: Mat::default(),
+            pose_roi: None,
+            prev_hands: [None, None],
+            smoothers: [LandmarkSmoother::new(smooth), LandmarkSmoother::new(smooth), LandmarkSmoother::new(smooth)],
+            detector_runs: 0,
+            opts,
+        })
+    }
+
+    /// Forget tracking (a new video starts).
+    pub fn reset(&mut self) {
+        self.pose_roi = None;
+        self.prev_hands = [None, None];
+        for s in &mut self.smoothers {
+            s.reset();
+        }
+    }
+
+    /// One BGR frame (as OpenCV reads it) at time `t` seconds.
+    pub fn process(&mut self, bgr: &Mat, t: f64) -> Result<Extraction, VisionError> {
+        let mut rgb = std::mem::take(&mut self.rgb);
+        to_rgb(bgr, &mut rgb)?;
+        let out = self.process_rgb(&rgb, t);
+        self.rgb = rgb;
+        out
+    }
+
+    /// One RGB frame.
+    pub fn process_rgb(&mut self, rgb: &Mat, t: f64) -> Result<Extraction, VisionError> {
+        let image = image_size(rgb);
+        let tracking = !self.opts.static_image_mode;
+        let mut result = Extraction { frame: Frame::empty(Layout::Holistic), pose: None, hands: [None, None] };
+        let roi = match self.pose_roi.filter(|_| tracking) {
+            Some(roi) => roi,
+            None => {
+                self.detector_runs += 1;
+                match self.detector.detect(rgb)? {
+                    Some(d) => detection_roi(&d, image),
+                    None => {
+                        self.reset();
+                        return Ok(result);
+                    }
+                }
+            }
+        };
+        let pose = self.pose.run(rgb, roi)?;
+        if pose.score < self.opts.min_tracking_confidence {
+            self.reset();
+            return Ok(result);
+        }
+        self.pose_roi = Some(pose.tracking_roi(image));
+        let mut body: Vec<Landmark> = pose.landmarks[..POSE_LANDMARKS].to_vec();
+        if tracking && self.opts.smoothing.is_some() {
+            let mut pts: Vec<[f32; 3]> = body.iter().map(|l| [l.x, l.y, l.z]).collect();
+            self.smoothers[0].apply(&mut pts, t);
+            for (l, p) in body.iter_mut().zip(pts) {
+                (l.x, l.y, l.z) = (p[0], p[1], p[2]);
+            }
+        }
+        let values: Vec<f32> = body.iter().flat_map(|l| [l.x, l.y, l.z]).collect();
+        result.frame.set_part(Part::Pose, &values);
+
+        for (side, idx) in HAND_POSE_POINTS.iter().enumerate() {
+            let hand = self.hand_from_pose(rgb, &body, idx, side, image)?;
+            let hand = match hand {
+                Some(mut h) => {
+                    self.prev_hands[side] = Some(h.clone());
+                    if tracking && self.opts.smoothing.is_some() {
+                        self.smoothers[1 + side].apply(&mut h.landmarks, t);
+                    }
+                    Some(h)
+                }
+                None => {
+                    self.prev_hands[side] = None;
+                    self.smoothers[1 + side].reset();
+                    None
+                }
+            };
+            if let Some(h) = &hand {
+                let part = if side == 0 { Part::LeftHand } else { Part::RightHand };
+                let v: Vec<f32> = h.landmarks.iter().flatten().copied().collect();
+                result.frame.set_part(part, &v);
+            }
+            result.hands[side] = hand;
+        }
+        result.pose = Some(body);
+        Ok(result)
+    }
+
+    fn hand_from_pose(
+        &mut self,
+        rgb: &Mat,
+        body: &[Landmark],
+        idx: &[usize; 3],
+        side: usize,
+        image: ImageSize,
+    ) -> Result<Option<HandLandmarks>, VisionError> {
+        let (wrist, pinky, index) = (&body[idx[0]], &body[idx[1]], &body[idx[2]]);
+        if wrist.visibility < WRIST_VISIBILITY {
+            return Ok(None);
+        }
+        let recrop_roi = self.recrop.run(rgb, pose_hand_roi(wrist, pinky, index, image))?;
+        let roi = match self.prev_hands[side].as_ref().filter(|_| !self.opts.static_image_mode) {
+            Some(prev) => {
+                let prev_roi = prev.tracking_roi(image);
+                if keep_tracking(prev, &prev_roi, &recrop_roi, image) { prev_roi } else { recrop_roi }
+            }
+            None => recrop_roi,
+        };
+        let hand = self.hand.run(rgb, roi)?;
+        Ok((hand.score >= HAND_PRESENCE).then_some(hand))
+    }
+}
+
+/// RoiTrackingCalculator: keep the previous frame's hand rect unless the re-crop rect moved, turned or
+/// grew beyond what the landmark model was trained to absorb, or the hand left the re-crop rect.
+fn keep_tracking(prev: &HandLandmarks, prev_rect: &NormRect, recrop: &NormRect, image: ImageSize) -> bool {
+    let (s, c) = (-recrop.rotation).sin_cos();
+    let rot = |x: f32, y: f32| {
+        let (px, py) = (x * image.w(), y * image.h());
+        (px * c - py * s, px * s + py * c)
+    };
+    let (px, py) = rot(prev_rect.x_center, prev_rect.y_center);
+    let (rx, ry) = rot(recrop.x_center, recrop.y_center);
+    let (rw, rh) = (recrop.width * image.w(), recrop.height * image.h());
+    let mut diff = (prev_rect.rotation - recrop.rotation).to_degrees();
+    if diff > 180.0 {
+        diff -= 360.0;
+    }
+    if diff < -180.0 {
+        diff += 360.0;
+    }
+    let rect_ok = diff.abs() <= TRACK_ROTATION_DEG
+        && (px - rx).abs() <= rw * TRACK_TRANSLATION
+        && (py - ry).abs() <= rh * TRACK_TRANSLATION
+        && (prev_rect.width * image.w() - rw).abs() <= rw * TRACK_SCALE
+        && (prev_rect.height * image.h() - rh).abs() <= rh * TRACK_SCALE;
+    let (hw, hh) = (rw * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0, rh * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0);
+    let inside = prev.landmarks.iter().all(|p| {
+        let (x, y) = rot(p[0], p[1]);
+        (rx - hw) < x && x < (rx + hw) && (ry - hh) < y && y < (ry + hh)
+    });
+    rect_ok && inside
+}

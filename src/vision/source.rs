@@ -1,0 +1,222 @@
+//! Frame sources through OpenCV: video files, image folders, camera devices and GStreamer pipelines
+//! (such as the BlueROV2's UDP H.264 camera stream).
+
+use std::path::{Path, PathBuf};
+
+use opencv::core::Mat;
+use opencv::prelude::*;
+use opencv::videoio::{self, VideoCapture};
+
+use super::VisionError;
+
+/// Image file extensions an image folder may hold.
+const IMAGE_EXTENSIONS: [&str; 6] = ["jpg", "jpeg", "png", "bmp", "tif", "tiff"];
+
+/// Where frames come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SourceSpec {
+    /// A video file (MP4 as in SDG11, or anything the OpenCV build decodes).
+    File(PathBuf),
+    /// A folder of still images, read in file-name order (static-image mode).
+    ImageDir(PathBuf),
+    /// A camera device index (`/dev/videoN`).
+    Camera(i32),
+    /// A GStreamer pipeline ending in `appsink`, e.g. the BlueROV2 camera:
+    /// `udpsrc port=5600 ! application/x-rtp,payload=96 ! rtph264depay ! avdec_h264 ! videoconvert ! appsink`.
+    Gstreamer(String),
+}
+
+impl SourceSpec {
+    /// `camera:N` or a bare number is a camera, `gst:PIPELINE` or anything containing ` ! ` a GStreamer
+    /// pipeline, a directory an image folder, anything else a video file.
+    pub fn parse(s: &str) -> SourceSpec {
+        if let Some(rest) = s.strip_prefix("camera:")
+            && let Ok(i) = rest.parse()
+        {
+            return SourceSpec::Camera(i);
+        }
+        if let Ok(i) = s.parse::<i32>() {
+            return SourceSpec::Camera(i);
+        }
+        if let Some(p) = s.strip_prefix("gst:") {
+            return SourceSpec::Gstreamer(p.trim().to_string());
+        }
+        if s.contains(" ! ") {
+            return SourceSpec::Gstreamer(s.to_string());
+        }
+        let p = PathBuf::from(s);
+        if p.is_dir() { SourceSpec::ImageDir(p) } else { SourceSpec::File(p) }
+    }
+
+    /// Still images get static-image mode; streams get tracking.
+    pub fn is_static(&self) -> bool {
+        matches!(self, SourceSpec::ImageDir(_))
+    }
+}
+
+impl std::fmt::Display for SourceSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceSpec::File(p) => write!(f, "video {}", p.display()),
+            SourceSpec::ImageDir(p) => write!(f, "image folder {}", p.display()),
+            SourceSpec::Camera(i) => write!(f, "camera {i}"),
+            SourceSpec::Gstreamer(p) => write!(f, "GStreamer pipeline '{p}'"),
+        }
+    }
+}
+
+/// Does this OpenCV build have the GStreamer video I/O backend?
+pub fn has_gstreamer() -> bool {
+    opencv::core::get_build_information()
+        .map(|info| {
+            info.lines().any(|l| {
+                let l = l.trim();
+                l.starts_with("GStreamer:") && l.contains("YES")
+            })
+        })
+        .unwrap_or(false)
+}
+
+/// An open source of BGR frames with timestamps.
+pub struct FrameSource {
+    spec: SourceSpec,
+    capture: Option<VideoCapture>,
+    images: Vec<PathBuf>,
+    next: usize,
+    fps: f64,
+    index: u64,
+}
+
+impl FrameSource {
+    pub fn open(spec: SourceSpec) -> Result<FrameSource, VisionError> {
+        let open_err = |reason: String| VisionError::Open { what: spec.to_string(), reason };
+        let mut images = Vec::new();
+        let capture = match &spec {
+            SourceSpec::File(p) => {
+                if !p.is_file() {
+                    return Err(open_err("no such file".into()));
+                }
+                let path = p.to_str().ok_or_else(|| open_err("path is not valid UTF-8".into()))?;
+                Some(VideoCapture::from_file(path, videoio::CAP_ANY)?)
+            }
+            SourceSpec::Camera(i) => Some(VideoCapture::new(*i, videoio::CAP_ANY)?),
+            SourceSpec::Gstreamer(pipeline) => {
+                if !has_gstreamer() {
+                    return Err(open_err(
+                        "this OpenCV build has no GStreamer support (see `GStreamer:` in \
+                         cv::getBuildInformation()); install an OpenCV built with GStreamer"
+                            .into(),
+                    ));
+                }
+                Some(VideoCapture::from_file(pipeline, videoio::CAP_GSTREAMER)?)
+            }
+            SourceSpec::ImageDir(dir) => {
+                images = list_images(dir).map_err(|e| open_err(e.to_string()))?;
+                if images.is_empty() {
+                    return Err(open_err(format!("no image files ({})", IMAGE_EXTENSIONS.join(", "))));
+                }
+                None
+            }
+        };
+        let mut fps = 0.0;
+        if let Some(cap) = &capture {
+            if !cap.is_opened()? {
+                return Err(open_err("OpenCV could not open it (unreadable, corrupt or unsupported)".into()));
+            }
+            fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
+        }
+        // Videos without a usable rate are timed as SDG11 clips (30 fps).
+        if !(fps.is_finite() && fps > 0.0 && fps < 1000.0) {
+            fps = 30.0;
+        }
+        Ok(FrameSource { spec, capture, images, next: 0, fps, index: 0 })
+    }
+
+    pub fn spec(&self) -> &SourceSpec {
+        &self.spec
+    }
+
+    /// Frames per second (30 when the container does not say).
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// Number of frames, where known (files and folders).
+    pub fn frame_count(&self) -> Option<u64> {
+        match (&self.spec, &self.capture) {
+            (SourceSpec::ImageDir(_), _) => Some(self.images.len() as u64),
+            (SourceSpec::File(_), Some(cap)) => {
+                cap.get(videoio::CAP_PROP_FRAME_COUNT).ok().filter(|n| *n > 0.0).map(|n| n as u64)
+            }
+            _ => None,
+        }
+    }
+
+    /// The image file the last frame came from (image folders).
+    pub fn current_image(&self) -> Option<&Path> {
+        self.next.checked_sub(1).and_then(|i| self.images.get(i)).map(PathBuf::as_path)
+    }
+
+    /// Read the next frame into `frame`; returns its time in seconds, or None at the end.
+    pub fn read(&mut self, frame: &mut Mat) -> Result<Option<f64>, VisionError> {
+        let t = self.index as f64 / self.fps;
+        match &mut self.capture {
+            Some(cap) => {
+                if !cap.read(frame)? || frame.empty() {
+                    return Ok(None);
+                }
+            }
+            None => {
+                let Some(path) = self.images.get(self.next) else { return Ok(None) };
+                self.next += 1;
+                let name = path.to_str().ok_or_else(|| VisionError::Open {
+                    what: path.display().to_string(),
+                    reason: "path is not valid UTF-8".into(),
+                })?;
+                *frame = opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR)?;
+                if frame.empty() {
+                    return Err(VisionError::Open {
+                        what: path.display().to_string(),
+                        reason: "not a readable image".into(),
+                    });
+                }
+            }
+        }
+        self.index += 1;
+        Ok(Some(t))
+    }
+}
+
+fn list_images(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        })
+        .collect();
+    out.sort();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_by_shape() {
+        assert_eq!(SourceSpec::parse("camera:2"), SourceSpec::Camera(2));
+        assert_eq!(SourceSpec::parse("0"), SourceSpec::Camera(0));
+        assert!(matches!(SourceSpec::parse("udpsrc port=5600 ! appsink"), SourceSpec::Gstreamer(_)));
+        assert_eq!(SourceSpec::parse("gst: videotestsrc ! appsink"), SourceSpec::Gstreamer("videotestsrc ! appsink".into()));
+        assert_eq!(SourceSpec::parse("clip.mp4"), SourceSpec::File("clip.mp4".into()));
+    }
+
+    #[test]
+    fn missing_file_is_a_clear_error() {
+        let err = FrameSource::open(SourceSpec::File("/nonexistent/x.mp4".into())).err().unwrap();
+        assert!(err.to_string().contains("no such file"), "{err}");
+    }
+}

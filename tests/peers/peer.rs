@@ -1,0 +1,196 @@
+//! Runs `tests/peers/vehicle.py` (pymavlink) as the far end of a MAVLink link and reads back what it
+//! decoded. Shared by the `mavlink_*` integration tests through `#[path]`.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::{Map, Value};
+
+/// The Python that has pymavlink. Fails the test loudly when the set-up script has not been run: a
+/// MAVLink test that cannot reach its peer must not pass.
+pub fn python() -> PathBuf {
+    match std::env::var_os("DIVERLINK_PYTHON") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => panic!(
+            "DIVERLINK_PYTHON is not set: the MAVLink tests need the pymavlink peer. Run \
+             `bash scripts/setup.sh` and then `source .venv/diverlink.env` before `cargo test`."
+        ),
+    }
+}
+
+pub fn script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/vehicle.py")
+}
+
+/// Seconds since the Unix epoch, the clock the peer stamps its records with.
+pub fn unix_now() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+/// One message the peer decoded.
+#[derive(Debug, Clone)]
+pub struct Record {
+    pub t: f64,
+    pub kind: String,
+    pub src_system: i64,
+    pub src_component: i64,
+    pub signed: bool,
+    pub fields: Map<String, Value>,
+}
+
+impl Record {
+    pub fn int(&self, field: &str) -> i64 {
+        self.fields
+            .get(field)
+            .and_then(Value::as_f64)
+            .unwrap_or_else(|| panic!("{} has no numeric field {field}: {:?}", self.kind, self.fields))
+            as i64
+    }
+    pub fn float(&self, field: &str) -> f64 {
+        self.fields.get(field).and_then(Value::as_f64).unwrap_or(f64::NAN)
+    }
+}
+
+/// What the peer wrote when it finished.
+#[derive(Debug)]
+pub struct Transcript {
+    pub records: Vec<Record>,
+    /// When the peer went silent (`--silent-after`), Unix seconds.
+    pub silent_from: Option<f64>,
+    pub bad_data: usize,
+}
+
+impl Transcript {
+    /// Messages of `kind` from our GCS (system 255).
+    pub fn from_gcs(&self, kind: &str) -> Vec<&Record> {
+        self.records.iter().filter(|r| r.kind == kind && r.src_system == 255).collect()
+    }
+}
+
+pub struct Peer {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    pub port: u16,
+    out: PathBuf,
+    _dir: tempfile::TempDir,
+    deadline: Instant,
+}
+
+impl Peer {
+    /// Start the peer with `args` (see the script's --help); returns once it has bound its socket.
+    /// The peer stops after `--duration` seconds or when [`Peer::finish`] closes its stdin.
+    pub fn start(args: &[&str]) -> Peer {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let out = dir.path().join("peer.jsonl");
+        let duration: f64 = args
+            .windows(2)
+            .find(|w| w[0] == "--duration")
+            .map(|w| w[1].parse().expect("--duration number"))
+            .unwrap_or(5.0);
+        let mut child = Command::new(python())
+            .arg(script())
+            .arg("--out")
+            .arg(&out)
+            .arg("--until-eof")
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {} (DIVERLINK_PYTHON): {e}", python().display()));
+        let stdout = child.stdout.take().expect("piped stdout");
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let _ = BufReader::new(stdout).read_line(&mut line);
+            let _ = tx.send(line);
+        });
+        let line = match rx.recv_timeout(Duration::from_secs(20)) {
+            Ok(l) => l,
+            Err(_) => {
+                let _ = child.kill();
+                panic!("the pymavlink peer did not report its port within 20 s");
+            }
+        };
+        let port = line
+            .trim()
+            .strip_prefix("PORT ")
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("unexpected first line from the peer: {line:?} (is pymavlink installed?)"));
+        let stdin = child.stdin.take();
+        Peer {
+            child,
+            stdin,
+            port,
+            out,
+            _dir: dir,
+            deadline: Instant::now() + Duration::from_secs_f64(duration + 15.0),
+        }
+    }
+
+    /// Stop the peer and read its transcript.
+    pub fn finish(mut self) -> Transcript {
+        // Closing stdin tells the peer (run with --until-eof) to stop and write its transcript.
+        drop(self.stdin.take());
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(status)) => {
+                    assert!(status.success(), "the pymavlink peer failed: {status}");
+                    break;
+                }
+                Ok(None) if Instant::now() < self.deadline => std::thread::sleep(Duration::from_millis(20)),
+                _ => {
+                    let _ = self.child.kill();
+                    panic!("the pymavlink peer did not finish in time");
+                }
+            }
+        }
+        let text = std::fs::read_to_string(&self.out).expect("peer transcript");
+        let mut records = Vec::new();
+        let (mut silent_from, mut bad_data) = (None, 0);
+        for line in text.lines() {
+            let v: Value = serde_json::from_str(line).expect("transcript line is JSON");
+            let kind = v["type"].as_str().unwrap_or_default().to_string();
+            match kind.as_str() {
+                "SUMMARY" => silent_from = v["silent_from"].as_f64(),
+                "BAD_DATA" => bad_data += 1,
+                _ => records.push(Record {
+                    t: v["t"].as_f64().unwrap_or(f64::NAN),
+                    kind,
+                    src_system: v["src_system"].as_i64().unwrap_or(-1),
+                    src_component: v["src_component"].as_i64().unwrap_or(-1),
+                    signed: v["signed"].as_bool().unwrap_or(false),
+                    fields: v["fields"].as_object().cloned().unwrap_or_default(),
+                }),
+            }
+        }
+        Transcript { records, silent_from, bad_data }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        // A test that panicked before finish() must not leave the peer running.
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The median of the gaps between successive times.
+pub fn median_gap(times: &[f64]) -> f64 {
+    let mut gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_by(|a, b| a.total_cmp(b));
+    gaps.get(gaps.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// A UDP port on 127.0.0.1 that was free a moment ago (for `udpin` on our side).
+pub fn free_udp_port() -> u16 {
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    s.local_addr().expect("local addr").port()
+}

@@ -1,0 +1,67 @@
+//! Shared helpers for the vision tests: the converted models and the parity photographs, both made by
+//! scripts/setup-vision.sh. Missing pieces fail the test with instructions; they never skip it.
+
+use std::path::{Path, PathBuf};
+
+use diverlink::vision::default_model_dir;
+use opencv::core::{Mat, Rect};
+use opencv::prelude::*;
+use serde_json::Value;
+
+pub fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/vision")
+}
+
+/// The model folder, after checking that every converted model is there.
+pub fn model_dir() -> PathBuf {
+    let dir = default_model_dir();
+    let missing: Vec<String> = [
+        "pose_detection",
+        "pose_landmark_full",
+        "palm_detection_full",
+        "hand_landmark_full",
+        "hand_recrop",
+    ]
+    .iter()
+    .map(|m| dir.join(format!("{m}.onnx")))
+    .filter(|p| !p.is_file())
+    .map(|p| p.display().to_string())
+    .collect();
+    assert!(
+        missing.is_empty(),
+        "converted MediaPipe models are missing ({}); run `bash scripts/setup-vision.sh` first",
+        missing.join(", ")
+    );
+    assert!(
+        std::env::var_os("ORT_DYLIB_PATH").is_some(),
+        "ORT_DYLIB_PATH is not set; run `bash scripts/setup.sh && source .venv/diverlink.env`"
+    );
+    dir
+}
+
+pub fn read_json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A parity image (BGR), cropped as images.json says.
+pub fn load_image(name: &str) -> Mat {
+    let spec = read_json(&fixtures().join("images.json"));
+    let item = spec["images"]
+        .as_array()
+        .and_then(|a| a.iter().find(|i| i["name"] == name))
+        .unwrap_or_else(|| panic!("{name} is not in images.json"));
+    let source = item["source"].as_str().expect("source");
+    let path = model_dir().join("images").join(source);
+    assert!(path.is_file(), "{} is missing; run `bash scripts/setup-vision.sh` first", path.display());
+    let img = opencv::imgcodecs::imread(path.to_str().expect("utf-8 path"), opencv::imgcodecs::IMREAD_COLOR)
+        .expect("imread");
+    assert!(!img.empty(), "{} could not be decoded", path.display());
+    match item["crop"].as_array() {
+        Some(c) => {
+            let v: Vec<i32> = c.iter().map(|x| x.as_i64().expect("crop value") as i32).collect();
+            Mat::roi(&img, Rect::new(v[0], v[1], v[2], v[3])).expect("crop").try_clone().expect("clone")
+        }
+        None => img,
+    }
+}
