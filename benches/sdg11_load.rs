@@ -22,7 +22,7 @@ fn frame(class: usize, clip: usize, t: usize) -> Frame {
         .collect();
     let mut f = Frame::from_values(&v).expect("valid synthetic frame");
     // Hands missing now and then, as in real recordings.
-    if (t + clip) % 3 == 0 {
+    if (t + clip).is_multiple_of(3) {
         f.clear_part(Part::LeftHand);
     }
     f

@@ -19,8 +19,8 @@ use std::time::Instant;
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::synth::{self, Degrade, SynthOptions};
 use diverlink::{Gesture, Kind};
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
@@ -46,14 +46,20 @@ fn centred(f: &Frame) -> Frame {
         (mid, width)
     });
     if let (Some(p), Some((mid, w))) = (f.part(Part::Pose), shoulders) {
-        let v: Vec<f32> = p.chunks_exact(3).flat_map(|q| [(q[0] - mid[0]) / w, (q[1] - mid[1]) / w, q[2] / w]).collect();
+        let v: Vec<f32> = p
+            .chunks_exact(3)
+            .flat_map(|q| [(q[0] - mid[0]) / w, (q[1] - mid[1]) / w, q[2] / w])
+            .collect();
         out.set_part(Part::Pose, &v);
     }
     for part in [Part::LeftHand, Part::RightHand] {
         let Some(h) = f.part(part) else { continue };
         let (wx, wy) = (h[0], h[1]);
         let palm = ((h[27] - wx).powi(2) + (h[28] - wy).powi(2)).sqrt().max(1e-3);
-        let mut v: Vec<f32> = h.chunks_exact(3).flat_map(|q| [(q[0] - wx) / palm, (q[1] - wy) / palm, q[2] / palm]).collect();
+        let mut v: Vec<f32> = h
+            .chunks_exact(3)
+            .flat_map(|q| [(q[0] - wx) / palm, (q[1] - wy) / palm, q[2] / palm])
+            .collect();
         // The wrist slot carries where the hand is: relative to the shoulders when the pose is known.
         (v[0], v[1]) = match shoulders {
             Some((mid, w)) => ((wx - mid[0]) / w, (wy - mid[1]) / w),
@@ -81,7 +87,11 @@ fn clip_features(frames: &[Frame]) -> Vec<f32> {
     let mut out = Vec::new();
     for &part in layout.parts() {
         let r = layout.range(part).expect("own part");
-        let present: Vec<&[f32]> = frames.iter().filter(|f| f.is_present(part)).map(|f| &f.values()[r.clone()]).collect();
+        let present: Vec<&[f32]> = frames
+            .iter()
+            .filter(|f| f.is_present(part))
+            .map(|f| &f.values()[r.clone()])
+            .collect();
         for j in 0..r.len() {
             if present.is_empty() {
                 out.extend([0.0, 0.0, 0.0]);
@@ -90,7 +100,9 @@ fn clip_features(frames: &[Frame]) -> Vec<f32> {
             let n = present.len() as f32;
             let mean = present.iter().map(|v| v[j]).sum::<f32>() / n;
             let var = present.iter().map(|v| (v[j] - mean).powi(2)).sum::<f32>() / n;
-            let (lo, hi) = present.iter().fold((f32::MAX, f32::MIN), |(lo, hi), v| (lo.min(v[j]), hi.max(v[j])));
+            let (lo, hi) = present
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(lo, hi), v| (lo.min(v[j]), hi.max(v[j])));
             out.extend([mean, var.sqrt(), hi - lo]);
         }
         out.push(present.len() as f32 / frames.len() as f32);
@@ -119,12 +131,15 @@ impl Standardiser {
                 var[j] += (v[j] - mean[j]).powi(2) / n;
             }
         }
-        Standardiser { mean, std: var.iter().map(|v: &f32| v.sqrt().max(1e-4)).collect() }
+        Standardiser {
+            mean,
+            std: var.iter().map(|v: &f32| v.sqrt().max(1e-4)).collect(),
+        }
     }
     fn apply(&self, x: &mut [Vec<f32>]) {
         for v in x {
-            for j in 0..v.len() {
-                v[j] = (v[j] - self.mean[j]) / self.std[j];
+            for ((x, m), s) in v.iter_mut().zip(&self.mean).zip(&self.std) {
+                *x = (*x - m) / s;
             }
         }
     }
@@ -139,7 +154,11 @@ struct Softmax {
 
 impl Softmax {
     fn new(d: usize) -> Softmax {
-        Softmax { w: vec![0.0; d * K], b: [0.0; K], d }
+        Softmax {
+            w: vec![0.0; d * K],
+            b: [0.0; K],
+            d,
+        }
     }
     fn logits(&self, x: &[f32]) -> [f32; K] {
         let mut z = self.b;
@@ -218,7 +237,10 @@ fn softmax(z: &[f32; K]) -> [f32; K] {
 }
 
 fn argmax(z: &[f32]) -> usize {
-    z.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i)
+    z.iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |(i, _)| i)
 }
 
 struct Scores {
@@ -229,13 +251,24 @@ struct Scores {
     stats: [(usize, usize); K],
 }
 
-fn evaluate(clips: &[synth::SynthClip], layout: Layout, train: &[usize], test: &[usize], seed: u64) -> Scores {
-    let frames: Vec<Vec<Frame>> =
-        clips.iter().map(|c| c.frames_as_loaded(layout).iter().map(centred).collect()).collect();
+fn evaluate(
+    clips: &[synth::SynthClip],
+    layout: Layout,
+    train: &[usize],
+    test: &[usize],
+    seed: u64,
+) -> Scores {
+    let frames: Vec<Vec<Frame>> = clips
+        .iter()
+        .map(|c| c.frames_as_loaded(layout).iter().map(centred).collect())
+        .collect();
     let label = |i: usize| clips[i].gesture.index();
 
     // Per-frame softmax + vote.
-    let mut tr = Data { x: Vec::new(), y: Vec::new() };
+    let mut tr = Data {
+        x: Vec::new(),
+        y: Vec::new(),
+    };
     for &i in train {
         for f in &frames[i] {
             tr.x.push(frame_features(f));
@@ -246,7 +279,12 @@ fn evaluate(clips: &[synth::SynthClip], layout: Layout, train: &[usize], test: &
     norm.apply(&mut tr.x);
     let mut model = Softmax::new(tr.x[0].len());
     model.fit(&tr, 8, 256, 0.05, 1e-4, seed);
-    let mut s = Scores { frame: [(0, 0); K], formed: [(0, 0); K], vote: [(0, 0); K], stats: [(0, 0); K] };
+    let mut s = Scores {
+        frame: [(0, 0); K],
+        formed: [(0, 0); K],
+        vote: [(0, 0); K],
+        stats: [(0, 0); K],
+    };
     for &i in test {
         let mut x: Vec<Vec<f32>> = frames[i].iter().map(frame_features).collect();
         norm.apply(&mut x);
@@ -261,13 +299,20 @@ fn evaluate(clips: &[synth::SynthClip], layout: Layout, train: &[usize], test: &
                 s.formed[label(i)].0 += (p == label(i)) as usize;
             }
         }
-        let v = votes.iter().enumerate().max_by_key(|(k, n)| (**n, usize::MAX - k)).map_or(0, |(k, _)| k);
+        let v = votes
+            .iter()
+            .enumerate()
+            .max_by_key(|(k, n)| (**n, usize::MAX - k))
+            .map_or(0, |(k, _)| k);
         s.vote[label(i)].1 += 1;
         s.vote[label(i)].0 += (v == label(i)) as usize;
     }
 
     // Clip-level softmax on temporal statistics.
-    let mut tr = Data { x: train.iter().map(|&i| clip_features(&frames[i])).collect(), y: train.iter().map(|&i| label(i)).collect() };
+    let mut tr = Data {
+        x: train.iter().map(|&i| clip_features(&frames[i])).collect(),
+        y: train.iter().map(|&i| label(i)).collect(),
+    };
     let norm = Standardiser::fit(&tr.x);
     norm.apply(&mut tr.x);
     let mut model = Softmax::new(tr.x[0].len());
@@ -304,19 +349,31 @@ fn pct((c, n): (usize, usize)) -> f64 {
 }
 
 fn sum(v: &[(usize, usize)], pick: impl Fn(usize) -> bool) -> (usize, usize) {
-    v.iter().enumerate().filter(|(k, _)| pick(*k)).fold((0, 0), |(a, b), (_, (c, n))| (a + c, b + n))
+    v.iter()
+        .enumerate()
+        .filter(|(k, _)| pick(*k))
+        .fold((0, 0), |(a, b), (_, (c, n))| (a + c, b + n))
 }
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let mut opts = SynthOptions { streams: 0, ..SynthOptions::default() };
+    let mut opts = SynthOptions {
+        streams: 0,
+        ..SynthOptions::default()
+    };
     let mut layout = Layout::Holistic;
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
         match a.as_str() {
             "--clips-per-class" => opts.clips_per_class = val().parse().expect("--clips-per-class N"),
             "--seed" => opts.seed = val().parse().expect("--seed N"),
-            "--layout" => layout = if val() == "hands" { Layout::Hands } else { Layout::Holistic },
+            "--layout" => {
+                layout = if val() == "hands" {
+                    Layout::Hands
+                } else {
+                    Layout::Holistic
+                }
+            }
             other => panic!("unknown argument {other}; see the header of examples/synth_baselines.rs"),
         }
     }
@@ -328,11 +385,17 @@ fn main() {
         layout.name()
     );
     for degrade in [Degrade::Clean, Degrade::Tank, Degrade::Murky] {
-        let o = SynthOptions { degrade, ..opts.clone() };
+        let o = SynthOptions {
+            degrade,
+            ..opts.clone()
+        };
         let t = Instant::now();
         let clips = synth::synth_clips(&o);
         let gen_s = t.elapsed().as_secs_f64();
-        for (split_name, (train, test)) in [("stratified 80/20", stratified(&clips, 42)), ("diver-grouped", grouped(&clips))] {
+        for (split_name, (train, test)) in [
+            ("stratified 80/20", stratified(&clips, 42)),
+            ("diver-grouped", grouped(&clips)),
+        ] {
             let s = evaluate(&clips, layout, &train, &test, o.seed ^ 7);
             println!(
                 "\n## {} / {split_name} (train {}, test {} clips; generated in {gen_s:.1} s)",
@@ -340,7 +403,9 @@ fn main() {
                 train.len(),
                 test.len()
             );
-            println!("| class | kind | frame acc | frame acc, sign formed | frame+vote clip acc | stats clip acc |");
+            println!(
+                "| class | kind | frame acc | frame acc, sign formed | frame+vote clip acc | stats clip acc |"
+            );
             println!("|---|---|---:|---:|---:|---:|");
             for g in Gesture::SDG11 {
                 let k = g.index();
@@ -355,8 +420,15 @@ fn main() {
                 );
             }
             for (name, pick) in [
-                ("static", Box::new(|k: usize| Gesture::ALL[k].default_kind() == Kind::Static) as Box<dyn Fn(usize) -> bool>),
-                ("dynamic", Box::new(|k: usize| Gesture::ALL[k].default_kind() == Kind::Dynamic)),
+                (
+                    "static",
+                    Box::new(|k: usize| Gesture::ALL[k].default_kind() == Kind::Static)
+                        as Box<dyn Fn(usize) -> bool>,
+                ),
+                (
+                    "dynamic",
+                    Box::new(|k: usize| Gesture::ALL[k].default_kind() == Kind::Dynamic),
+                ),
                 ("all", Box::new(|_| true)),
             ] {
                 println!(

@@ -29,8 +29,18 @@ fn main() -> anyhow::Result<()> {
                     other => anyhow::bail!("--mode holistic|hands, got {other:?}"),
                 }
             }
-            "--threads" => threads = args.next().ok_or_else(|| anyhow::anyhow!("--threads N"))?.parse()?,
-            "--warmup" => warmup = args.next().ok_or_else(|| anyhow::anyhow!("--warmup N"))?.parse()?,
+            "--threads" => {
+                threads = args
+                    .next()
+                    .ok_or_else(|| anyhow::anyhow!("--threads N"))?
+                    .parse()?
+            }
+            "--warmup" => {
+                warmup = args
+                    .next()
+                    .ok_or_else(|| anyhow::anyhow!("--warmup N"))?
+                    .parse()?
+            }
             "--static" => static_mode = true,
             _ => video = Some(a),
         }
@@ -43,7 +53,11 @@ fn main() -> anyhow::Result<()> {
         frames.push((m.clone(), t));
     }
     anyhow::ensure!(!frames.is_empty(), "{video}: no frames");
-    let opts = PipelineOptions { threads, static_image_mode: static_mode, ..PipelineOptions::default() };
+    let opts = PipelineOptions {
+        threads,
+        static_image_mode: static_mode,
+        ..PipelineOptions::default()
+    };
     let mut ex = Extractor::new(mode, opts)?;
     let mut times = Vec::new();
     let mut found = [0usize; 3];

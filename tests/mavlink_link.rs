@@ -22,9 +22,12 @@ fn is_neutral(r: &Record) -> bool {
 
 /// Every MANUAL_CONTROL in range, addressed to vehicle 1 with no buttons pressed.
 fn assert_well_formed(t: &Transcript) {
-    for r in t.from_gcs("MANUAL_CONTROL") {
+    for r in t.gcs("MANUAL_CONTROL") {
         for axis in ["x", "y", "r"] {
-            assert!((-1000..=1000).contains(&r.int(axis)), "{axis} out of range: {r:?}");
+            assert!(
+                (-1000..=1000).contains(&r.int(axis)),
+                "{axis} out of range: {r:?}"
+            );
         }
         assert!((0..=1000).contains(&r.int("z")), "z out of range: {r:?}");
         assert_eq!(r.int("target"), 1, "{r:?}");
@@ -45,9 +48,14 @@ fn hold(link: &Link, c: Command, d: Duration) {
 #[test]
 fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     let peer = Peer::start(&["--vehicle", "--duration", "8"]);
-    let opts = Options { control_hz: 20.0, ..Options::default() };
+    let opts = Options {
+        control_hz: 20.0,
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
-    let status = link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle heartbeat");
+    let status = link
+        .wait_for_vehicle(Duration::from_secs(5))
+        .expect("vehicle heartbeat");
     assert!(!status.armed);
     assert_eq!(status.mode, Some(Mode::Manual.number()));
 
@@ -58,7 +66,9 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     assert_eq!(s.mode, Some(2));
 
     hold(&link, Command::Hold, Duration::from_millis(600));
-    let motion = Command::Wrench { wrench: [0.5, -0.2, 0.3, 0.0, 0.0, -0.4] };
+    let motion = Command::Wrench {
+        wrench: [0.5, -0.2, 0.3, 0.0, 0.0, -0.4],
+    };
     hold(&link, motion, Duration::from_millis(1200));
     let stop_at = unix_now();
     link.set_command(Command::Neutral);
@@ -71,7 +81,7 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     assert_well_formed(&t);
 
     // HEARTBEAT as a GCS at 1 Hz.
-    let hbs = t.from_gcs("HEARTBEAT");
+    let hbs = t.gcs("HEARTBEAT");
     assert!(hbs.len() >= 3, "only {} GCS heartbeats", hbs.len());
     for h in &hbs {
         assert_eq!(h.int("type"), 6, "MAV_TYPE_GCS: {h:?}");
@@ -81,37 +91,79 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     assert!((0.85..=1.15).contains(&hb_gap), "heartbeat period {hb_gap:.3} s");
 
     // MANUAL_CONTROL at the configured 20 Hz.
-    let mcs = t.from_gcs("MANUAL_CONTROL");
+    let mcs = t.gcs("MANUAL_CONTROL");
     let times: Vec<f64> = mcs.iter().map(|r| r.t).collect();
     let gap = median_gap(&times);
-    assert!((0.045..=0.055).contains(&gap), "MANUAL_CONTROL median period {gap:.4} s, want 0.050");
+    assert!(
+        (0.045..=0.055).contains(&gap),
+        "MANUAL_CONTROL median period {gap:.4} s, want 0.050"
+    );
     let span = times.last().unwrap() - times.first().unwrap();
     let rate = (times.len() - 1) as f64 / span;
-    assert!((18.0..=21.0).contains(&rate), "MANUAL_CONTROL rate {rate:.2} Hz over {span:.2} s");
+    assert!(
+        (18.0..=21.0).contains(&rate),
+        "MANUAL_CONTROL rate {rate:.2} Hz over {span:.2} s"
+    );
     // Every message sent was decoded: those counted, plus the final neutral of close() (and at most one
     // tick that fell between the snapshot and close).
     let sent = stats.manual_control_sent as usize;
-    assert!((sent + 1..=sent + 2).contains(&mcs.len()), "sent {sent}, decoded {}", mcs.len());
+    assert!(
+        (sent + 1..=sent + 2).contains(&mcs.len()),
+        "sent {sent}, decoded {}",
+        mcs.len()
+    );
 
     // The motion itself: x forward, y left, z up outside the dead zone, r anticlockwise.
     let moving: Vec<_> = mcs.iter().filter(|r| !is_neutral(r)).collect();
-    assert!(moving.len() >= 18, "only {} motion messages in 1.2 s at 20 Hz", moving.len());
+    assert!(
+        moving.len() >= 18,
+        "only {} motion messages in 1.2 s at 20 Hz",
+        moving.len()
+    );
     for r in &moving {
-        assert_eq!((r.int("x"), r.int("y"), r.int("z"), r.int("r")), (500, -200, 825, -400), "{r:?}");
+        assert_eq!(
+            (r.int("x"), r.int("y"), r.int("z"), r.int("r")),
+            (500, -200, 825, -400),
+            "{r:?}"
+        );
     }
     // Neutral (z = 500) before the motion, and within one control period of STOP.
-    assert!(mcs.iter().take_while(|r| r.t < moving[0].t).all(|r| is_neutral(r)));
-    let first_neutral = mcs.iter().find(|r| r.t > stop_at && is_neutral(r)).expect("neutral after STOP");
+    assert!(
+        mcs.iter()
+            .take_while(|r| r.t < moving[0].t)
+            .all(|r| is_neutral(r))
+    );
+    let first_neutral = mcs
+        .iter()
+        .find(|r| r.t > stop_at && is_neutral(r))
+        .expect("neutral after STOP");
     let last_motion = moving.last().unwrap();
-    assert!(first_neutral.t - stop_at <= 0.050 + 0.015, "neutral {:.3} s after STOP", first_neutral.t - stop_at);
-    assert!(last_motion.t < first_neutral.t && last_motion.t - stop_at <= 0.015, "motion after STOP");
-    assert!(mcs.iter().filter(|r| r.t > first_neutral.t).all(|r| is_neutral(r)));
+    assert!(
+        first_neutral.t - stop_at <= 0.050 + 0.015,
+        "neutral {:.3} s after STOP",
+        first_neutral.t - stop_at
+    );
+    assert!(
+        last_motion.t < first_neutral.t && last_motion.t - stop_at <= 0.015,
+        "motion after STOP"
+    );
+    assert!(
+        mcs.iter()
+            .filter(|r| r.t > first_neutral.t)
+            .all(|r| is_neutral(r))
+    );
 
     // The commands, in order: arm, ALT_HOLD, disarm.
     let cmds: Vec<(i64, i64, i64)> = t
-        .from_gcs("COMMAND_LONG")
+        .gcs("COMMAND_LONG")
         .iter()
-        .map(|r| (r.int("command"), r.float("param1") as i64, r.float("param2") as i64))
+        .map(|r| {
+            (
+                r.int("command"),
+                r.float("param1") as i64,
+                r.float("param2") as i64,
+            )
+        })
         .collect();
     let mut dedup = cmds.clone();
     dedup.dedup();
@@ -121,7 +173,11 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
 #[test]
 fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
     let peer = Peer::start(&["--vehicle", "--duration", "10", "--silent-after", "2.0"]);
-    let opts = Options { control_hz: 10.0, vehicle_timeout: Duration::from_secs(1), ..Options::default() };
+    let opts = Options {
+        control_hz: 10.0,
+        vehicle_timeout: Duration::from_secs(1),
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
     link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
     link.arm().expect("arm");
@@ -136,7 +192,10 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
         let now = t0.elapsed().as_secs_f64();
         mission.handle(&Event::Tick { now });
         mission.handle(&Event::Vehicle(link.status()));
-        mission.handle(&Event::Decision { gesture: Gesture::None, confidence: 0.9 });
+        mission.handle(&Event::Decision {
+            gesture: Gesture::None,
+            confidence: 0.9,
+        });
         if states.is_empty() {
             mission.handle(&Event::Operator(Operator::Start));
         }
@@ -160,16 +219,26 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
     let lost_at = lost_at.expect("link loss detected");
     let detect = lost_at - silent_from;
     // The last heartbeat came up to 1 s before the silence, the timeout is 1 s.
-    assert!((0.0..=1.2).contains(&detect), "link loss seen {detect:.2} s after the vehicle fell silent");
+    assert!(
+        (0.0..=1.2).contains(&detect),
+        "link loss seen {detect:.2} s after the vehicle fell silent"
+    );
     assert!(states.contains(&"Search"), "mission states {states:?}");
     assert_eq!(states.last(), Some(&"Failsafe"), "mission states {states:?}");
     assert!(!final_command.is_motion(), "{final_command:?}");
 
-    let mcs = t.from_gcs("MANUAL_CONTROL");
-    let searching: Vec<_> = mcs.iter().filter(|r| r.t < silent_from && r.int("r") != 0).collect();
+    let mcs = t.gcs("MANUAL_CONTROL");
+    let searching: Vec<_> = mcs
+        .iter()
+        .filter(|r| r.t < silent_from && r.int("r") != 0)
+        .collect();
     assert!(!searching.is_empty(), "Search sent no yaw before the silence");
     let after: Vec<_> = mcs.iter().filter(|r| r.t > lost_at + 0.1).collect();
-    assert!(after.len() >= 10, "the link stopped sending after link loss ({} messages)", after.len());
+    assert!(
+        after.len() >= 10,
+        "the link stopped sending after link loss ({} messages)",
+        after.len()
+    );
     assert!(after.iter().all(|r| is_neutral(r)), "motion after link loss");
     // The stream kept its rate through the loss (10 Hz).
     let gap = median_gap(&mcs.iter().map(|r| r.t).collect::<Vec<_>>());
@@ -180,21 +249,29 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
 #[test]
 fn the_link_fails_safe_on_its_own_when_the_caller_stops() {
     let peer = Peer::start(&["--vehicle", "--duration", "6"]);
-    let opts =
-        Options { control_hz: 20.0, command_timeout: Duration::from_millis(300), ..Options::default() };
+    let opts = Options {
+        control_hz: 20.0,
+        command_timeout: Duration::from_millis(300),
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
     link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
-    link.set_command(Command::Wrench { wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.5] });
+    link.set_command(Command::Wrench {
+        wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.5],
+    });
     let set_at = unix_now();
     std::thread::sleep(Duration::from_millis(1000));
     let stats = link.stats();
     link.close();
     let t = peer.finish();
-    let mcs = t.from_gcs("MANUAL_CONTROL");
+    let mcs = t.gcs("MANUAL_CONTROL");
     let turning: Vec<_> = mcs.iter().filter(|r| r.int("r") == 500).collect();
     assert!(!turning.is_empty(), "the command was never sent");
     let last = turning.last().unwrap().t - set_at;
-    assert!(last <= 0.3 + 0.06, "still turning {last:.3} s after the last update");
+    assert!(
+        last <= 0.3 + 0.06,
+        "still turning {last:.3} s after the last update"
+    );
     assert!(mcs.iter().filter(|r| r.t > set_at + 0.4).all(|r| is_neutral(r)));
     assert!(stats.failsafe_neutral_sent >= 10, "{stats:?}");
 }
@@ -212,9 +289,21 @@ fn garbage_and_foreign_messages_are_counted_and_ignored() {
     // The bad-CRC frame, the undecodable frame and the foreign system all claimed "armed": none counts.
     assert!(!s.armed, "{s:?}");
     assert_eq!(s.mode, Some(Mode::Manual.number()));
-    assert!(s.stats.malformed >= 1, "undecodable frame not counted: {:?}", s.stats);
-    assert!(s.stats.ignored >= 1, "foreign heartbeat not counted: {:?}", s.stats);
-    assert!(s.stats.vehicle_heartbeats >= 2 && s.stats.sys_status >= 2, "{:?}", s.stats);
+    assert!(
+        s.stats.malformed >= 1,
+        "undecodable frame not counted: {:?}",
+        s.stats
+    );
+    assert!(
+        s.stats.ignored >= 1,
+        "foreign heartbeat not counted: {:?}",
+        s.stats
+    );
+    assert!(
+        s.stats.vehicle_heartbeats >= 2 && s.stats.sys_status >= 2,
+        "{:?}",
+        s.stats
+    );
     let battery = s.battery.expect("SYS_STATUS battery");
     assert_eq!(battery.voltage_v, Some(15.8));
     assert_eq!(battery.current_a, Some(1.2));
@@ -224,24 +313,36 @@ fn garbage_and_foreign_messages_are_counted_and_ignored() {
 #[test]
 fn refusals_and_unconfirmed_modes_are_clear_errors() {
     let peer = Peer::start(&["--vehicle", "--deny-arm", "--ignore-mode", "--duration", "8"]);
-    let opts = Options { confirm_timeout: Duration::from_millis(1500), ..Options::default() };
+    let opts = Options {
+        confirm_timeout: Duration::from_millis(1500),
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
     link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
     let err = link.arm().expect_err("arm was denied");
     assert!(matches!(err, LinkError::Rejected { .. }), "{err}");
-    assert!(err.to_string().contains("MAV_RESULT_DENIED") && err.to_string().contains("arm"), "{err}");
+    assert!(
+        err.to_string().contains("MAV_RESULT_DENIED") && err.to_string().contains("arm"),
+        "{err}"
+    );
     let t0 = Instant::now();
     let err = link.set_mode(Mode::AltHold).expect_err("mode never shows");
     let waited = t0.elapsed();
     let msg = err.to_string();
     assert!(matches!(err, LinkError::Timeout { .. }), "{msg}");
-    assert!(msg.contains("ALT_HOLD") && msg.contains("accepted") && msg.contains("MANUAL (19)"), "{msg}");
-    assert!(waited >= Duration::from_millis(1400) && waited < Duration::from_millis(2500), "{waited:?}");
+    assert!(
+        msg.contains("ALT_HOLD") && msg.contains("accepted") && msg.contains("MANUAL (19)"),
+        "{msg}"
+    );
+    assert!(
+        waited >= Duration::from_millis(1400) && waited < Duration::from_millis(2500),
+        "{waited:?}"
+    );
     link.close();
     let t = peer.finish();
     // Unconfirmed, the mode command was repeated (once a second) with a rising confirmation count.
     let modes: Vec<i64> = t
-        .from_gcs("COMMAND_LONG")
+        .gcs("COMMAND_LONG")
         .iter()
         .filter(|r| r.int("command") == 176)
         .map(|r| r.int("confirmation"))
@@ -253,18 +354,28 @@ fn refusals_and_unconfirmed_modes_are_clear_errors() {
 fn a_listener_that_is_not_a_vehicle_gets_neutral_and_no_vehicle_is_an_error() {
     let peer = Peer::start(&["--duration", "5"]);
     let link = Link::connect(&udpout(&peer), Options::default()).expect("connect");
-    link.set_command(Command::Wrench { wrench: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0] });
-    let err = link.wait_for_vehicle(Duration::from_millis(1200)).expect_err("no vehicle");
+    link.set_command(Command::Wrench {
+        wrench: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    });
+    let err = link
+        .wait_for_vehicle(Duration::from_millis(1200))
+        .expect_err("no vehicle");
     assert!(matches!(err, LinkError::NoVehicle { system: 1, .. }), "{err}");
     let err = link.arm().expect_err("cannot arm without a vehicle");
     assert!(matches!(err, LinkError::NoVehicle { .. }), "{err}");
     link.close();
     let t = peer.finish();
-    let mcs = t.from_gcs("MANUAL_CONTROL");
+    let mcs = t.gcs("MANUAL_CONTROL");
     assert!(mcs.len() >= 8, "{}", mcs.len());
-    assert!(mcs.iter().all(|r| is_neutral(r)), "motion sent to a vehicle never seen");
-    assert!(t.from_gcs("HEARTBEAT").len() >= 2);
-    assert!(t.from_gcs("COMMAND_LONG").is_empty(), "a command went out with no vehicle");
+    assert!(
+        mcs.iter().all(|r| is_neutral(r)),
+        "motion sent to a vehicle never seen"
+    );
+    assert!(t.gcs("HEARTBEAT").len() >= 2);
+    assert!(
+        t.gcs("COMMAND_LONG").is_empty(),
+        "a command went out with no vehicle"
+    );
 }
 
 #[test]
@@ -272,27 +383,37 @@ fn udpin_answers_the_vehicle_that_spoke_first() {
     let port = free_udp_port();
     let link = Link::connect(&format!("udpin:127.0.0.1:{port}"), Options::default()).expect("udpin");
     let p = port.to_string();
-    let peer = Peer::start(&["--vehicle", "--transport", "udpout", "--connect", &p, "--duration", "6"]);
-    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle heartbeat on udpin");
+    let peer = Peer::start(&[
+        "--vehicle",
+        "--transport",
+        "udpout",
+        "--connect",
+        &p,
+        "--duration",
+        "6",
+    ]);
+    link.wait_for_vehicle(Duration::from_secs(5))
+        .expect("vehicle heartbeat on udpin");
     link.arm().expect("arm over udpin");
     hold(&link, Command::Hold, Duration::from_millis(500));
     link.close();
     let t = peer.finish();
-    assert!(t.from_gcs("MANUAL_CONTROL").len() >= 4);
-    assert!(t.from_gcs("COMMAND_LONG").iter().any(|r| r.int("command") == 400));
+    assert!(t.gcs("MANUAL_CONTROL").len() >= 4);
+    assert!(t.gcs("COMMAND_LONG").iter().any(|r| r.int("command") == 400));
 }
 
 #[test]
 fn tcpout_reaches_a_tcp_vehicle() {
     let peer = Peer::start(&["--vehicle", "--transport", "tcpin", "--duration", "6"]);
     let link = Link::connect(&format!("tcpout:127.0.0.1:{}", peer.port), Options::default()).expect("tcpout");
-    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle heartbeat over TCP");
+    link.wait_for_vehicle(Duration::from_secs(5))
+        .expect("vehicle heartbeat over TCP");
     link.set_mode(Mode::AltHold).expect("ALT_HOLD over TCP");
     hold(&link, Command::Hold, Duration::from_millis(500));
     link.close();
     let t = peer.finish();
-    assert!(t.from_gcs("MANUAL_CONTROL").len() >= 4);
-    assert!(t.from_gcs("MANUAL_CONTROL").iter().all(|r| is_neutral(r)));
+    assert!(t.gcs("MANUAL_CONTROL").len() >= 4);
+    assert!(t.gcs("MANUAL_CONTROL").iter().all(|r| is_neutral(r)));
 }
 
 fn key_file(dir: &tempfile::TempDir, key: &SigningKey) -> std::path::PathBuf {
@@ -306,26 +427,41 @@ fn signed_link_with_the_vehicle_key_and_refusal_of_a_wrong_key() {
     let dir = tempfile::tempdir().expect("tmp");
     let key = SigningKey::from_bytes(*b"diverlink-test-signing-key-32byt").expect("key");
     let peer = Peer::start(&["--vehicle", "--signing-key", &key.to_hex(), "--duration", "6"]);
-    let opts = Options { signing_key: Some(key_file(&dir, &key)), ..Options::default() };
+    let opts = Options {
+        signing_key: Some(key_file(&dir, &key)),
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
-    link.wait_for_vehicle(Duration::from_secs(5)).expect("signed vehicle heartbeat");
+    link.wait_for_vehicle(Duration::from_secs(5))
+        .expect("signed vehicle heartbeat");
     link.arm().expect("signed arm accepted by the vehicle");
     hold(&link, Command::Hold, Duration::from_millis(400));
     link.close();
     let t = peer.finish();
     let ours: Vec<_> = t.records.iter().filter(|r| r.src_system == 255).collect();
     assert!(ours.len() >= 5);
-    assert!(ours.iter().all(|r| r.signed), "an unsigned message reached the signing vehicle");
+    assert!(
+        ours.iter().all(|r| r.signed),
+        "an unsigned message reached the signing vehicle"
+    );
 
     // A GCS with another key hears nothing it trusts, and the vehicle decodes nothing from it.
     let other = SigningKey::from_bytes(*b"not-the-key-the-vehicle-holds-32").expect("key");
     let dir2 = tempfile::tempdir().expect("tmp");
     let peer = Peer::start(&["--vehicle", "--signing-key", &key.to_hex(), "--duration", "5"]);
-    let opts = Options { signing_key: Some(key_file(&dir2, &other)), ..Options::default() };
+    let opts = Options {
+        signing_key: Some(key_file(&dir2, &other)),
+        ..Options::default()
+    };
     let link = Link::connect(&udpout(&peer), opts).expect("connect");
-    let err = link.wait_for_vehicle(Duration::from_millis(2500)).expect_err("wrong key");
+    let err = link
+        .wait_for_vehicle(Duration::from_millis(2500))
+        .expect_err("wrong key");
     assert!(matches!(err, LinkError::NoVehicle { .. }), "{err}");
     link.close();
     let t = peer.finish();
-    assert!(t.records.iter().all(|r| r.src_system != 255), "the vehicle accepted a wrong signature");
+    assert!(
+        t.records.iter().all(|r| r.src_system != 255),
+        "the vehicle accepted a wrong signature"
+    );
 }

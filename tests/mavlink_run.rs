@@ -49,7 +49,11 @@ fn recording(dir: &Path, secs: f64, diver_from: Option<f64>, csv: &str) -> PathB
         .collect();
     let npy = streams.join("scripted.npy");
     write_array_npy(&npy, &frames).expect("write recording");
-    std::fs::write(npy.with_extension("csv"), format!("start_frame,end_frame,label\n{csv}")).expect("csv");
+    std::fs::write(
+        npy.with_extension("csv"),
+        format!("start_frame,end_frame,label\n{csv}"),
+    )
+    .expect("csv");
     npy
 }
 
@@ -88,7 +92,11 @@ fn run(args: &[&str], timeout: Duration) -> Output {
 }
 
 fn text(o: &Output) -> String {
-    format!("stdout:\n{}\nstderr:\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn is_neutral(r: &Record) -> bool {
@@ -107,25 +115,37 @@ fn phase(r: &Record) -> &'static str {
 }
 
 fn phases(t: &Transcript) -> Vec<&'static str> {
-    let mut out: Vec<&'static str> = t.from_gcs("MANUAL_CONTROL").iter().map(|r| phase(r)).collect();
+    let mut out: Vec<&'static str> = t.gcs("MANUAL_CONTROL").iter().map(|r| phase(r)).collect();
     out.dedup();
     out
 }
 
 fn commands(t: &Transcript) -> Vec<(i64, i64, i64)> {
     let mut c: Vec<_> = t
-        .from_gcs("COMMAND_LONG")
+        .gcs("COMMAND_LONG")
         .iter()
-        .map(|r| (r.int("command"), r.float("param1") as i64, r.float("param2") as i64))
+        .map(|r| {
+            (
+                r.int("command"),
+                r.float("param1") as i64,
+                r.float("param2") as i64,
+            )
+        })
         .collect();
     c.dedup();
     c
 }
 
 fn assert_in_range(t: &Transcript) {
-    for r in t.from_gcs("MANUAL_CONTROL") {
-        assert!((-1000..=1000).contains(&r.int("x")) && (-1000..=1000).contains(&r.int("y")), "{r:?}");
-        assert!((-1000..=1000).contains(&r.int("r")) && (0..=1000).contains(&r.int("z")), "{r:?}");
+    for r in t.gcs("MANUAL_CONTROL") {
+        assert!(
+            (-1000..=1000).contains(&r.int("x")) && (-1000..=1000).contains(&r.int("y")),
+            "{r:?}"
+        );
+        assert!(
+            (-1000..=1000).contains(&r.int("r")) && (0..=1000).contains(&r.int("z")),
+            "{r:?}"
+        );
         assert_eq!((r.int("target"), r.int("buttons")), (1, 0), "{r:?}");
     }
 }
@@ -133,15 +153,23 @@ fn assert_in_range(t: &Transcript) {
 #[test]
 fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     let dir = tempfile::tempdir().expect("tmp");
-    let source = recording(dir.path(), 6.0, Some(1.0), "60,75,ASCEND\n75,90,OKAY\n135,150,STOP\n");
-    let plan = decisions(dir.path(), &[
-        r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
-        r#"{"t": 2.0, "gesture": "ASCEND", "confidence": 0.9}"#,
-        r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
-        r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
-        r#"{"t": 4.5, "gesture": "STOP", "confidence": 0.95}"#,
-        r#"{"t": 5.0, "gesture": "NONE", "confidence": 0.9}"#,
-    ]);
+    let source = recording(
+        dir.path(),
+        6.0,
+        Some(1.0),
+        "60,75,ASCEND\n75,90,OKAY\n135,150,STOP\n",
+    );
+    let plan = decisions(
+        dir.path(),
+        &[
+            r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
+            r#"{"t": 2.0, "gesture": "ASCEND", "confidence": 0.9}"#,
+            r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
+            r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
+            r#"{"t": 4.5, "gesture": "STOP", "confidence": 0.95}"#,
+            r#"{"t": 5.0, "gesture": "NONE", "confidence": 0.9}"#,
+        ],
+    );
     let log = dir.path().join("run.jsonl");
     let peer = Peer::start(&["--vehicle", "--duration", "30"]);
     let addr = format!("udpout:127.0.0.1:{}", peer.port);
@@ -172,14 +200,22 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
     // Search turns right in place, Approach/Engaged hold (diver centred at the target size), ASCEND
     // confirmed by OKAY rises outside the ALT_HOLD dead zone, STOP holds.
-    assert_eq!(phases(&t), vec!["neutral", "yaw right", "neutral", "up", "neutral"], "{:?}", phases(&t));
-    let mcs = t.from_gcs("MANUAL_CONTROL");
+    assert_eq!(
+        phases(&t),
+        vec!["neutral", "yaw right", "neutral", "up", "neutral"],
+        "{:?}",
+        phases(&t)
+    );
+    let mcs = t.gcs("MANUAL_CONTROL");
     let top = mcs.iter().map(|r| r.int("z")).max().unwrap();
     assert_eq!(top, 850, "0.4 ascent maps to 500 + 250 + 0.4 * 250");
-    assert!(mcs.iter().any(|r| r.int("r") == 150), "search yaw 0.15 -> r = 150");
+    assert!(
+        mcs.iter().any(|r| r.int("r") == 150),
+        "search yaw 0.15 -> r = 150"
+    );
     let gap = median_gap(&mcs.iter().map(|r| r.t).collect::<Vec<_>>());
     assert!((0.045..=0.055).contains(&gap), "MANUAL_CONTROL period {gap}");
-    let hb = median_gap(&t.from_gcs("HEARTBEAT").iter().map(|r| r.t).collect::<Vec<_>>());
+    let hb = median_gap(&t.gcs("HEARTBEAT").iter().map(|r| r.t).collect::<Vec<_>>());
     assert!((0.85..=1.15).contains(&hb), "HEARTBEAT period {hb}");
 
     // The log: decisions, transitions and commands, in order, with a STOP that went out within one
@@ -188,15 +224,29 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     let kinds: Vec<&str> = entries.iter().filter_map(|e| e["kind"].as_str()).collect();
     assert_eq!(kinds.first(), Some(&"vehicle"));
     assert_eq!(kinds.last(), Some(&"end"));
-    assert!(kinds.contains(&"start") && kinds.contains(&"transition"), "{kinds:?}");
+    assert!(
+        kinds.contains(&"start") && kinds.contains(&"transition"),
+        "{kinds:?}"
+    );
     let decided: Vec<&str> = entries
         .iter()
         .filter(|e| e["kind"] == "decision")
         .filter_map(|e| e["gesture"].as_str())
         .collect();
     assert_eq!(decided, vec!["NONE", "ASCEND", "OKAY", "NONE", "STOP", "NONE"]);
-    let to: Vec<&str> = entries.iter().filter(|e| e["kind"] == "transition").filter_map(|e| e["to"].as_str()).collect();
-    for s in ["Search", "Approach", "Engaged.Awaiting", "Engaged.Confirming", "Engaged.Executing", "Stopped"] {
+    let to: Vec<&str> = entries
+        .iter()
+        .filter(|e| e["kind"] == "transition")
+        .filter_map(|e| e["to"].as_str())
+        .collect();
+    for s in [
+        "Search",
+        "Approach",
+        "Engaged.Awaiting",
+        "Engaged.Confirming",
+        "Engaged.Executing",
+        "Stopped",
+    ] {
         assert!(to.contains(&s), "no transition to {s}: {to:?}");
     }
     let stop = entries
@@ -205,9 +255,21 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
         .expect("a command logged in Stopped");
     let stop_wall = stop["wall"].as_f64().unwrap();
     assert_eq!(stop["sticks"]["z"], 500);
-    let first_neutral = mcs.iter().find(|r| r.t >= stop_wall && is_neutral(r)).expect("neutral after STOP");
-    assert!(first_neutral.t - stop_wall <= 0.070, "neutral {:.3} s after STOP", first_neutral.t - stop_wall);
-    assert!(mcs.iter().filter(|r| r.t > stop_wall + 0.01).all(|r| is_neutral(r)), "motion after STOP");
+    let first_neutral = mcs
+        .iter()
+        .find(|r| r.t >= stop_wall && is_neutral(r))
+        .expect("neutral after STOP");
+    assert!(
+        first_neutral.t - stop_wall <= 0.070,
+        "neutral {:.3} s after STOP",
+        first_neutral.t - stop_wall
+    );
+    assert!(
+        mcs.iter()
+            .filter(|r| r.t > stop_wall + 0.01)
+            .all(|r| is_neutral(r)),
+        "motion after STOP"
+    );
     // Every stick value pymavlink decoded is one the log says was commanded.
     let logged: Vec<(i64, i64, i64, i64)> = entries
         .iter()
@@ -220,7 +282,10 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
         .collect();
     for r in &mcs {
         let v = (r.int("x"), r.int("y"), r.int("z"), r.int("r"));
-        assert!(v == (0, 0, 500, 0) || logged.contains(&v), "{v:?} sent but never logged");
+        assert!(
+            v == (0, 0, 500, 0) || logged.contains(&v),
+            "{v:?} sent but never logged"
+        );
     }
     let end = entries.last().unwrap();
     assert_eq!(end["reason"], "finished");
@@ -231,7 +296,10 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
 fn a_vehicle_that_falls_silent_sends_the_mission_to_failsafe_and_the_link_to_neutral() {
     let dir = tempfile::tempdir().expect("tmp");
     let source = recording(dir.path(), 6.0, None, "");
-    let plan = decisions(dir.path(), &[r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#]);
+    let plan = decisions(
+        dir.path(),
+        &[r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#],
+    );
     let log = dir.path().join("run.jsonl");
     let peer = Peer::start(&["--vehicle", "--silent-after", "2.0", "--duration", "30"]);
     let addr = format!("udpout:127.0.0.1:{}", peer.port);
@@ -265,15 +333,29 @@ fn a_vehicle_that_falls_silent_sends_the_mission_to_failsafe_and_the_link_to_neu
         .find(|e| e["kind"] == "transition" && e["to"] == "Failsafe")
         .unwrap_or_else(|| panic!("no Failsafe transition in {entries:?}"));
     let at = failsafe["wall"].as_f64().unwrap();
-    assert!(at - silent <= 1.0 + 0.3, "Failsafe {:.2} s after the vehicle fell silent", at - silent);
-    let lost = entries.iter().find(|e| e["kind"] == "vehicle" && e["link_alive"] == false).expect("logged loss");
+    assert!(
+        at - silent <= 1.0 + 0.3,
+        "Failsafe {:.2} s after the vehicle fell silent",
+        at - silent
+    );
+    let lost = entries
+        .iter()
+        .find(|e| e["kind"] == "vehicle" && e["link_alive"] == false)
+        .expect("logged loss");
     assert!(lost["wall"].as_f64().unwrap() <= at + 0.05);
     assert_eq!(entries.last().unwrap()["state"], "Failsafe");
 
-    let mcs = t.from_gcs("MANUAL_CONTROL");
-    assert!(mcs.iter().any(|r| r.t < silent && r.int("r") > 0), "Search yawed before the silence");
+    let mcs = t.gcs("MANUAL_CONTROL");
+    assert!(
+        mcs.iter().any(|r| r.t < silent && r.int("r") > 0),
+        "Search yawed before the silence"
+    );
     let after: Vec<_> = mcs.iter().filter(|r| r.t > at + 0.11).collect();
-    assert!(after.len() >= 20, "the link must keep sending after link loss: {}", after.len());
+    assert!(
+        after.len() >= 20,
+        "the link must keep sending after link loss: {}",
+        after.len()
+    );
     assert!(after.iter().all(|r| is_neutral(r)), "motion after link loss");
 }
 
@@ -281,20 +363,34 @@ fn a_vehicle_that_falls_silent_sends_the_mission_to_failsafe_and_the_link_to_neu
 fn dry_run_prints_the_commands_and_opens_no_link() {
     let dir = tempfile::tempdir().expect("tmp");
     let source = recording(dir.path(), 6.0, Some(1.0), "");
-    let plan = decisions(dir.path(), &[
-        r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
-        r#"{"t": 2.0, "gesture": "DESCEND", "confidence": 0.9}"#,
-        r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
-        r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
-    ]);
+    let plan = decisions(
+        dir.path(),
+        &[
+            r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
+            r#"{"t": 2.0, "gesture": "DESCEND", "confidence": 0.9}"#,
+            r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
+            r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
+        ],
+    );
     let out = run(
-        &["--source", source.to_str().unwrap(), "--decisions", plan.to_str().unwrap(), "--dry-run", "--speed", "20"],
+        &[
+            "--source",
+            source.to_str().unwrap(),
+            "--decisions",
+            plan.to_str().unwrap(),
+            "--dry-run",
+            "--speed",
+            "20",
+        ],
         Duration::from_secs(20),
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", text(&out));
     assert!(stdout.contains("Search") && stdout.contains("r=150"), "{stdout}");
-    assert!(stdout.contains("Engaged.Executing") && stdout.contains("z=150"), "descent 0.4 -> z = 150: {stdout}");
+    assert!(
+        stdout.contains("Engaged.Executing") && stdout.contains("z=150"),
+        "descent 0.4 -> z = 150: {stdout}"
+    );
     assert!(stdout.contains("disarm (dry run)"), "{stdout}");
 }
 
@@ -302,11 +398,20 @@ fn dry_run_prints_the_commands_and_opens_no_link() {
 fn ctrl_c_stops_neutral_and_disarms() {
     let dir = tempfile::tempdir().expect("tmp");
     let source = recording(dir.path(), 20.0, None, "");
-    let plan = decisions(dir.path(), &[r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#]);
+    let plan = decisions(
+        dir.path(),
+        &[r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#],
+    );
     let peer = Peer::start(&["--vehicle", "--duration", "30"]);
     let addr = format!("udpout:127.0.0.1:{}", peer.port);
     let mut child = Command::new(bin())
-        .args(["run", "--source", source.to_str().unwrap(), "--decisions", plan.to_str().unwrap()])
+        .args([
+            "run",
+            "--source",
+            source.to_str().unwrap(),
+            "--decisions",
+            plan.to_str().unwrap(),
+        ])
         .args(["--mavlink", &addr])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -315,7 +420,10 @@ fn ctrl_c_stops_neutral_and_disarms() {
         .expect("start diverlink");
     std::thread::sleep(Duration::from_millis(3000));
     let sent_int = peer::unix_now();
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill -INT");
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill -INT");
     assert!(kill.success());
     let end = Instant::now() + Duration::from_secs(10);
     while child.try_wait().expect("wait").is_none() {
@@ -325,12 +433,31 @@ fn ctrl_c_stops_neutral_and_disarms() {
     let out = child.wait_with_output().expect("output");
     let t = peer.finish();
     assert_eq!(out.status.code(), Some(130), "{}", text(&out));
-    assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)], "disarmed on Ctrl-C");
-    let mcs = t.from_gcs("MANUAL_CONTROL");
-    assert!(mcs.iter().any(|r| r.t < sent_int && r.int("r") > 0), "it was searching");
-    let disarm = t.from_gcs("COMMAND_LONG").iter().rfind(|r| r.int("command") == 400).map(|r| r.t).unwrap();
-    assert!(mcs.iter().filter(|r| r.t >= disarm - 0.05).all(|r| is_neutral(r)), "neutral before disarm");
-    assert!(disarm - sent_int < 1.0, "disarm {:.2} s after Ctrl-C", disarm - sent_int);
+    assert_eq!(
+        commands(&t),
+        vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)],
+        "disarmed on Ctrl-C"
+    );
+    let mcs = t.gcs("MANUAL_CONTROL");
+    assert!(
+        mcs.iter().any(|r| r.t < sent_int && r.int("r") > 0),
+        "it was searching"
+    );
+    let disarm = t
+        .gcs("COMMAND_LONG")
+        .iter()
+        .rfind(|r| r.int("command") == 400)
+        .map(|r| r.t)
+        .unwrap();
+    assert!(
+        mcs.iter().filter(|r| r.t >= disarm - 0.05).all(|r| is_neutral(r)),
+        "neutral before disarm"
+    );
+    assert!(
+        disarm - sent_int < 1.0,
+        "disarm {:.2} s after Ctrl-C",
+        disarm - sent_int
+    );
 }
 
 #[test]
@@ -339,22 +466,204 @@ fn bad_inputs_are_clear_errors() {
     let source = recording(dir.path(), 1.0, None, "");
     let bad_plan = decisions(dir.path(), &[r#"{"t": 0.0, "gesture": "WAVE"}"#]);
     let out = run(
-        &["--source", source.to_str().unwrap(), "--decisions", bad_plan.to_str().unwrap(), "--dry-run"],
+        &[
+            "--source",
+            source.to_str().unwrap(),
+            "--decisions",
+            bad_plan.to_str().unwrap(),
+            "--dry-run",
+        ],
         Duration::from_secs(10),
     );
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("decisions.jsonl line 1") && err.contains("WAVE") && err.contains("BUDDY_UP"), "{err}");
+    assert!(
+        err.contains("decisions.jsonl line 1") && err.contains("WAVE") && err.contains("BUDDY_UP"),
+        "{err}"
+    );
 
     let out = run(&["--source", "no/such.npy", "--dry-run"], Duration::from_secs(10));
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such.npy"), "{}", text(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("no/such.npy"),
+        "{}",
+        text(&out)
+    );
 
     let plan = decisions(dir.path(), &[r#"{"t": 0.0, "gesture": "NONE"}"#]);
     let out = run(
-        &["--source", source.to_str().unwrap(), "--decisions", plan.to_str().unwrap(), "--mavlink", "udp:1.2.3.4"],
+        &[
+            "--source",
+            source.to_str().unwrap(),
+            "--decisions",
+            plan.to_str().unwrap(),
+            "--mavlink",
+            "udp:1.2.3.4",
+        ],
         Duration::from_secs(10),
     );
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("bad MAVLink address"), "{}", text(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("bad MAVLink address"),
+        "{}",
+        text(&out)
+    );
+}
+
+/// A synthetic recording in the SDG11 stream layout: the synth generator's clips of `gestures` back to
+/// back (clean detections), with the ground-truth CSV.
+fn synthetic_recording(
+    dir: &Path,
+    gestures: &[diverlink::Gesture],
+) -> (PathBuf, Vec<diverlink::sdg11::Segment>) {
+    use diverlink::sdg11::{Recording, Segment};
+    use diverlink::synth::{Degrade, SynthOptions, clip_frames};
+    let opts = SynthOptions {
+        seed: 5,
+        degrade: Degrade::Clean,
+        ..SynthOptions::default()
+    };
+    let (mut frames, mut segments) = (Vec::new(), Vec::new());
+    for (seq, g) in gestures.iter().enumerate() {
+        let clip = clip_frames(&opts, *g, seq, Layout::Holistic);
+        segments.push(Segment {
+            start: frames.len(),
+            end: frames.len() + clip.len(),
+            label: *g,
+        });
+        frames.extend(clip);
+    }
+    let rec = Recording {
+        name: "synthetic".into(),
+        frames,
+        fps: FPS,
+        segments: segments.clone(),
+    };
+    let streams = dir.join("streams");
+    diverlink::sdg11::write::write_recording(&streams, &rec).expect("write recording");
+    (streams.join("synthetic.npy"), segments)
+}
+
+#[test]
+fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
+    use diverlink::Gesture;
+    let bundle = diverlink::recognisers::default_bundle_dir();
+    assert!(
+        bundle.join("bundle.json").is_file(),
+        "the default bundle {} is missing: this test runs the real engine on it",
+        bundle.display()
+    );
+    let dir = tempfile::tempdir().expect("tmp");
+    let (source, segments) = synthetic_recording(dir.path(), &[Gesture::None, Gesture::Stop, Gesture::None]);
+    let log = dir.path().join("run.jsonl");
+    let peer = Peer::start(&["--vehicle", "--duration", "150"]);
+    let addr = format!("udpout:127.0.0.1:{}", peer.port);
+    // The engine is slow in a debug build; the replay then runs as fast as it can (mission time is
+    // recording time either way) and the link keeps its own wall-clock rate.
+    let out = run(
+        &[
+            "--source",
+            source.to_str().unwrap(),
+            "--mavlink",
+            &addr,
+            "--speed",
+            "4",
+            "--control-hz",
+            "20",
+            "--log",
+            log.to_str().unwrap(),
+        ],
+        Duration::from_secs(140),
+    );
+    let t = peer.finish();
+    assert!(out.status.success(), "{}", text(&out));
+    assert_in_range(&t);
+    assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
+
+    let entries = read_log(&log);
+    let start = entries
+        .iter()
+        .find(|e| e["kind"] == "start")
+        .expect("start entry");
+    assert!(
+        start["decisions"]
+            .as_str()
+            .unwrap()
+            .starts_with("engine on bundle"),
+        "{start}"
+    );
+    assert_eq!(start["segments"].as_array().unwrap().len(), segments.len());
+    let decisions: Vec<&Value> = entries.iter().filter(|e| e["kind"] == "decision").collect();
+    assert!(!decisions.is_empty(), "the engine decided nothing");
+    assert!(
+        decisions
+            .iter()
+            .filter(|d| d["stalled"] == false)
+            .all(|d| d["detail"]["sttr"].is_array())
+    );
+    let to: Vec<&str> = entries
+        .iter()
+        .filter(|e| e["kind"] == "transition")
+        .filter_map(|e| e["to"].as_str())
+        .collect();
+    assert_eq!(
+        to.first(),
+        Some(&"Search"),
+        "the first engine decision makes the stream live: {to:?}"
+    );
+
+    // What pymavlink decoded is what the log says was commanded, in the same order.
+    let logged: Vec<(i64, i64, i64, i64)> = entries
+        .iter()
+        .filter(|e| e["kind"] == "command")
+        .map(|e| {
+            let s = &e["sticks"];
+            let g = |k: &str| s[k].as_i64().unwrap();
+            (g("x"), g("y"), g("z"), g("r"))
+        })
+        .collect();
+    let mcs = t.gcs("MANUAL_CONTROL");
+    let mut at = 0;
+    for r in &mcs {
+        let v = (r.int("x"), r.int("y"), r.int("z"), r.int("r"));
+        if v == (0, 0, 500, 0) {
+            // Neutral may also be the link's own: before the run, or its fail-safe when a slow engine
+            // step (debug build, busy machine) leaves the command older than command_timeout.
+            continue;
+        }
+        at += logged[at..]
+            .iter()
+            .position(|l| *l == v)
+            .unwrap_or_else(|| panic!("{v:?} sent out of order"));
+    }
+    assert!(mcs.iter().any(|r| r.int("r") > 0), "Search never turned");
+
+    // The recording's gesture: a STOP the engine fires must stop the vehicle within one control period.
+    let stops: Vec<&&Value> = decisions.iter().filter(|d| d["gesture"] == "STOP").collect();
+    if let Some(first) = stops.first() {
+        let wall = entries
+            .iter()
+            .find(|e| e["kind"] == "command" && e["state"] == "Stopped")
+            .and_then(|e| e["wall"].as_f64())
+            .expect("STOP decided but the mission never commanded from Stopped");
+        let after = mcs.iter().find(|r| r.t >= wall).expect("a message after STOP");
+        assert!(
+            is_neutral(after) && after.t - wall <= 0.070,
+            "{after:?} {:.3} s after STOP",
+            after.t - wall
+        );
+        let gt = &segments[1];
+        let frame = first["t"].as_f64().unwrap() * FPS;
+        assert!(
+            frame >= gt.start as f64,
+            "STOP decided at frame {frame} before the diver signed it ({gt:?})"
+        );
+    } else {
+        eprintln!("note: the default bundle did not decide STOP on the synthetic STOP clip ({segments:?})");
+    }
+    // The stream ends: the engine stalls, the mission fails safe, the vehicle is left neutral.
+    let end = entries.last().unwrap();
+    assert_eq!(end["reason"], "finished");
+    let last = mcs.last().unwrap();
+    assert!(is_neutral(last), "{last:?}");
 }

@@ -452,3 +452,36 @@ fn stream_and_manifest_defects() {
         assert!(ds.clips[0].group.is_none());
     }
 }
+
+mod never_panics {
+    use super::*;
+    use diverlink::sdg11::npy::parse_npy;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..300)) {
+            prop_assert!(parse_npy(&bytes, "r.npy").is_err() || bytes.starts_with(b"\x93NUMPY"));
+        }
+
+        #[test]
+        fn magic_then_garbage(rest in proptest::collection::vec(any::<u8>(), 0..300)) {
+            let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+            bytes.extend(rest);
+            let _ = parse_npy(&bytes, "g.npy");
+        }
+
+        #[test]
+        fn a_valid_file_corrupted_and_cut(pos in 0usize..1928, byte in any::<u8>(), cut in 1usize..1929) {
+            let mut g = good();
+            g[pos] = byte;
+            g.truncate(cut);
+            if let Ok(a) = parse_npy(&g, "c.npy") {
+                // Whatever still parses holds exactly the values its header declares.
+                prop_assert_eq!(a.data.len(), a.shape.iter().product::<usize>());
+            }
+        }
+    }
+}

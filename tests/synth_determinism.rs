@@ -5,7 +5,15 @@ use diverlink::keypoints::Layout;
 use diverlink::synth::{self, Degrade, SynthOptions};
 
 fn opts(seed: u64, degrade: Degrade) -> SynthOptions {
-    SynthOptions { seed, clips_per_class: 4, divers: 4, degrade, streams: 2, stream_secs: (30.0, 40.0), ..Default::default() }
+    SynthOptions {
+        seed,
+        clips_per_class: 4,
+        divers: 4,
+        degrade,
+        streams: 2,
+        stream_secs: (10.0, 14.0),
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -16,7 +24,10 @@ fn same_seed_same_set_other_seed_other_set() {
     let c = synth::synth_clips(&opts(4, Degrade::Tank));
     assert_eq!(a.len(), c.len());
     assert!(a.iter().zip(&c).all(|(x, y)| x.holistic != y.holistic));
-    assert_eq!(synth::recordings(&opts(3, Degrade::Tank), Layout::Hands), synth::recordings(&opts(3, Degrade::Tank), Layout::Hands));
+    assert_eq!(
+        synth::recordings(&opts(3, Degrade::Tank), Layout::Hands),
+        synth::recordings(&opts(3, Degrade::Tank), Layout::Hands)
+    );
 }
 
 #[test]
@@ -31,8 +42,14 @@ fn thread_count_does_not_change_the_data() {
 #[test]
 fn a_clip_does_not_depend_on_the_size_of_the_set() {
     let small = opts(5, Degrade::Tank);
-    let big = SynthOptions { clips_per_class: 9, ..small.clone() };
-    assert_eq!(synth::clip(&small, Gesture::You, 3), synth::clip(&big, Gesture::You, 3));
+    let big = SynthOptions {
+        clips_per_class: 9,
+        ..small.clone()
+    };
+    assert_eq!(
+        synth::clip(&small, Gesture::You, 3),
+        synth::clip(&big, Gesture::You, 3)
+    );
     assert_eq!(
         synth::clip_frames(&small, Gesture::You, 3, Layout::Hands),
         synth::clip(&big, Gesture::You, 3).frames_as_loaded(Layout::Hands)

@@ -5,10 +5,10 @@ use std::collections::BTreeSet;
 use std::fs;
 use std::path::Path;
 
+use diverlink::Gesture;
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::sdg11::{self, LoadOptions};
 use diverlink::synth::{self, Degrade, SynthError, SynthOptions};
-use diverlink::Gesture;
 
 fn small(degrade: Degrade) -> SynthOptions {
     SynthOptions {
@@ -25,7 +25,12 @@ fn small(degrade: Degrade) -> SynthOptions {
 fn read_f64(path: &Path) -> (Vec<u64>, Vec<f64>) {
     let bytes = fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let npy = npyz::NpyFile::new(&bytes[..]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(npy.dtype(), npyz::DType::Plain("<f8".parse().unwrap()), "{} is not float64", path.display());
+    assert_eq!(
+        npy.dtype(),
+        npyz::DType::Plain("<f8".parse().unwrap()),
+        "{} is not float64",
+        path.display()
+    );
     let shape = npy.shape().to_vec();
     (shape, npy.into_vec::<f64>().unwrap())
 }
@@ -34,22 +39,33 @@ fn numbered(dir: &Path, suffix: &str) -> BTreeSet<usize> {
     fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .map(|n| n.strip_suffix(suffix).unwrap_or(&n).parse::<usize>().unwrap_or_else(|_| panic!("{n} not numbered")))
+        .map(|n| {
+            n.strip_suffix(suffix)
+                .unwrap_or(&n)
+                .parse::<usize>()
+                .unwrap_or_else(|_| panic!("{n} not numbered"))
+        })
         .collect()
 }
 
 #[test]
 fn writes_the_authors_layout_in_both_variants() {
     let dir = tempfile::tempdir().unwrap();
-    let opts = SynthOptions { degrade: Degrade::Murky, clips_per_class: 8, ..small(Degrade::Murky) };
+    let opts = SynthOptions {
+        degrade: Degrade::Murky,
+        clips_per_class: 8,
+        ..small(Degrade::Murky)
+    };
     let summary = synth::generate(dir.path(), &opts).unwrap();
     assert_eq!(summary.clips, 11 * 8);
     let clips = synth::synth_clips(&opts);
 
     for (layout, len) in [(Layout::Holistic, 225), (Layout::Hands, 126)] {
         let root = dir.path().join(layout.name());
-        let classes: BTreeSet<String> =
-            fs::read_dir(&root).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        let classes: BTreeSet<String> = fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
         let mut expected: BTreeSet<String> = Gesture::SDG11.iter().map(|g| g.name().to_string()).collect();
         expected.insert("manifest.csv".into());
         expected.insert("streams".into());
@@ -76,9 +92,15 @@ fn writes_the_authors_layout_in_both_variants() {
                 }
             }
         }
-        assert_eq!(missing_seen, summary.missing_files[(layout == Layout::Hands) as usize]);
+        assert_eq!(
+            missing_seen,
+            summary.missing_files[(layout == Layout::Hands) as usize]
+        );
         for g in Gesture::SDG11 {
-            assert_eq!(numbered(&root.join(g.name()), ""), (1..=8).collect::<BTreeSet<_>>());
+            assert_eq!(
+                numbered(&root.join(g.name()), ""),
+                (1..=8).collect::<BTreeSet<_>>()
+            );
         }
 
         let manifest = fs::read_to_string(root.join("manifest.csv")).unwrap();
@@ -120,8 +142,11 @@ fn the_sdg11_reader_loads_what_synth_writes() {
                 assert_eq!(c.frames, ours.frames(layout), "{}", c.path);
             }
         }
-        let rec = sdg11::read_recording(&root.join("streams/stream_001.npy"), &root.join("streams/stream_001.csv"))
-            .unwrap();
+        let rec = sdg11::read_recording(
+            &root.join("streams/stream_001.npy"),
+            &root.join("streams/stream_001.csv"),
+        )
+        .unwrap();
         assert_eq!(rec.frames.len(), 600);
         assert_eq!(rec.segments.first().map(|s| s.start), Some(0));
         assert_eq!(rec.segments.last().map(|s| s.end), Some(600));
@@ -131,13 +156,21 @@ fn the_sdg11_reader_loads_what_synth_writes() {
 #[test]
 fn refuses_to_mix_with_an_existing_set_unless_forced() {
     let dir = tempfile::tempdir().unwrap();
-    let opts = SynthOptions { clips_per_class: 2, streams: 0, ..small(Degrade::Clean) };
+    let opts = SynthOptions {
+        clips_per_class: 2,
+        streams: 0,
+        ..small(Degrade::Clean)
+    };
     synth::generate(dir.path(), &opts).unwrap();
     let err = synth::generate(dir.path(), &opts).unwrap_err();
     assert!(matches!(err, SynthError::NotEmpty(_)), "{err}");
     assert!(err.to_string().contains("--force"));
     // A smaller set with --force leaves nothing of the bigger one behind.
-    let smaller = SynthOptions { clips_per_class: 1, overwrite: true, ..opts };
+    let smaller = SynthOptions {
+        clips_per_class: 1,
+        overwrite: true,
+        ..opts
+    };
     synth::generate(dir.path(), &smaller).unwrap();
     assert!(!dir.path().join("holistic/ASCEND/2").exists());
     assert!(dir.path().join("holistic/ASCEND/1/0.npy").exists());
@@ -147,10 +180,34 @@ fn refuses_to_mix_with_an_existing_set_unless_forced() {
 fn bad_options_are_named() {
     let dir = tempfile::tempdir().unwrap();
     for (opts, field) in [
-        (SynthOptions { clips_per_class: 0, ..SynthOptions::default() }, "clips_per_class"),
-        (SynthOptions { divers: 0, ..SynthOptions::default() }, "divers"),
-        (SynthOptions { stream_secs: (90.0, 30.0), ..SynthOptions::default() }, "stream_secs"),
-        (SynthOptions { classes: vec![Gesture::None], ..SynthOptions::default() }, "classes"),
+        (
+            SynthOptions {
+                clips_per_class: 0,
+                ..SynthOptions::default()
+            },
+            "clips_per_class",
+        ),
+        (
+            SynthOptions {
+                divers: 0,
+                ..SynthOptions::default()
+            },
+            "divers",
+        ),
+        (
+            SynthOptions {
+                stream_secs: (90.0, 30.0),
+                ..SynthOptions::default()
+            },
+            "stream_secs",
+        ),
+        (
+            SynthOptions {
+                classes: vec![Gesture::None],
+                ..SynthOptions::default()
+            },
+            "classes",
+        ),
     ] {
         let err = synth::generate(dir.path(), &opts).unwrap_err();
         assert!(err.to_string().contains(field), "{err}");

@@ -45,7 +45,12 @@ fn read_npy(path: &Path) -> (Vec<u64>, Vec<f64>) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let npy = npyz::NpyFile::new(&bytes[..]).expect("npy header");
     let shape = npy.shape().to_vec();
-    assert_eq!(npy.dtype(), npyz::DType::Plain("<f8".parse().unwrap()), "{}: float64", path.display());
+    assert_eq!(
+        npy.dtype(),
+        npyz::DType::Plain("<f8".parse().unwrap()),
+        "{}: float64",
+        path.display()
+    );
     (shape, npy.into_vec::<f64>().expect("f64 data"))
 }
 
@@ -64,7 +69,10 @@ fn extract_writes_the_sdg11_layout_and_skips_bad_videos() {
     for (mode, len) in [(Mode::Holistic, 225usize), (Mode::Hands, 126)] {
         let opts = ExtractOptions {
             mode,
-            pipeline: PipelineOptions { model_dir: models.clone(), ..PipelineOptions::default() },
+            pipeline: PipelineOptions {
+                model_dir: models.clone(),
+                ..PipelineOptions::default()
+            },
             progress: false,
         };
         let dir = out.join(format!("{mode:?}"));
@@ -73,8 +81,16 @@ fn extract_writes_the_sdg11_layout_and_skips_bad_videos() {
         assert_eq!(report.videos[0].clip, "ASCEND/1");
         assert_eq!(report.videos[0].frames, FRAMES as u64);
         assert_eq!(report.skipped.len(), 1);
-        assert!(report.skipped[0].0.ends_with("STOP/STOP_SEA_left_00.mp4"), "{:?}", report.skipped);
-        assert!(report.ignored.iter().any(|i| i.starts_with("holiday/")), "{:?}", report.ignored);
+        assert!(
+            report.skipped[0].0.ends_with("STOP/STOP_SEA_left_00.mp4"),
+            "{:?}",
+            report.skipped
+        );
+        assert!(
+            report.ignored.iter().any(|i| i.starts_with("holiday/")),
+            "{:?}",
+            report.ignored
+        );
         assert!(!dir.join("STOP").exists(), "no folder for a skipped video");
         let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
         assert_eq!(manifest, "clip,group\nASCEND/1,TANK-LOWVIZ\n");
@@ -86,9 +102,13 @@ fn extract_writes_the_sdg11_layout_and_skips_bad_videos() {
             if mode == Mode::Holistic {
                 assert!(frame.is_present(Part::Pose), "frame {f}: pose");
             }
-            hands_seen += frame.is_present(Part::LeftHand) as usize + frame.is_present(Part::RightHand) as usize;
+            hands_seen +=
+                frame.is_present(Part::LeftHand) as usize + frame.is_present(Part::RightHand) as usize;
         }
-        assert!(hands_seen >= FRAMES, "{mode:?}: hands found {hands_seen} times in {FRAMES} frames");
+        assert!(
+            hands_seen >= FRAMES,
+            "{mode:?}: hands found {hands_seen} times in {FRAMES} frames"
+        );
         assert!(!dir.join(format!("ASCEND/1/{FRAMES}.npy")).exists());
     }
 }

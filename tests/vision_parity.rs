@@ -18,7 +18,11 @@ const HAND_TOLERANCE_PX: f64 = 1.0;
 const POSE_TOLERANCE_PX: f64 = 2.0;
 
 fn options() -> PipelineOptions {
-    PipelineOptions { model_dir: model_dir(), static_image_mode: true, ..PipelineOptions::default() }
+    PipelineOptions {
+        model_dir: model_dir(),
+        static_image_mode: true,
+        ..PipelineOptions::default()
+    }
 }
 
 fn points(v: &Value) -> Option<Vec<[f64; 2]>> {
@@ -32,9 +36,15 @@ fn points(v: &Value) -> Option<Vec<[f64; 2]>> {
 /// Mean and max distance in pixels between two landmark sets.
 fn pixel_error(ours: &[[f64; 2]], theirs: &[[f64; 2]], w: f64, h: f64) -> (f64, f64) {
     assert_eq!(ours.len(), theirs.len());
-    let d: Vec<f64> =
-        ours.iter().zip(theirs).map(|(a, b)| ((a[0] - b[0]) * w).hypot((a[1] - b[1]) * h)).collect();
-    (d.iter().sum::<f64>() / d.len() as f64, d.iter().cloned().fold(0.0, f64::max))
+    let d: Vec<f64> = ours
+        .iter()
+        .zip(theirs)
+        .map(|(a, b)| ((a[0] - b[0]) * w).hypot((a[1] - b[1]) * h))
+        .collect();
+    (
+        d.iter().sum::<f64>() / d.len() as f64,
+        d.iter().cloned().fold(0.0, f64::max),
+    )
 }
 
 struct Case {
@@ -61,7 +71,13 @@ fn cases() -> Vec<Case> {
              landmarks cannot be compared"
         );
         let (w, h) = (rgb.cols() as f64, rgb.rows() as f64);
-        out.push(Case { name, rgb, w, h, reference: r.clone() });
+        out.push(Case {
+            name,
+            rgb,
+            w,
+            h,
+            reference: r.clone(),
+        });
     }
     out
 }
@@ -77,20 +93,41 @@ fn holistic_matches_mediapipe() {
     for case in cases() {
         let ex = holistic.process_rgb(&case.rgb, 0.0).expect("process");
         let reference = &case.reference["holistic"];
-        let ours_pose = ex.pose.as_ref().map(|p| p.iter().map(|l| [l.x as f64, l.y as f64]).collect::<Vec<_>>());
+        let ours_pose = ex
+            .pose
+            .as_ref()
+            .map(|p| p.iter().map(|l| [l.x as f64, l.y as f64]).collect::<Vec<_>>());
         let parts: [(&str, Option<Vec<[f64; 2]>>, f64); 3] = [
             ("pose", ours_pose, POSE_TOLERANCE_PX),
-            ("left_hand", ex.hands[0].as_ref().map(|h| h.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect()), HAND_TOLERANCE_PX),
-            ("right_hand", ex.hands[1].as_ref().map(|h| h.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect()), HAND_TOLERANCE_PX),
+            (
+                "left_hand",
+                ex.hands[0]
+                    .as_ref()
+                    .map(|h| h.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect()),
+                HAND_TOLERANCE_PX,
+            ),
+            (
+                "right_hand",
+                ex.hands[1]
+                    .as_ref()
+                    .map(|h| h.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect()),
+                HAND_TOLERANCE_PX,
+            ),
         ];
         for (part, ours, tol) in parts {
             let theirs = points(&reference[part]);
             match (&ours, &theirs) {
                 (Some(o), Some(t)) => {
                     let (mean, max) = pixel_error(o, t, case.w, case.h);
-                    println!("{} holistic {part}: mean {mean:.3} px, max {max:.3} px", case.name);
+                    println!(
+                        "{} holistic {part}: mean {mean:.3} px, max {max:.3} px",
+                        case.name
+                    );
                     if mean > tol {
-                        failures.push(format!("{} {part}: mean error {mean:.2} px > {tol} px", case.name));
+                        failures.push(format!(
+                            "{} {part}: mean error {mean:.2} px > {tol} px",
+                            case.name
+                        ));
                     }
                 }
                 (None, None) => println!("{} holistic {part}: absent in both", case.name),
@@ -103,7 +140,11 @@ fn holistic_matches_mediapipe() {
             }
         }
     }
-    assert!(failures.is_empty(), "Holistic parity failures:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "Holistic parity failures:\n{}",
+        failures.join("\n")
+    );
 }
 
 #[test]
@@ -115,12 +156,18 @@ fn hands_match_mediapipe() {
         let theirs = case.reference["hands"].as_array().expect("hands").clone();
         let label = |p: f32| if p > 0.5 { "Left" } else { "Right" };
         let ours_labels: Vec<&str> = found.iter().map(|h| label(h.handedness_left)).collect();
-        let their_labels: Vec<&str> = theirs.iter().map(|h| h["label"].as_str().expect("label")).collect();
+        let their_labels: Vec<&str> = theirs
+            .iter()
+            .map(|h| h["label"].as_str().expect("label"))
+            .collect();
         let (mut a, mut b) = (ours_labels.clone(), their_labels.clone());
         a.sort();
         b.sort();
         if a != b {
-            failures.push(format!("{}: hands {ours_labels:?} vs MediaPipe {their_labels:?}", case.name));
+            failures.push(format!(
+                "{}: hands {ours_labels:?} vs MediaPipe {their_labels:?}",
+                case.name
+            ));
             continue;
         }
         for t in &theirs {
@@ -136,11 +183,21 @@ fn hands_match_mediapipe() {
                 })
                 .min_by(|x, y| x.0.total_cmp(&y.0))
                 .expect("a hand with this label");
-            println!("{} hands {tl}: mean {:.3} px, max {:.3} px", case.name, best.0, best.1);
+            println!(
+                "{} hands {tl}: mean {:.3} px, max {:.3} px",
+                case.name, best.0, best.1
+            );
             if best.0 > HAND_TOLERANCE_PX {
-                failures.push(format!("{} {tl} hand: mean error {:.2} px > {HAND_TOLERANCE_PX} px", case.name, best.0));
+                failures.push(format!(
+                    "{} {tl} hand: mean error {:.2} px > {HAND_TOLERANCE_PX} px",
+                    case.name, best.0
+                ));
             }
         }
     }
-    assert!(failures.is_empty(), "Hands parity failures:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "Hands parity failures:\n{}",
+        failures.join("\n")
+    );
 }

@@ -44,7 +44,11 @@ pub fn nll(logits: &[f32], k: usize, labels: &[usize], t: f32) -> f64 {
     let mut total = 0.0f64;
     for (row, &y) in logits.chunks_exact(k).zip(labels) {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-        let lse: f64 = row.iter().map(|&l| ((l as f64 - max) / t as f64).exp()).sum::<f64>().ln();
+        let lse: f64 = row
+            .iter()
+            .map(|&l| ((l as f64 - max) / t as f64).exp())
+            .sum::<f64>()
+            .ln();
         total += lse - (row[y] as f64 - max) / t as f64;
     }
     total / labels.len().max(1) as f64

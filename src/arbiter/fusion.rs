@@ -90,7 +90,11 @@ impl Fuser {
             if !ev.sttr_has_none {
                 let none = ev.mlp.map_or(0.0, |m| m[NONE]);
                 let gestures: f32 = p[..NONE].iter().sum();
-                let scale = if gestures > 0.0 { (1.0 - none) / gestures } else { 0.0 };
+                let scale = if gestures > 0.0 {
+                    (1.0 - none) / gestures
+                } else {
+                    0.0
+                };
                 for v in &mut s[..NONE] {
                     *v *= scale;
                 }
@@ -134,8 +138,15 @@ impl Fuser {
                 for c in 0..CLASSES {
                     let (rs, rm) = (self.prior[c] * cs, (1.0 - self.prior[c]) * cm);
                     let total = rs + rm;
-                    let (ws, wm) = if total > 0.0 { (rs / total, rm / total) } else { (0.5, 0.5) };
-                    let mut w = Weights { sttr: ws * vs, mlp: wm * vm };
+                    let (ws, wm) = if total > 0.0 {
+                        (rs / total, rm / total)
+                    } else {
+                        (0.5, 0.5)
+                    };
+                    let mut w = Weights {
+                        sttr: ws * vs,
+                        mlp: wm * vm,
+                    };
                     if c == NONE && !ev.sttr_has_none {
                         // The ST-TR's None entry is the MLP's; counting it twice would double its say.
                         w = Weights { sttr: 0.0, mlp: vm };
@@ -151,9 +162,16 @@ impl Fuser {
 
     /// One model's distribution, tempered by its coverage in the kind-aware method.
     fn single(&mut self, p: &[f32; CLASSES], coverage: f32, is_sttr: bool, out: &mut [f32; CLASSES]) {
-        let w = if self.method == FusionMethod::KindAware { coverage.clamp(0.0, 1.0).powf(self.beta) } else { 1.0 };
-        self.weights =
-            [if is_sttr { Weights { sttr: w, mlp: 0.0 } } else { Weights { sttr: 0.0, mlp: w } }; CLASSES];
+        let w = if self.method == FusionMethod::KindAware {
+            coverage.clamp(0.0, 1.0).powf(self.beta)
+        } else {
+            1.0
+        };
+        self.weights = [if is_sttr {
+            Weights { sttr: w, mlp: 0.0 }
+        } else {
+            Weights { sttr: 0.0, mlp: w }
+        }; CLASSES];
         if w >= 1.0 {
             *out = *p;
             return;
@@ -197,7 +215,13 @@ mod tests {
     }
 
     fn ev<'a>(s: &'a [f32; CLASSES], m: &'a [f32; CLASSES]) -> Evidence<'a> {
-        Evidence { sttr: Some(s), sttr_has_none: true, sttr_coverage: 1.0, mlp: Some(m), mlp_coverage: 1.0 }
+        Evidence {
+            sttr: Some(s),
+            sttr_has_none: true,
+            sttr_coverage: 1.0,
+            mlp: Some(m),
+            mlp_coverage: 1.0,
+        }
     }
 
     #[test]

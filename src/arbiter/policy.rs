@@ -35,7 +35,12 @@ pub struct Policy {
 
 impl Policy {
     pub fn new(resolved: &Resolved) -> Policy {
-        Policy { table: resolved.policy, active: None, streak: None, last_engaged: [None; CLASSES] }
+        Policy {
+            table: resolved.policy,
+            active: None,
+            streak: None,
+            last_engaged: [None; CLASSES],
+        }
     }
 
     /// New thresholds; the active gesture and refractory clocks carry over.
@@ -83,16 +88,32 @@ impl Policy {
         }
         // Refractory clocks see this step only after the candidate check above, so a run's own first
         // step does not count as the class being busy.
-        for c in 0..NONE {
-            if self.active == Some(c) || (self.last_engaged[c].is_some() && p[c] >= self.table[c].exit) {
-                self.last_engaged[c] = Some(t);
+        let active = self.active;
+        for (c, ((last, rule), &pc)) in self
+            .last_engaged
+            .iter_mut()
+            .zip(&self.table)
+            .zip(p)
+            .enumerate()
+            .take(NONE)
+        {
+            if active == Some(c) || (last.is_some() && pc >= rule.exit) {
+                *last = Some(t);
             }
         }
         match self.active {
-            Some(a) => Step { gesture: Gesture::ALL[a], fired, confidence: p[a] },
+            Some(a) => Step {
+                gesture: Gesture::ALL[a],
+                fired,
+                confidence: p[a],
+            },
             None => {
                 let top_gesture = p[..NONE].iter().copied().fold(0.0, f32::max);
-                Step { gesture: Gesture::None, fired: false, confidence: 1.0 - top_gesture }
+                Step {
+                    gesture: Gesture::None,
+                    fired: false,
+                    confidence: 1.0 - top_gesture,
+                }
             }
         }
     }

@@ -21,12 +21,18 @@ pub enum LinkError {
     Option { field: &'static str, reason: String },
     #[error("signing key {path}: {reason}")]
     SigningKey { path: PathBuf, reason: String },
-    #[error("no HEARTBEAT from vehicle system {system} within {waited:?}; is the address right and the vehicle on?")]
+    #[error(
+        "no HEARTBEAT from vehicle system {system} within {waited:?}; is the address right and the vehicle on?"
+    )]
     NoVehicle { system: u8, waited: Duration },
     #[error("the vehicle rejected {action}: COMMAND_ACK {result}")]
     Rejected { action: String, result: String },
     #[error("{action} not confirmed within {waited:?}: {detail}")]
-    Timeout { action: String, waited: Duration, detail: String },
+    Timeout {
+        action: String,
+        waited: Duration,
+        detail: String,
+    },
     #[error("the vehicle link is down (no HEARTBEAT for {silent:?}) during {action}")]
     LinkDown { action: String, silent: Duration },
     #[error("sending {what} failed: {reason}")]

@@ -68,7 +68,8 @@ struct State {
 
 impl State {
     fn alive(&self, now: Instant, timeout: Duration) -> bool {
-        self.last_heartbeat.is_some_and(|t| now.saturating_duration_since(t) < timeout)
+        self.last_heartbeat
+            .is_some_and(|t| now.saturating_duration_since(t) < timeout)
     }
 }
 
@@ -78,22 +79,32 @@ enum Transport {
 }
 
 fn parse_address(address: &str) -> Result<(Transport, String), LinkError> {
-    let bad = |reason: String| LinkError::Address { address: address.to_string(), reason };
-    let (proto, rest) = address.split_once(':').ok_or_else(|| bad("no transport prefix".into()))?;
+    let bad = |reason: String| LinkError::Address {
+        address: address.to_string(),
+        reason,
+    };
+    let (proto, rest) = address
+        .split_once(':')
+        .ok_or_else(|| bad("no transport prefix".into()))?;
     let transport = match proto {
         "udpin" => Transport::Udp(UdpMode::Udpin),
         "udpout" => Transport::Udp(UdpMode::Udpout),
         "tcpout" => Transport::TcpOut,
         // tcpin blocks until a client connects and cannot be shut down cleanly; BlueOS listens on TCP
         // itself (tcpin 127.0.0.1:5777), so the engine connects out.
-        "tcpin" => return Err(bad("tcpin is not supported; connect out with tcpout:HOST:PORT".into())),
+        "tcpin" => {
+            return Err(bad(
+                "tcpin is not supported; connect out with tcpout:HOST:PORT".into()
+            ));
+        }
         other => return Err(bad(format!("unknown transport {other:?}"))),
     };
     let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad("missing :PORT".into()))?;
     if host.is_empty() {
         return Err(bad("missing host".into()));
     }
-    port.parse::<u16>().map_err(|_| bad(format!("port {port:?} is not a number 0..65535")))?;
+    port.parse::<u16>()
+        .map_err(|_| bad(format!("port {port:?} is not a number 0..65535")))?;
     rest.to_socket_addrs()
         .map_err(|e| bad(format!("cannot resolve {rest}: {e}")))?
         .next()
@@ -102,11 +113,15 @@ fn parse_address(address: &str) -> Result<(Transport, String), LinkError> {
 }
 
 fn open(address: &str, transport: Transport, host_port: &str) -> Result<Conn, LinkError> {
-    let connect_err = |source| LinkError::Connect { address: address.to_string(), source };
+    let connect_err = |source| LinkError::Connect {
+        address: address.to_string(),
+        source,
+    };
     match transport {
-        Transport::Udp(mode) => {
-            UdpConfig::new(host_port.to_string(), mode).read_timeout(RECV_POLL).connect().map_err(connect_err)
-        }
+        Transport::Udp(mode) => UdpConfig::new(host_port.to_string(), mode)
+            .read_timeout(RECV_POLL)
+            .connect()
+            .map_err(connect_err),
         // The crate's tcpout sets a 100 ms read timeout itself.
         Transport::TcpOut => mavlink::connect::<MavMessage>(address).map_err(connect_err),
     }
@@ -118,7 +133,11 @@ impl Link {
     pub fn connect(address: &str, opts: Options) -> Result<Link, LinkError> {
         opts.validate()?;
         let (transport, host_port) = parse_address(address)?;
-        let key = opts.signing_key.as_deref().map(SigningKey::from_file).transpose()?;
+        let key = opts
+            .signing_key
+            .as_deref()
+            .map(SigningKey::from_file)
+            .transpose()?;
         let mut conn = open(address, transport, &host_port)?;
         // MAVLink 2 out; in, v1 is accepted too (an older companion may speak it) unless signing is on
         // without accept_unsigned, where the signature check drops it.
@@ -145,10 +164,13 @@ impl Link {
             stop: AtomicBool::new(false),
         });
         let spawn = |name: &str, f: Box<dyn FnOnce() + Send>| {
-            std::thread::Builder::new().name(name.into()).spawn(f).map_err(|e| LinkError::Connect {
-                address: address.to_string(),
-                source: std::io::Error::other(format!("cannot start the {name} thread: {e}")),
-            })
+            std::thread::Builder::new()
+                .name(name.into())
+                .spawn(f)
+                .map_err(|e| LinkError::Connect {
+                    address: address.to_string(),
+                    source: std::io::Error::other(format!("cannot start the {name} thread: {e}")),
+                })
         };
         let sender = {
             let (conn, shared, opts) = (conn.clone(), shared.clone(), opts.clone());
@@ -165,7 +187,13 @@ impl Link {
                 }
             }
         };
-        Ok(Link { shared, conn, opts, address: address.to_string(), threads: vec![sender, receiver] })
+        Ok(Link {
+            shared,
+            conn,
+            opts,
+            address: address.to_string(),
+            threads: vec![sender, receiver],
+        })
     }
 
     pub fn address(&self) -> &str {
@@ -225,7 +253,10 @@ impl Link {
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
-                return Err(LinkError::NoVehicle { system: self.opts.target_system, waited: timeout });
+                return Err(LinkError::NoVehicle {
+                    system: self.opts.target_system,
+                    waited: timeout,
+                });
             }
             st = wait(&self.shared, st, left);
         }
@@ -243,10 +274,22 @@ impl Link {
 
     fn set_armed(&self, arm: bool) -> Result<(), LinkError> {
         let action = if arm { "arm" } else { "disarm" };
-        let cmd = self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, if arm { 1.0 } else { 0.0 }, 0.0);
-        self.command_until(action, cmd, |st| st.armed == arm, |st| {
-            format!("HEARTBEAT still shows {}", if st.armed { "armed" } else { "disarmed" })
-        })
+        let cmd = self.command_long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            if arm { 1.0 } else { 0.0 },
+            0.0,
+        );
+        self.command_until(
+            action,
+            cmd,
+            |st| st.armed == arm,
+            |st| {
+                format!(
+                    "HEARTBEAT still shows {}",
+                    if st.armed { "armed" } else { "disarmed" }
+                )
+            },
+        )
     }
 
     /// Change flight mode (COMMAND_LONG 176 DO_SET_MODE, custom mode), confirmed by `custom_mode` in the
@@ -255,12 +298,17 @@ impl Link {
         let n = mode.number();
         let base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
         let cmd = self.command_long(MavCmd::MAV_CMD_DO_SET_MODE, base, n as f32);
-        self.command_until(&format!("set mode {mode}"), cmd, |st| st.mode == Some(n), |st| {
-            format!(
-                "HEARTBEAT still shows {}",
-                st.mode.map_or_else(|| "no mode".to_string(), Mode::describe)
-            )
-        })
+        self.command_until(
+            &format!("set mode {mode}"),
+            cmd,
+            |st| st.mode == Some(n),
+            |st| {
+                format!(
+                    "HEARTBEAT still shows {}",
+                    st.mode.map_or_else(|| "no mode".to_string(), Mode::describe)
+                )
+            },
+        )
     }
 
     fn command_long(&self, command: MavCmd, param1: f32, param2: f32) -> COMMAND_LONG_DATA {
@@ -298,7 +346,10 @@ impl Link {
             let st = self.lock();
             if !st.alive(now, self.opts.vehicle_timeout) {
                 return Err(match st.last_heartbeat {
-                    None => LinkError::NoVehicle { system: self.opts.target_system, waited: start.elapsed() },
+                    None => LinkError::NoVehicle {
+                        system: self.opts.target_system,
+                        waited: start.elapsed(),
+                    },
                     Some(t) => LinkError::LinkDown {
                         action: action.to_string(),
                         silent: now.saturating_duration_since(t),
@@ -308,7 +359,11 @@ impl Link {
             if done(&st) {
                 return Ok(());
             }
-            for ack in st.acks.iter().filter(|a| a.command == cmd.command && a.at >= start) {
+            for ack in st
+                .acks
+                .iter()
+                .filter(|a| a.command == cmd.command && a.at >= start)
+            {
                 match ack.result {
                     MavResult::MAV_RESULT_ACCEPTED => accepted = true,
                     MavResult::MAV_RESULT_IN_PROGRESS => {}
@@ -321,7 +376,11 @@ impl Link {
                 }
             }
             if now >= deadline {
-                let ack = if accepted { "COMMAND_ACK accepted" } else { "no COMMAND_ACK" };
+                let ack = if accepted {
+                    "COMMAND_ACK accepted"
+                } else {
+                    "no COMMAND_ACK"
+                };
                 return Err(LinkError::Timeout {
                     action: action.to_string(),
                     waited: timeout,
@@ -331,10 +390,12 @@ impl Link {
             if now >= next_send {
                 drop(st);
                 let header = self.header();
-                self.conn.send(&header, &MavMessage::COMMAND_LONG(cmd.clone())).map_err(|e| LinkError::Send {
-                    what: "COMMAND_LONG",
-                    reason: e.to_string(),
-                })?;
+                self.conn
+                    .send(&header, &MavMessage::COMMAND_LONG(cmd.clone()))
+                    .map_err(|e| LinkError::Send {
+                        what: "COMMAND_LONG",
+                        reason: e.to_string(),
+                    })?;
                 cmd.confirmation = cmd.confirmation.saturating_add(1);
                 next_send = now + COMMAND_RESEND;
                 continue;
@@ -372,7 +433,10 @@ impl Drop for Link {
 fn lock(shared: &Shared) -> MutexGuard<'_, State> {
     // A panic while holding the lock cannot leave the state half-updated in a way that matters more
     // than losing the link, so recover it rather than propagate.
-    shared.state.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    shared
+        .state
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 fn wait<'a>(shared: &'a Shared, guard: MutexGuard<'a, State>, d: Duration) -> MutexGuard<'a, State> {
@@ -383,7 +447,11 @@ fn wait<'a>(shared: &'a Shared, guard: MutexGuard<'a, State>, d: Duration) -> Mu
 }
 
 fn header(opts: &Options) -> MavHeader {
-    MavHeader { system_id: u32::from(opts.system_id), component_id: opts.component_id, sequence: 0 }
+    MavHeader {
+        system_id: u32::from(opts.system_id),
+        component_id: opts.component_id,
+        sequence: 0,
+    }
 }
 
 fn gcs_heartbeat() -> MavMessage {
@@ -420,7 +488,11 @@ fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
         if now >= next_hb {
             let ok = send(&gcs_heartbeat());
             let mut st = lock(shared);
-            if ok { st.stats.heartbeats_sent += 1 } else { st.stats.send_errors += 1 }
+            if ok {
+                st.stats.heartbeats_sent += 1
+            } else {
+                st.stats.send_errors += 1
+            }
             next_hb = advance(next_hb, hb_period, now);
         }
         if now >= next_ctrl {
@@ -440,7 +512,9 @@ fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
         std::thread::sleep(wake.saturating_duration_since(Instant::now()).min(RECV_POLL));
     }
     // Leave the vehicle with centred sticks rather than the last motion.
-    if send(&MavMessage::MANUAL_CONTROL(ManualControl::NEUTRAL.to_mavlink(opts.target_system))) {
+    if send(&MavMessage::MANUAL_CONTROL(
+        ManualControl::NEUTRAL.to_mavlink(opts.target_system),
+    )) {
         let mut st = lock(shared);
         st.stats.manual_control_sent += 1;
         st.last_sent = Some(ManualControl::NEUTRAL);
@@ -457,7 +531,8 @@ fn recv_loop(conn: &Conn, shared: &Shared, opts: &Options) {
     while !shared.stop.load(Ordering::SeqCst) {
         match conn.recv() {
             Ok((header, msg)) => handle(shared, opts, header, msg),
-            Err(MessageReadError::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+            Err(MessageReadError::Io(e))
+                if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(MessageReadError::Io(_)) => {
                 lock(shared).stats.read_errors += 1;
                 // A closed TCP stream fails at once; don't spin on it.
@@ -502,7 +577,11 @@ fn handle(shared: &Shared, opts: &Options, header: MavHeader, msg: MavMessage) {
             if st.acks.len() >= ACKS_KEPT {
                 st.acks.remove(0);
             }
-            st.acks.push(Ack { command: ack.command, result: ack.result, at: now });
+            st.acks.push(Ack {
+                command: ack.command,
+                result: ack.result,
+                at: now,
+            });
             shared.changed.notify_all();
         }
         _ => st.stats.ignored += 1,
@@ -515,9 +594,18 @@ mod tests {
 
     #[test]
     fn addresses_are_checked_before_opening() {
-        assert!(matches!(parse_address("udpin:0.0.0.0:14550"), Ok((Transport::Udp(UdpMode::Udpin), _))));
-        assert!(matches!(parse_address("udpout:127.0.0.1:14550"), Ok((Transport::Udp(UdpMode::Udpout), _))));
-        assert!(matches!(parse_address("tcpout:127.0.0.1:5777"), Ok((Transport::TcpOut, _))));
+        assert!(matches!(
+            parse_address("udpin:0.0.0.0:14550"),
+            Ok((Transport::Udp(UdpMode::Udpin), _))
+        ));
+        assert!(matches!(
+            parse_address("udpout:127.0.0.1:14550"),
+            Ok((Transport::Udp(UdpMode::Udpout), _))
+        ));
+        assert!(matches!(
+            parse_address("tcpout:127.0.0.1:5777"),
+            Ok((Transport::TcpOut, _))
+        ));
         for (bad, says) in [
             ("14550", "no transport prefix"),
             ("serial:/dev/ttyACM0:115200", "unknown transport"),
@@ -526,7 +614,10 @@ mod tests {
             ("tcpin:0.0.0.0:5777", "tcpin is not supported"),
             ("udpout::14550", "missing host"),
         ] {
-            let err = parse_address(bad).err().map(|e| e.to_string()).unwrap_or_default();
+            let err = parse_address(bad)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
             assert!(err.contains(says) && err.contains(bad), "{bad}: {err}");
         }
     }
@@ -535,7 +626,9 @@ mod tests {
     fn stale_commands_and_silent_vehicles_give_neutral() {
         let opts = Options::default();
         let now = Instant::now();
-        let motion = Command::Wrench { wrench: [0.5, 0.0, 0.0, 0.0, 0.0, 0.2] };
+        let motion = Command::Wrench {
+            wrench: [0.5, 0.0, 0.0, 0.0, 0.0, 0.2],
+        };
         let mut st = State {
             command: motion,
             command_at: now,
@@ -548,7 +641,18 @@ mod tests {
             acks: Vec::new(),
             stats: LinkStats::default(),
         };
-        assert_eq!(sticks_now(&st, now, &opts), (ManualControl { x: 500, y: 0, z: 500, r: 200 }, false));
+        assert_eq!(
+            sticks_now(&st, now, &opts),
+            (
+                ManualControl {
+                    x: 500,
+                    y: 0,
+                    z: 500,
+                    r: 200
+                },
+                false
+            )
+        );
         let later = now + opts.command_timeout + Duration::from_millis(1);
         st.last_heartbeat = Some(later);
         assert_eq!(sticks_now(&st, later, &opts), (ManualControl::NEUTRAL, true));
@@ -565,6 +669,9 @@ mod tests {
         let t0 = Instant::now();
         let p = Duration::from_millis(100);
         assert_eq!(advance(t0, p, t0), t0 + p);
-        assert_eq!(advance(t0, p, t0 + Duration::from_millis(350)), t0 + Duration::from_millis(450));
+        assert_eq!(
+            advance(t0, p, t0 + Duration::from_millis(350)),
+            t0 + Duration::from_millis(450)
+        );
     }
 }

@@ -33,7 +33,10 @@ pub struct ControlMap {
 
 impl Default for ControlMap {
     fn default() -> Self {
-        ControlMap { scale: 1.0, heave_dead_zone: 250 }
+        ControlMap {
+            scale: 1.0,
+            heave_dead_zone: 250,
+        }
     }
 }
 
@@ -66,7 +69,12 @@ pub struct ManualControl {
 
 impl ManualControl {
     /// Sticks centred: no motion, throttle at 500 (depth hold in ALT_HOLD).
-    pub const NEUTRAL: ManualControl = ManualControl { x: 0, y: 0, z: Z_NEUTRAL, r: 0 };
+    pub const NEUTRAL: ManualControl = ManualControl {
+        x: 0,
+        y: 0,
+        z: Z_NEUTRAL,
+        r: 0,
+    };
 
     pub fn is_neutral(&self) -> bool {
         *self == Self::NEUTRAL
@@ -76,7 +84,14 @@ impl ManualControl {
     /// vehicle's BTNn_FUNCTION, e.g. arm toggle or mode change).
     pub fn to_mavlink(&self, target: u8) -> MANUAL_CONTROL_DATA {
         // Built field by field: MANUAL_CONTROL_DATA::default() has z = 0, which is full down on ArduSub.
-        MANUAL_CONTROL_DATA { x: self.x, y: self.y, z: self.z, r: self.r, buttons: 0, target }
+        MANUAL_CONTROL_DATA {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            r: self.r,
+            buttons: 0,
+            target,
+        }
     }
 }
 
@@ -127,10 +142,21 @@ mod tests {
     #[test]
     fn zero_wrench_is_neutral_with_z_500() {
         let m = to_manual_control(&Wrench::zeros(), &ControlMap::default());
-        assert_eq!(m, ManualControl { x: 0, y: 0, z: 500, r: 0 });
+        assert_eq!(
+            m,
+            ManualControl {
+                x: 0,
+                y: 0,
+                z: 500,
+                r: 0
+            }
+        );
         let msg = m.to_mavlink(1);
         assert_eq!((msg.z, msg.buttons, msg.target), (500, 0, 1));
-        assert_eq!(for_command(&Command::Hold, &ControlMap::default()), ManualControl::NEUTRAL);
+        assert_eq!(
+            for_command(&Command::Hold, &ControlMap::default()),
+            ManualControl::NEUTRAL
+        );
     }
 
     #[test]
@@ -139,12 +165,15 @@ mod tests {
         assert_eq!(to_manual_control(&wrench(0.5, 0.0, 0.0, 0.0), &map).x, 500);
         assert_eq!(to_manual_control(&wrench(0.0, -0.25, 0.0, 0.0), &map).y, -250);
         assert_eq!(to_manual_control(&wrench(0.0, 0.0, 0.0, 1.0), &map).r, 1000);
-        assert_eq!(to_manual_control(&wrench(3.0, -3.0, 0.0, 0.0), &map), ManualControl {
-            x: 1000,
-            y: -1000,
-            z: 500,
-            r: 0
-        });
+        assert_eq!(
+            to_manual_control(&wrench(3.0, -3.0, 0.0, 0.0), &map),
+            ManualControl {
+                x: 1000,
+                y: -1000,
+                z: 500,
+                r: 0
+            }
+        );
     }
 
     #[test]
@@ -155,7 +184,10 @@ mod tests {
         assert_eq!(to_manual_control(&wrench(0.0, 0.0, 1.0, 0.0), &map).z, 1000);
         assert_eq!(to_manual_control(&wrench(0.0, 0.0, -1.0, 0.0), &map).z, 0);
         assert_eq!(to_manual_control(&wrench(0.0, 0.0, 0.5, 0.0), &map).z, 875);
-        let linear = ControlMap { heave_dead_zone: 0, ..ControlMap::default() };
+        let linear = ControlMap {
+            heave_dead_zone: 0,
+            ..ControlMap::default()
+        };
         assert_eq!(to_manual_control(&wrench(0.0, 0.0, 0.5, 0.0), &linear).z, 750);
     }
 
@@ -169,9 +201,30 @@ mod tests {
 
     #[test]
     fn bad_maps_are_rejected() {
-        assert!(ControlMap { scale: 0.0, ..ControlMap::default() }.validate().is_err());
-        assert!(ControlMap { scale: 1.5, ..ControlMap::default() }.validate().is_err());
-        assert!(ControlMap { heave_dead_zone: 500, ..ControlMap::default() }.validate().is_err());
+        assert!(
+            ControlMap {
+                scale: 0.0,
+                ..ControlMap::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            ControlMap {
+                scale: 1.5,
+                ..ControlMap::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            ControlMap {
+                heave_dead_zone: 500,
+                ..ControlMap::default()
+            }
+            .validate()
+            .is_err()
+        );
         assert!(ControlMap::default().validate().is_ok());
     }
 

@@ -108,8 +108,12 @@ impl FromStr for Mode {
     /// Case, `-` and `_` are ignored; `DEPTH_HOLD` is accepted for ALT_HOLD, and a bare number is a
     /// `custom_mode`.
     fn from_str(s: &str) -> Result<Mode, UnknownMode> {
-        let key: String =
-            s.trim().chars().filter(|c| !matches!(c, '_' | '-' | ' ')).flat_map(char::to_uppercase).collect();
+        let key: String = s
+            .trim()
+            .chars()
+            .filter(|c| !matches!(c, '_' | '-' | ' '))
+            .flat_map(char::to_uppercase)
+            .collect();
         if let Ok(n) = key.parse::<u32>() {
             return Mode::from_number(n).ok_or_else(|| UnknownMode(s.to_string()));
         }

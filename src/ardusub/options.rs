@@ -61,14 +61,24 @@ impl Options {
     pub fn validate(&self) -> Result<(), LinkError> {
         let bad = |field, reason: String| Err(LinkError::Option { field, reason });
         if !(10.0..=20.0).contains(&self.control_hz) {
-            return bad("control_hz", format!("must be 10 to 20 Hz, found {}", self.control_hz));
+            return bad(
+                "control_hz",
+                format!("must be 10 to 20 Hz, found {}", self.control_hz),
+            );
         }
         if !(1.0..=10.0).contains(&self.heartbeat_hz) {
-            return bad("heartbeat_hz", format!("must be 1 to 10 Hz, found {}", self.heartbeat_hz));
+            return bad(
+                "heartbeat_hz",
+                format!("must be 1 to 10 Hz, found {}", self.heartbeat_hz),
+            );
         }
         let period = Duration::from_secs_f64(1.0 / self.control_hz);
-        if self.vehicle_timeout < Duration::from_millis(200) || self.vehicle_timeout > Duration::from_secs(60) {
-            return bad("vehicle_timeout", format!("must be 0.2 to 60 s, found {:?}", self.vehicle_timeout));
+        if self.vehicle_timeout < Duration::from_millis(200) || self.vehicle_timeout > Duration::from_secs(60)
+        {
+            return bad(
+                "vehicle_timeout",
+                format!("must be 0.2 to 60 s, found {:?}", self.vehicle_timeout),
+            );
         }
         if self.command_timeout < period || self.command_timeout > Duration::from_secs(3) {
             return bad(
@@ -105,14 +115,37 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_out_of_range_values_are_named() {
         assert!(Options::default().validate().is_ok());
-        let err = Options { control_hz: 50.0, ..Options::default() }.validate().unwrap_err().to_string();
+        let err = Options {
+            control_hz: 50.0,
+            ..Options::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("control_hz") && err.contains("50"), "{err}");
-        let err = Options { command_timeout: Duration::from_millis(10), ..Options::default() }
-            .validate()
-            .unwrap_err()
-            .to_string();
+        let err = Options {
+            command_timeout: Duration::from_millis(10),
+            ..Options::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("command_timeout"), "{err}");
-        assert!(Options { heartbeat_hz: 0.5, ..Options::default() }.validate().is_err());
-        assert!(Options { target_system: 0, ..Options::default() }.validate().is_err());
+        assert!(
+            Options {
+                heartbeat_hz: 0.5,
+                ..Options::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            Options {
+                target_system: 0,
+                ..Options::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 }

@@ -48,14 +48,23 @@ impl SigningKey {
         Err(format!(
             "expected 32 raw bytes or 64 hexadecimal digits, found {} bytes{}",
             contents.len(),
-            if text.is_some() { " of text that is not 64 hex digits" } else { "" }
+            if text.is_some() {
+                " of text that is not 64 hex digits"
+            } else {
+                ""
+            }
         ))
     }
 
     pub fn from_file(path: &Path) -> Result<SigningKey, LinkError> {
-        let contents = std::fs::read(path)
-            .map_err(|e| LinkError::SigningKey { path: path.to_path_buf(), reason: e.to_string() })?;
-        SigningKey::parse(&contents).map_err(|reason| LinkError::SigningKey { path: path.to_path_buf(), reason })
+        let contents = std::fs::read(path).map_err(|e| LinkError::SigningKey {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        SigningKey::parse(&contents).map_err(|reason| LinkError::SigningKey {
+            path: path.to_path_buf(),
+            reason,
+        })
     }
 
     pub fn bytes(&self) -> &[u8; 32] {
@@ -90,7 +99,10 @@ mod tests {
     #[test]
     fn bad_keys_say_what_was_expected() {
         let err = SigningKey::parse(b"abc").unwrap_err();
-        assert!(err.contains("32 raw bytes") && err.contains("found 3 bytes"), "{err}");
+        assert!(
+            err.contains("32 raw bytes") && err.contains("found 3 bytes"),
+            "{err}"
+        );
         let err = SigningKey::parse(&[0u8; 32]).unwrap_err();
         assert!(err.contains("all zeros"), "{err}");
         let err = SigningKey::parse("zz".repeat(32).as_bytes()).unwrap_err();
@@ -99,7 +111,9 @@ mod tests {
 
     #[test]
     fn missing_file_names_the_path() {
-        let err = SigningKey::from_file(Path::new("no/such/key.bin")).unwrap_err().to_string();
+        let err = SigningKey::from_file(Path::new("no/such/key.bin"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("no/such/key.bin"), "{err}");
     }
 }

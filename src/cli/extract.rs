@@ -45,8 +45,21 @@ enum ModeArg {
 
 #[cfg(not(feature = "video"))]
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let _ = (args.input, args.out, args.mode, args.static_image_mode, args.smooth, args.models, args.report);
-    let _ = (args.min_detection_confidence, args.min_tracking_confidence, args.threads, ModeArg::Hands);
+    let _ = (
+        args.input,
+        args.out,
+        args.mode,
+        args.static_image_mode,
+        args.smooth,
+        args.models,
+        args.report,
+    );
+    let _ = (
+        args.min_detection_confidence,
+        args.min_tracking_confidence,
+        args.threads,
+        ModeArg::Hands,
+    );
     anyhow::bail!("this diverlink was built without video support; rebuild with `--features video`")
 }
 
@@ -59,7 +72,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ModeArg::Holistic => Mode::Holistic,
         ModeArg::Hands => Mode::Hands,
     };
-    anyhow::ensure!(args.input.exists(), "input {} does not exist", args.input.display());
+    anyhow::ensure!(
+        args.input.exists(),
+        "input {} does not exist",
+        args.input.display()
+    );
     let pipeline = PipelineOptions {
         model_dir: args.models.unwrap_or_else(vision::default_model_dir),
         static_image_mode: args.static_image_mode,
@@ -69,7 +86,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         threads: args.threads,
         lite_hands: false,
     };
-    let opts = ExtractOptions { mode, pipeline, progress: true };
+    let opts = ExtractOptions {
+        mode,
+        pipeline,
+        progress: true,
+    };
     let report = vision::extract_folder(&args.input, &args.out, &opts)
         .with_context(|| format!("extracting {}", args.input.display()))?;
     for v in &report.videos {
@@ -102,5 +123,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    Ok(if report.videos.is_empty() { ExitCode::from(1) } else { ExitCode::SUCCESS })
+    Ok(if report.videos.is_empty() {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use diverlink::keypoints::{Coverage, Layout};
 use diverlink::sdg11::summary::Summary;
-use diverlink::sdg11::{LengthPolicy, LoadOptions, load_detailed};
+use diverlink::sdg11::{CLIP_LEN, LengthPolicy, LoadOptions, load_detailed};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Policy {
@@ -27,7 +27,8 @@ enum LayoutArg {
 folder is not an SDG11 tree, 2 on other errors."
 )]
 pub struct Args {
-    /// Data root: <DIR>/<CLASS>/<seq>/<frame>.npy or <DIR>/<CLASS>/<seq>.npy, optional streams/ and manifest.csv
+    /// Data root: <DIR>/<CLASS>/<seq>/<frame>.npy or <DIR>/<CLASS>/<seq>.npy,
+    /// optional streams/ and manifest.csv
     dir: PathBuf,
     /// Print the summary as JSON (for tools)
     #[arg(long)]
@@ -39,8 +40,8 @@ pub struct Args {
     #[arg(long)]
     skip_unknown: bool,
     /// Frames per clip after length handling
-    #[arg(long, default_value_t = diverlink::sdg11::CLIP_LEN)]
-    len: usize,
+    #[arg(long, default_value_t = CLIP_LEN as u64, value_parser = clap::value_parser!(u64).range(1..))]
+    len: u64,
     /// What to do with clips of another length
     #[arg(long, value_enum, default_value = "resample")]
     length_policy: Policy,
@@ -51,7 +52,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let opts = LoadOptions {
-        target_len: args.len,
+        target_len: args.len as usize,
         length_policy: match args.length_policy {
             Policy::Resample => LengthPolicy::Resample,
             Policy::Pad => LengthPolicy::Pad,

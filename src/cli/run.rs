@@ -98,7 +98,10 @@ fn link_options(args: &Args) -> anyhow::Result<Options> {
         control_hz: args.control_hz,
         vehicle_timeout: seconds("vehicle-timeout", args.vehicle_timeout, 60.0)?,
         signing_key: args.signing_key.clone(),
-        control: ControlMap { heave_dead_zone: args.heave_dead_zone, ..ControlMap::default() },
+        control: ControlMap {
+            heave_dead_zone: args.heave_dead_zone,
+            ..ControlMap::default()
+        },
         ..Options::default()
     };
     opts.validate()?;
@@ -149,7 +152,10 @@ impl Run {
         let ev = if d.stalled {
             Event::NoDecision
         } else {
-            Event::Decision { gesture: d.gesture, confidence: d.confidence }
+            Event::Decision {
+                gesture: d.gesture,
+                confidence: d.confidence,
+            }
         };
         self.mission.handle(&ev);
         let key = (d.gesture, d.stalled);
@@ -178,7 +184,12 @@ impl Run {
             Some(f) => {
                 let diver = f.bbox().map(|b| {
                     let (cx, cy) = b.center();
-                    DiverBox { cx: cx.into(), cy: cy.into(), w: b.width().into(), h: b.height().into() }
+                    DiverBox {
+                        cx: cx.into(),
+                        cy: cy.into(),
+                        w: b.width().into(),
+                        h: b.height().into(),
+                    }
                 });
                 self.mission.handle(&Event::Diver(diver));
                 if let Some(d) = self.decider.push(f, t)? {
@@ -208,10 +219,15 @@ impl Run {
         if self.seen.command != Some(command) {
             self.seen.command = Some(command);
             let sticks = self.vehicle.sticks(&command);
-            self.journal.log("command", t, json!({ "state": state, "command": command, "sticks": sticks }))?;
+            self.journal.log(
+                "command",
+                t,
+                json!({ "state": state, "command": command, "sticks": sticks }),
+            )?;
         }
         let (decision, command_text) = (&self.seen.last_decision, describe(&command));
-        self.journal.status(|| format!("t={t:7.2}s  {state:<20} decision: {decision:<16} command: {command_text}"));
+        self.journal
+            .status(|| format!("t={t:7.2}s  {state:<20} decision: {decision:<16} command: {command_text}"));
         Ok(())
     }
 }
@@ -255,7 +271,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mission = Mission::new(mission_cfg)?;
     let decider: Box<dyn Decider> = match &args.decisions {
         Some(p) => Box::new(FileDecider::open(p)?),
-        None => Box::new(EngineDecider::open(args.bundle.as_deref(), args.config.as_deref())?),
+        None => Box::new(EngineDecider::open(
+            args.bundle.as_deref(),
+            args.config.as_deref(),
+        )?),
     };
     let opts = link_options(&args)?;
     let mut journal = Journal::open(args.log.as_deref())?;
@@ -263,11 +282,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .context("installing the Ctrl-C handler")?;
     }
 
     let vehicle = if args.dry_run {
-        Vehicle::DryRun { armed: !args.no_arm, map: opts.control, last: None }
+        Vehicle::DryRun {
+            armed: !args.no_arm,
+            map: opts.control,
+            last: None,
+        }
     } else {
         let link = Link::connect(&args.mavlink, opts)?;
         eprintln!("run: waiting for the vehicle on {} ...", args.mavlink);
@@ -283,7 +307,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             return Err(e.into());
         }
-        eprintln!("run: vehicle {} in ALT_HOLD{}", args.target_system, if args.no_arm { "" } else { ", armed" });
+        eprintln!(
+            "run: vehicle {} in ALT_HOLD{}",
+            args.target_system,
+            if args.no_arm { "" } else { ", armed" }
+        );
         Vehicle::Link(link)
     };
     journal.log(
@@ -304,7 +332,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.wait_start {
         eprintln!("run: type `start` (or press Enter) to start the mission, `abort` to stop it");
     }
-    let mut run = Run { mission, decider, vehicle, journal, seen: Seen::default(), operator };
+    let mut run = Run {
+        mission,
+        decider,
+        vehicle,
+        journal,
+        seen: Seen::default(),
+        operator,
+    };
 
     let wall0 = Instant::now();
     let mut outcome: anyhow::Result<&str> = Ok("finished");
@@ -345,7 +380,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Err(e) => format!("error: {e:#}"),
     };
     let stats = run.vehicle.stats();
-    run.journal.log("end", t_end, json!({ "reason": reason, "state": run.mission.state_name(), "link": stats }))?;
+    run.journal.log(
+        "end",
+        t_end,
+        json!({
+            "reason": reason,
+            "state": run.mission.state_name(),
+            "link": stats,
+            "engine": run.decider.stats(),
+        }),
+    )?;
     run.journal.finish()?;
     drop(run);
     let outcome = outcome?;
@@ -356,5 +400,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             s.manual_control_sent, s.heartbeats_sent, s.received, s.malformed, s.ignored
         );
     }
-    Ok(if outcome == "interrupted" { ExitCode::from(130) } else { ExitCode::SUCCESS })
+    Ok(if outcome == "interrupted" {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

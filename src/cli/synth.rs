@@ -100,6 +100,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             summary.frame_files[v], summary.missing_files[v], c.pose, c.left_hand, c.right_hand
         );
     }
-    println!("  {} clips at 15 FPS (duplicated frames); {} stream frames", summary.fps15_clips, summary.stream_frames);
+    println!(
+        "  {} clips at 15 FPS (duplicated frames); {} stream frames",
+        summary.fps15_clips, summary.stream_frames
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -120,7 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         AugmentArg::Underwater => Augment::underwater(),
         AugmentArg::None => Augment::none(),
     };
-    let created_by = std::env::args().collect::<Vec<_>>().join(" ");
+    let created_by = format!("diverlink {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
     let opts = TrainOptions {
         models,
         preset: args.preset,

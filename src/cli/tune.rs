@@ -1,10 +1,136 @@
-//! `diverlink tune`.
+//! `diverlink tune`: fit temperatures, fusion weights and thresholds on a validation split.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::Context;
+use diverlink::config::Config;
+use diverlink::engine::Engine;
+use diverlink::engine::tune::{TuneOptions, tune};
+use diverlink::recognisers::train::data::partition;
+use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::sdg11::{self, LoadOptions};
+use indicatif::{ProgressBar, ProgressStyle};
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`tune` is not implemented yet")
+#[derive(clap::Args)]
+pub struct Args {
+    /// SDG11-layout data root (with streams/ for the false-command cap)
+    #[arg(long)]
+    data: PathBuf,
+    /// Bundle to tune for (default: the committed default bundle)
+    #[arg(long)]
+    bundle: Option<PathBuf>,
+    /// Where to write the tuned config
+    #[arg(long)]
+    out: PathBuf,
+    /// Start from this config instead of the built-in default
+    #[arg(long)]
+    base: Option<PathBuf>,
+    /// Held-out test share, never looked at (match the bundle's training split)
+    #[arg(long, default_value_t = 0.2)]
+    holdout: f64,
+    /// Validation share of the rest: tuning uses only this part
+    #[arg(long, default_value_t = 0.15)]
+    val_frac: f64,
+    /// Split seed (the bundle's training seed keeps its validation split)
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Most false idle commands per 10 minutes of idle time allowed on the validation recordings
+    #[arg(long, default_value_t = 1.0)]
+    max_false_per_10min: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        (0.0..1.0).contains(&args.holdout) && args.val_frac > 0.0 && args.val_frac < 1.0,
+        "--holdout must be in 0..1 and --val-frac strictly between 0 and 1"
+    );
+    let dir = args.bundle.clone().unwrap_or_else(default_bundle_dir);
+    let bundle = Bundle::load(&dir)?;
+    let base = match &args.base {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    let lo = LoadOptions {
+        layout: Some(bundle.layout()),
+        ..LoadOptions::default()
+    };
+    let ds = sdg11::load(&args.data, &lo)?;
+    anyhow::ensure!(!ds.clips.is_empty(), "{} holds no clips", args.data.display());
+    let part = partition(&ds, args.holdout, args.val_frac, args.seed);
+    let clips: Vec<_> = part.val.iter().map(|&i| &ds.clips[i]).collect();
+    let recordings: Vec<_> = part.rec_val.iter().map(|&i| &ds.recordings[i]).collect();
+
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("static template"));
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let mut engine = Engine::new(&bundle, base.clone())?;
+    let opts = TuneOptions {
+        max_false_per_10min: args.max_false_per_10min,
+        ..TuneOptions::default()
+    };
+    let outcome = tune(&mut engine, &base, &clips, &recordings, &opts, |m| {
+        pb.set_message(m.to_string())
+    })?;
+    pb.finish_and_clear();
+
+    let s = &outcome.streams;
+    let idle_min = s.idle_s / 60.0;
+    let mut header = format!(
+        "# Engine config tuned by `diverlink tune`.\n\
+         # bundle: {} (sha256 {})\n\
+         # data: {} ({} clips, {} recordings)\n\
+         # split: stratified, test {:.0}% held out and unused (seed {}), validation {:.0}% of the rest (seed {});\n\
+         #        recordings shuffled (seed {}) and cut in the same shares (as `diverlink train`)\n\
+         # tuned on: {} validation clips, {} validation recordings ({:.1} min idle)\n\
+         # temperatures fitted by NLL; weights by clip macro F1; thresholds by events detected with at most\n\
+         # {} false idle commands per 10 min (cap {}); {} candidates\n",
+        dir.display(),
+        &bundle.hash()[..16],
+        args.data.display(),
+        ds.clips.len(),
+        ds.recordings.len(),
+        args.holdout * 100.0,
+        args.seed,
+        args.val_frac * 100.0,
+        args.seed.wrapping_add(1),
+        args.seed.wrapping_add(2),
+        clips.len(),
+        recordings.len(),
+        idle_min,
+        args.max_false_per_10min,
+        if outcome.cap_met {
+            "met"
+        } else {
+            "NOT met: the safest thresholds tried are kept"
+        },
+        outcome.candidates_tried,
+    );
+    header.push_str("# validation clips (accuracy / macro F1 / static acc / dynamic acc):\n");
+    for f in &outcome.clips {
+        header.push_str(&format!(
+            "#   {:<15} {:.3} / {:.3} / {:.3} / {:.3}\n",
+            f.method.name(),
+            f.accuracy,
+            f.macro_f1,
+            f.static_accuracy,
+            f.dynamic_accuracy
+        ));
+    }
+    header.push_str(&format!(
+        "# validation streams: {} events, {} detected, {} commands ({} wrong, {} false idle), median latency {}\n\n",
+        s.events,
+        s.detected,
+        s.commands,
+        s.wrong_commands,
+        s.false_idle_commands,
+        s.median_latency_s().map_or("n/a".to_string(), |l| format!("{l:.2} s")),
+    ));
+    let text = format!("{header}{}", outcome.config.to_toml_string());
+    // What we write must load back.
+    Config::from_toml_str(&text).context("the tuned config does not validate (a bug)")?;
+    std::fs::write(&args.out, &text).with_context(|| format!("writing {}", args.out.display()))?;
+    print!("{header}");
+    println!("wrote {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
 }

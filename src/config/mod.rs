@@ -27,24 +27,39 @@ pub enum ConfigError {
     #[error("config{at}: {message}", at = at(.path))]
     Parse { path: Option<PathBuf>, message: String },
     #[error("config{at}: `{key}` {message}", at = at(.path))]
-    Invalid { path: Option<PathBuf>, key: String, message: String },
+    Invalid {
+        path: Option<PathBuf>,
+        key: String,
+        message: String,
+    },
 }
 
 fn at(path: &Option<PathBuf>) -> String {
-    path.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default()
+    path.as_ref()
+        .map(|p| format!(" {}", p.display()))
+        .unwrap_or_default()
 }
 
 impl ConfigError {
     pub(crate) fn invalid(key: impl Into<String>, message: impl Into<String>) -> ConfigError {
-        ConfigError::Invalid { path: None, key: key.into(), message: message.into() }
+        ConfigError::Invalid {
+            path: None,
+            key: key.into(),
+            message: message.into(),
+        }
     }
 
     fn with_path(self, p: &Path) -> ConfigError {
         match self {
-            ConfigError::Parse { message, .. } => ConfigError::Parse { path: Some(p.to_path_buf()), message },
-            ConfigError::Invalid { key, message, .. } => {
-                ConfigError::Invalid { path: Some(p.to_path_buf()), key, message }
-            }
+            ConfigError::Parse { message, .. } => ConfigError::Parse {
+                path: Some(p.to_path_buf()),
+                message,
+            },
+            ConfigError::Invalid { key, message, .. } => ConfigError::Invalid {
+                path: Some(p.to_path_buf()),
+                key,
+                message,
+            },
             e => e,
         }
     }
@@ -235,13 +250,20 @@ pub struct PolicyConfig {
 
 impl Default for WindowConfig {
     fn default() -> Self {
-        WindowConfig { len: 60, stride: 1, min_frames: 20 }
+        WindowConfig {
+            len: 60,
+            stride: 1,
+            min_frames: 20,
+        }
     }
 }
 
 impl Default for StreamConfig {
     fn default() -> Self {
-        StreamConfig { stall_after_s: 0.5, reset_after_gap_s: 1.0 }
+        StreamConfig {
+            stall_after_s: 0.5,
+            reset_after_gap_s: 1.0,
+        }
     }
 }
 
@@ -263,7 +285,13 @@ impl Default for FusionConfig {
 
 impl Default for ClassPolicy {
     fn default() -> Self {
-        ClassPolicy { enter: 0.6, exit: 0.35, margin: 0.2, hold: 4, refractory_s: 2.0 }
+        ClassPolicy {
+            enter: 0.6,
+            exit: 0.35,
+            margin: 0.2,
+            hold: 4,
+            refractory_s: 2.0,
+        }
     }
 }
 
@@ -276,7 +304,10 @@ impl Default for PolicyConfig {
             refractory_s: Some(1.0),
             ..ClassPolicyPatch::default()
         };
-        PolicyConfig { default: ClassPolicy::default(), class: BTreeMap::from([("STOP".to_string(), stop)]) }
+        PolicyConfig {
+            default: ClassPolicy::default(),
+            class: BTreeMap::from([("STOP".to_string(), stop)]),
+        }
     }
 }
 
@@ -288,7 +319,10 @@ impl Default for Config {
             calibration: CalibrationConfig::default(),
             fusion: FusionConfig::default(),
             policy: PolicyConfig::default(),
-            kinds: Gesture::SDG11.iter().map(|g| (g.name().to_string(), g.default_kind())).collect(),
+            kinds: Gesture::SDG11
+                .iter()
+                .map(|g| (g.name().to_string(), g.default_kind()))
+                .collect(),
         }
     }
 }
@@ -296,16 +330,20 @@ impl Default for Config {
 impl Config {
     /// Parse and validate TOML text.
     pub fn from_toml_str(s: &str) -> Result<Config, ConfigError> {
-        let config: Config =
-            toml::from_str(s).map_err(|e| ConfigError::Parse { path: None, message: e.to_string() })?;
+        let config: Config = toml::from_str(s).map_err(|e| ConfigError::Parse {
+            path: None,
+            message: e.to_string(),
+        })?;
         config.validate()?;
         Ok(config)
     }
 
     /// Read, parse and validate a TOML file.
     pub fn from_file(p: &Path) -> Result<Config, ConfigError> {
-        let text =
-            std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: p.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Io {
+            path: p.to_path_buf(),
+            source,
+        })?;
         Self::from_toml_str(&text).map_err(|e| e.with_path(p))
     }
 
@@ -313,7 +351,16 @@ impl Config {
     /// bundle has none. A present but invalid file is an error, never silently replaced.
     pub fn for_bundle_dir(dir: &Path) -> Result<Config, ConfigError> {
         let p = dir.join(BUNDLE_CONFIG_FILE);
-        if p.exists() { Self::from_file(&p) } else { Ok(Config::default()) }
+        if p.exists() {
+            Self::from_file(&p)
+        } else {
+            Ok(Config::default())
+        }
+    }
+
+    /// The config tuned for a bundle: `<bundle>/engine.toml` or the built-in default.
+    pub fn for_bundle(b: &crate::recognisers::Bundle) -> Result<Config, ConfigError> {
+        Self::for_bundle_dir(&b.dir)
     }
 
     /// The TOML text of this config (stable key order).
@@ -344,7 +391,10 @@ impl ConfigWatcher {
     /// Start watching; the file's current version counts as seen.
     pub fn new(path: &Path) -> ConfigWatcher {
         let seen = std::fs::metadata(path).and_then(|m| m.modified()).ok();
-        ConfigWatcher { path: path.to_path_buf(), seen }
+        ConfigWatcher {
+            path: path.to_path_buf(),
+            seen,
+        }
     }
 
     /// `Some(result)` when the file changed since the last poll: the new config or why it is invalid

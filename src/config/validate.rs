@@ -16,7 +16,10 @@ pub struct Resolved {
 fn check<T: PartialOrd + std::fmt::Display + Copy>(key: &str, v: T, lo: T, hi: T) -> Result<(), ConfigError> {
     // `!(..)` so that NaN fails too.
     if !(v >= lo && v <= hi) {
-        return Err(ConfigError::invalid(key, format!("is {v}, expected a value in {lo}..={hi}")));
+        return Err(ConfigError::invalid(
+            key,
+            format!("is {v}, expected a value in {lo}..={hi}"),
+        ));
     }
     Ok(())
 }
@@ -24,18 +27,28 @@ fn check<T: PartialOrd + std::fmt::Display + Copy>(key: &str, v: T, lo: T, hi: T
 fn class_key(section: &str, name: &str) -> Result<Gesture, ConfigError> {
     let key = format!("{section}.{name}");
     let g = Gesture::parse_name(name).ok_or_else(|| {
-        ConfigError::invalid(&key, format!("is not a gesture; known names: {}", Gesture::known_names()))
+        ConfigError::invalid(
+            &key,
+            format!("is not a gesture; known names: {}", Gesture::known_names()),
+        )
     })?;
     if g == Gesture::None {
-        return Err(ConfigError::invalid(key, "NONE is the no-gesture outcome; it has no kind or thresholds"));
+        return Err(ConfigError::invalid(
+            key,
+            "NONE is the no-gesture outcome; it has no kind or thresholds",
+        ));
     }
     Ok(g)
 }
 
 fn check_policy(key: &str, p: &ClassPolicy) -> Result<(), ConfigError> {
     let k = |f: &str| format!("{key}.{f}");
-    if !(p.enter > 0.0) {
-        return Err(ConfigError::invalid(k("enter"), format!("is {}, expected a probability above 0", p.enter)));
+    // Written so that NaN fails too.
+    if p.enter.is_nan() || p.enter <= 0.0 {
+        return Err(ConfigError::invalid(
+            k("enter"),
+            format!("is {}, expected a probability above 0", p.enter),
+        ));
     }
     if p.enter >= 1.0 {
         return Err(ConfigError::invalid(
@@ -46,16 +59,25 @@ fn check_policy(key: &str, p: &ClassPolicy) -> Result<(), ConfigError> {
     if !(p.exit >= 0.0 && p.exit < p.enter) {
         return Err(ConfigError::invalid(
             k("exit"),
-            format!("is {}, expected 0 <= exit < enter ({}) for hysteresis", p.exit, p.enter),
+            format!(
+                "is {}, expected 0 <= exit < enter ({}) for hysteresis",
+                p.exit, p.enter
+            ),
         ));
     }
-    if !(p.margin >= 0.0) {
-        return Err(ConfigError::invalid(k("margin"), format!("is {}, expected a value >= 0", p.margin)));
+    if p.margin.is_nan() || p.margin < 0.0 {
+        return Err(ConfigError::invalid(
+            k("margin"),
+            format!("is {}, expected a value >= 0", p.margin),
+        ));
     }
     if p.margin >= 1.0 {
         return Err(ConfigError::invalid(
             k("margin"),
-            format!("is {}: can never fire, the lead over the runner-up stays below 1", p.margin),
+            format!(
+                "is {}: can never fire, the lead over the runner-up stays below 1",
+                p.margin
+            ),
         ));
     }
     check(&k("hold"), p.hold, 1, 1000)?;
@@ -70,7 +92,12 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("window.min_frames", w.min_frames, 1, w.len)?;
 
     check("stream.stall_after_s", c.stream.stall_after_s, 0.01, 60.0)?;
-    check("stream.reset_after_gap_s", c.stream.reset_after_gap_s, 0.01, 600.0)?;
+    check(
+        "stream.reset_after_gap_s",
+        c.stream.reset_after_gap_s,
+        0.01,
+        600.0,
+    )?;
 
     for (key, t) in [
         ("calibration.sttr_temperature", c.calibration.sttr_temperature),

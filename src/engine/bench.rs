@@ -16,7 +16,9 @@ pub fn synthetic_frames(layout: Layout, n: usize) -> Vec<Frame> {
             let phase = i as f32 / 15.0;
             for &part in layout.parts() {
                 let values: Vec<f32> = (0..part.landmarks() * 3)
-                    .map(|k| 0.5 + 0.2 * ((k as f32 * 0.37) + phase).sin() * if k % 3 == 2 { 0.1 } else { 1.0 })
+                    .map(|k| {
+                        0.5 + 0.2 * ((k as f32 * 0.37) + phase).sin() * if k % 3 == 2 { 0.1 } else { 1.0 }
+                    })
                     .collect();
                 f.set_part(part, &values);
             }
@@ -47,4 +49,26 @@ pub fn per_frame_latency(bundle: &Bundle, config: &Config, n: usize) -> Result<V
         std::hint::black_box(d);
     }
     Ok(out)
+}
+
+/// A closure pushing the next synthetic frame at stride 1 into a warmed-up engine, for timing harnesses
+/// such as `recognisers::bench::time_calls` (one call = one frame through ST-TR + MLP + arbiter).
+pub fn frame_loop(bundle: &Bundle, config: &Config) -> Result<impl FnMut() + Send + use<>, EngineError> {
+    let mut config = config.clone();
+    config.window.stride = 1;
+    config.window.min_frames = config.window.len;
+    let mut engine = Engine::new(bundle, config)?;
+    let frames = synthetic_frames(engine.layout(), 97);
+    let dt = 1.0 / 30.0;
+    let warm = engine.config().window.len * 2;
+    for i in 0..warm {
+        engine.push(&frames[i % frames.len()], i as f64 * dt)?;
+    }
+    let mut i = warm;
+    Ok(move || {
+        // A failing model cannot happen on these frames once warm-up succeeded; keep timing regardless.
+        let d = engine.push(&frames[i % frames.len()], i as f64 * dt).ok();
+        std::hint::black_box(d);
+        i += 1;
+    })
 }

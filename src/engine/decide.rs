@@ -8,8 +8,8 @@ use crate::config::{Config, FusionMethod, Pool, Resolved};
 use crate::gesture::Gesture;
 use crate::keypoints::Coverage;
 
-use super::{ClipLogits, ClipScores, Decision};
 use super::window::LogitRing;
+use super::{ClipLogits, ClipScores, Decision};
 
 /// Calibrated, pooled, fused and decided: the state behind every decision step.
 #[derive(Debug, Clone)]
@@ -53,7 +53,10 @@ impl Decider {
         let c = &config.calibration;
         Decider {
             config: config.clone(),
-            temps: (c.sttr_temperature.unwrap_or(bundle_temps.0), c.mlp_temperature.unwrap_or(bundle_temps.1)),
+            temps: (
+                c.sttr_temperature.unwrap_or(bundle_temps.0),
+                c.mlp_temperature.unwrap_or(bundle_temps.1),
+            ),
             bundle_temps,
             sttr_classes,
             mlp_classes,
@@ -66,8 +69,10 @@ impl Decider {
     /// Swap the config, keeping the MLP history and the policy's state.
     pub fn set_config(&mut self, config: &Config, resolved: &Resolved) {
         let c = &config.calibration;
-        self.temps =
-            (c.sttr_temperature.unwrap_or(self.bundle_temps.0), c.mlp_temperature.unwrap_or(self.bundle_temps.1));
+        self.temps = (
+            c.sttr_temperature.unwrap_or(self.bundle_temps.0),
+            c.mlp_temperature.unwrap_or(self.bundle_temps.1),
+        );
         self.fuser = Fuser::new(&config.fusion, &resolved.kinds);
         self.policy.set_table(resolved);
         if config.fusion.mlp_span != self.mlp.capacity() {
@@ -124,9 +129,10 @@ impl Decider {
             softmax_into(logits, self.temps.1, &mut p[..k]);
             match self.config.fusion.mlp_pool {
                 Pool::Mean => acc[..k].iter_mut().zip(&p[..k]).for_each(|(a, v)| *a += v),
-                Pool::LogMean => {
-                    acc[..k].iter_mut().zip(&p[..k]).for_each(|(a, v)| *a += v.max(crate::arbiter::fusion::PROB_FLOOR).ln())
-                }
+                Pool::LogMean => acc[..k]
+                    .iter_mut()
+                    .zip(&p[..k])
+                    .for_each(|(a, v)| *a += v.max(crate::arbiter::fusion::PROB_FLOOR).ln()),
             }
             n += 1;
         }
@@ -177,7 +183,11 @@ impl Decider {
         let mlp = pooled.map(|(p, _)| p);
         let fused = self.fuse(sttr.as_ref(), input.sttr_coverage, mlp.as_ref(), mlp_cov);
         let step = self.policy.step(&fused, input.t);
-        let shown = if step.gesture == Gesture::None { top2(&fused).0 } else { step.gesture.index() };
+        let shown = if step.gesture == Gesture::None {
+            top2(&fused).0
+        } else {
+            step.gesture.index()
+        };
         let w = self.fuser.weights(shown);
         Decision {
             gesture: step.gesture,
@@ -213,7 +223,9 @@ impl Decider {
     /// Scores of one clip from its raw model outputs (the whole clip is the MLP's span).
     pub fn clip_scores(&mut self, c: &ClipLogits) -> ClipScores {
         let sttr = c.sttr.as_deref().map(|l| self.sttr_probs(l));
-        let mlp = self.pool_mlp(c.mlp.chunks_exact(self.mlp_classes.max(1))).map(|(p, _)| p);
+        let mlp = self
+            .pool_mlp(c.mlp.chunks_exact(self.mlp_classes.max(1)))
+            .map(|(p, _)| p);
         let fused = self.fuse(sttr.as_ref(), c.sttr_coverage, mlp.as_ref(), c.mlp_coverage);
         ClipScores {
             sttr: sttr.map_or_else(|| vec![0.0; CLASSES], |p| p.to_vec()),

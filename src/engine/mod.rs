@@ -10,6 +10,8 @@
 
 pub mod bench;
 mod decide;
+pub mod trace;
+pub mod tune;
 mod window;
 
 use std::ops::Range;
@@ -31,13 +33,20 @@ pub enum EngineError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error("the {model} failed: {source}")]
-    Recogniser { model: ModelKind, source: RecogniserError },
+    Recogniser {
+        model: ModelKind,
+        source: RecogniserError,
+    },
     #[error("fusion method `{method}` needs the {model}, which the bundle lacks")]
     MissingModel { method: &'static str, model: ModelKind },
     #[error("the {model} outputs {found} classes; the engine reads 11 (SDG11) or 12 (with NONE)")]
     ClassCount { model: ModelKind, found: usize },
     #[error("the {model} reads the {found} layout, the bundle is {expected}")]
-    Layout { model: ModelKind, found: &'static str, expected: &'static str },
+    Layout {
+        model: ModelKind,
+        found: &'static str,
+        expected: &'static str,
+    },
     #[error("classify_clip needs at least one frame")]
     EmptyClip,
 }
@@ -118,7 +127,10 @@ impl Models {
             sttr: bundle.sttr(),
             mlp: bundle.mlp(),
             normaliser: bundle.normaliser().cloned(),
-            temperatures: (bundle.temperature(ModelKind::Sttr), bundle.temperature(ModelKind::Mlp)),
+            temperatures: (
+                bundle.temperature(ModelKind::Sttr),
+                bundle.temperature(ModelKind::Mlp),
+            ),
         }
     }
 }
@@ -142,11 +154,19 @@ pub struct Engine {
     since_reset: u64,
     next_frame: u64,
     stats: EngineStats,
+    recorder: Option<trace::Trace>,
 }
 
 fn check_models(models: &Models, method: FusionMethod) -> Result<(), EngineError> {
     let need = |present: bool, model| {
-        if present { Ok(()) } else { Err(EngineError::MissingModel { method: method.name(), model }) }
+        if present {
+            Ok(())
+        } else {
+            Err(EngineError::MissingModel {
+                method: method.name(),
+                model,
+            })
+        }
     };
     match method {
         FusionMethod::SttrOnly => need(models.sttr.is_some(), ModelKind::Sttr),
@@ -159,7 +179,10 @@ fn check_window(config: &Config, models: &Models) -> Result<(), ConfigError> {
     if config.window.len != models.window_len {
         return Err(ConfigError::invalid(
             "window.len",
-            format!("is {}, but the bundle's models read windows of {} frames", config.window.len, models.window_len),
+            format!(
+                "is {}, but the bundle's models read windows of {} frames",
+                config.window.len, models.window_len
+            ),
         ));
     }
     Ok(())
@@ -177,20 +200,32 @@ impl Engine {
         check_models(&models, config.fusion.method)?;
         let expected = models.layout.name();
         let classes = |model, n: usize| {
-            if n == CLASSES || n == CLASSES - 1 { Ok(n) } else { Err(EngineError::ClassCount { model, found: n }) }
+            if n == CLASSES || n == CLASSES - 1 {
+                Ok(n)
+            } else {
+                Err(EngineError::ClassCount { model, found: n })
+            }
         };
         let mut sttr_classes = CLASSES;
         if let Some(s) = &models.sttr {
             sttr_classes = classes(ModelKind::Sttr, s.num_classes())?;
             if s.layout() != models.layout {
-                return Err(EngineError::Layout { model: ModelKind::Sttr, found: s.layout().name(), expected });
+                return Err(EngineError::Layout {
+                    model: ModelKind::Sttr,
+                    found: s.layout().name(),
+                    expected,
+                });
             }
         }
         let mut mlp_classes = CLASSES;
         if let Some(m) = &models.mlp {
             mlp_classes = classes(ModelKind::Mlp, m.num_classes())?;
             if m.layout() != models.layout {
-                return Err(EngineError::Layout { model: ModelKind::Mlp, found: m.layout().name(), expected });
+                return Err(EngineError::Layout {
+                    model: ModelKind::Mlp,
+                    found: m.layout().name(),
+                    expected,
+                });
             }
         }
         let features = models.layout.len();
@@ -211,6 +246,7 @@ impl Engine {
             since_reset: 0,
             next_frame: 0,
             stats: EngineStats::default(),
+            recorder: None,
             models,
         })
     }
@@ -257,7 +293,9 @@ impl Engine {
         out.fill(0.0);
         let mut present = [false; 3];
         for (slot, part) in Part::ALL.iter().enumerate() {
-            let (Some(dst), Some(src)) = (layout.range(*part), frame.part(*part)) else { continue };
+            let (Some(dst), Some(src)) = (layout.range(*part), frame.part(*part)) else {
+                continue;
+            };
             if src.iter().any(|v| !v.is_finite()) {
                 *non_finite += 1;
                 continue;
@@ -325,24 +363,33 @@ impl Engine {
         let mlp_ran = match &mut self.models.mlp {
             Some(mlp) if hand && self.decider.needs_mlp() => {
                 mlp.logits_into(&self.frame_buf, &mut self.mlp_logits)
-                    .map_err(|source| EngineError::Recogniser { model: ModelKind::Mlp, source })?;
+                    .map_err(|source| EngineError::Recogniser {
+                        model: ModelKind::Mlp,
+                        source,
+                    })?;
                 self.stats.mlp_runs += 1;
                 true
             }
             _ => false,
         };
         self.decider.push_mlp(mlp_ran.then_some(&self.mlp_logits[..]));
+        if let Some(r) = &mut self.recorder {
+            r.push_frame(mlp_ran.then_some(&self.mlp_logits[..]));
+        }
 
         let w = &self.config().window;
         let (min, stride) = (w.min_frames as u64, w.stride as u64);
-        if self.since_reset < min || (self.since_reset - min) % stride != 0 {
+        if self.since_reset < min || !(self.since_reset - min).is_multiple_of(stride) {
             return Ok(None);
         }
         let sttr_ran = match &mut self.models.sttr {
             Some(sttr) if self.decider.needs_sttr() => {
                 self.ring.copy_into(&mut self.window_buf);
                 sttr.logits_into(&self.window_buf, &mut self.sttr_logits)
-                    .map_err(|source| EngineError::Recogniser { model: ModelKind::Sttr, source })?;
+                    .map_err(|source| EngineError::Recogniser {
+                        model: ModelKind::Sttr,
+                        source,
+                    })?;
                 self.stats.sttr_runs += 1;
                 true
             }
@@ -355,6 +402,9 @@ impl Engine {
             frames: self.frame_span(),
             t,
         };
+        if let Some(r) = &mut self.recorder {
+            r.push_step(&input);
+        }
         let d = self.decider.step(&input);
         self.stats.decisions += 1;
         self.stats.fired += d.fired as u64;
@@ -366,7 +416,7 @@ impl Engine {
     /// Before the first frame, nothing has stalled.
     pub fn tick(&mut self, t: f64) -> Option<Decision> {
         let last = self.last_t?;
-        if !(t - last > self.config().stream.stall_after_s) {
+        if t.is_nan() || t - last <= self.config().stream.stall_after_s {
             return None;
         }
         if !self.stalled {
@@ -398,7 +448,13 @@ impl Engine {
         let (mut any, mut usable, mut junk) = (0usize, 0usize, 0u64);
         let mut mlp = Vec::new();
         for (i, frame) in frames.iter().enumerate() {
-            let present = Self::convert(layout, self.models.normaliser.as_ref(), frame, &mut self.frame_buf, &mut junk);
+            let present = Self::convert(
+                layout,
+                self.models.normaliser.as_ref(),
+                frame,
+                &mut self.frame_buf,
+                &mut junk,
+            );
             if i + len >= frames.len() {
                 let row = pad + i + tail.len() - frames.len();
                 window[row * f..(row + 1) * f].copy_from_slice(&self.frame_buf);
@@ -408,7 +464,10 @@ impl Engine {
                 && (present[1] || present[2])
             {
                 m.logits_into(&self.frame_buf, &mut self.mlp_logits)
-                    .map_err(|source| EngineError::Recogniser { model: ModelKind::Mlp, source })?;
+                    .map_err(|source| EngineError::Recogniser {
+                        model: ModelKind::Mlp,
+                        source,
+                    })?;
                 mlp.extend_from_slice(&self.mlp_logits);
                 usable += 1;
             }
@@ -416,7 +475,10 @@ impl Engine {
         let sttr = match &mut self.models.sttr {
             Some(s) => {
                 s.logits_into(&window, &mut self.sttr_logits)
-                    .map_err(|source| EngineError::Recogniser { model: ModelKind::Sttr, source })?;
+                    .map_err(|source| EngineError::Recogniser {
+                        model: ModelKind::Sttr,
+                        source,
+                    })?;
                 Some(self.sttr_logits.clone())
             }
             None => None,
@@ -427,6 +489,46 @@ impl Engine {
             sttr_coverage: any as f32 / len as f32,
             mlp_coverage: usable as f32 / frames.len() as f32,
         })
+    }
+
+    /// Stream a gap-free recording at `fps` through a fresh copy of the stream state and keep every model
+    /// output (see [`trace::Trace`]) for replay under other configs. The stream state is reset before and
+    /// after.
+    pub fn trace(&mut self, frames: &[Frame], fps: f64) -> Result<trace::Trace, EngineError> {
+        self.reset_stream();
+        self.recorder = Some(trace::Trace::default());
+        let mut result = Ok(());
+        for (i, f) in frames.iter().enumerate() {
+            if let Err(e) = self.push(f, i as f64 / fps) {
+                result = Err(e);
+                break;
+            }
+        }
+        let trace = self.recorder.take().unwrap_or_default();
+        self.reset_stream();
+        result.map(|_| trace)
+    }
+
+    /// Forget the stream: window, MLP history, active gesture, clock. Stats and config stay.
+    pub fn reset_stream(&mut self) {
+        self.ring.clear();
+        self.decider.reset();
+        self.last_t = None;
+        self.stalled = false;
+        self.since_reset = 0;
+        self.next_frame = 0;
+    }
+
+    /// A stand-alone decision stage for this engine's models under `c` (tuning replays).
+    pub fn decider_for(&self, c: &Config) -> Result<Decider, ConfigError> {
+        let resolved = c.resolve()?;
+        Ok(Decider::new(
+            c,
+            &resolved,
+            self.models.temperatures,
+            self.sttr_classes,
+            self.mlp_classes,
+        ))
     }
 
     /// (ST-TR, MLP) output class counts.

@@ -20,9 +20,17 @@ impl SequenceClassifier for MeanSeq {
     fn logits_into(&mut self, window: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
         let f = Layout::Hands.len();
         if window.len() != LEN * f {
-            return Err(RecogniserError::InputShape { expected: LEN * f, found: window.len(), what: "window" });
+            return Err(RecogniserError::InputShape {
+                expected: LEN * f,
+                found: window.len(),
+                what: "window",
+            });
         }
-        let rows: Vec<f32> = window.chunks_exact(f).map(|r| r[0]).filter(|v| *v > 0.0).collect();
+        let rows: Vec<f32> = window
+            .chunks_exact(f)
+            .map(|r| r[0])
+            .filter(|v| *v > 0.0)
+            .collect();
         let c = if rows.is_empty() {
             Gesture::None.index()
         } else {
@@ -93,21 +101,28 @@ fn steps_follow_min_frames_and_stride() {
     assert_eq!(steps[0].1, 0..4);
     assert_eq!(steps[4].1, 4..12, "the window holds the last {LEN} frames");
     let s = e.stats();
-    assert_eq!((s.frames_accepted, s.decisions, s.sttr_runs, s.mlp_runs), (12, 5, 5, 12));
+    assert_eq!(
+        (s.frames_accepted, s.decisions, s.sttr_runs, s.mlp_runs),
+        (12, 5, 5, 12)
+    );
 }
 
 #[test]
 fn consistent_evidence_fires_once_and_reports_both_models() {
     let mut e = engine(config());
-    let decisions: Vec<Decision> =
-        (0..40).filter_map(|i| e.push(&showing(Gesture::Stop), i as f64 / 30.0).unwrap()).collect();
+    let decisions: Vec<Decision> = (0..40)
+        .filter_map(|i| e.push(&showing(Gesture::Stop), i as f64 / 30.0).unwrap())
+        .collect();
     let fired: Vec<&Decision> = decisions.iter().filter(|d| d.fired).collect();
     assert_eq!(fired.len(), 1);
     let d = fired[0];
     assert_eq!(d.gesture, Gesture::Stop);
     assert_eq!(d.sttr.0, Gesture::Stop);
     assert_eq!(d.mlp.0, Gesture::Stop);
-    assert!(d.confidence > 0.5 && d.weights.0 > 0.0 && d.weights.1 > 0.0, "{d:?}");
+    assert!(
+        d.confidence > 0.5 && d.weights.0 > 0.0 && d.weights.1 > 0.0,
+        "{d:?}"
+    );
     assert!(decisions.last().unwrap().gesture == Gesture::Stop && !decisions.last().unwrap().fired);
 }
 
@@ -115,8 +130,14 @@ fn consistent_evidence_fires_once_and_reports_both_models() {
 fn bad_input_is_counted_never_fatal() {
     let mut e = engine(config());
     e.push(&showing(Gesture::Okay), 0.0).unwrap();
-    assert!(e.push(&showing(Gesture::Okay), 0.0).unwrap().is_none(), "same timestamp");
-    assert!(e.push(&showing(Gesture::Okay), -1.0).unwrap().is_none(), "earlier timestamp");
+    assert!(
+        e.push(&showing(Gesture::Okay), 0.0).unwrap().is_none(),
+        "same timestamp"
+    );
+    assert!(
+        e.push(&showing(Gesture::Okay), -1.0).unwrap().is_none(),
+        "earlier timestamp"
+    );
     assert!(e.push(&showing(Gesture::Okay), f64::NAN).unwrap().is_none());
     let mut nan = Frame::empty(Layout::Hands);
     nan.set_part(Part::RightHand, &[f32::NAN; 63]);
@@ -147,11 +168,15 @@ fn stall_gives_no_decision_and_gap_resets_the_window() {
     assert!(e.tick(last + 0.1).is_none());
     let d = e.tick(last + 0.6).unwrap();
     assert!(d.stalled && d.gesture == Gesture::None && !d.fired);
-    assert!(e.tick(last + 0.7).unwrap().stalled);
+    assert!(e.tick(last + 0.7).is_some_and(|d| d.stalled));
     assert_eq!(e.stats().stalls, 1);
     // 0.6 s is under the 1 s reset gap: the window is kept and the next frame gives a live step.
-    let d = e.push(&showing(Gesture::Stop), last + 0.65).unwrap();
-    assert!(d.is_some_and(|d| !d.stalled && d.frames == 3..11));
+    assert!(
+        e.push(&showing(Gesture::Stop), last + 0.65).unwrap().is_none(),
+        "between strides"
+    );
+    let d = e.push(&showing(Gesture::Stop), last + 0.68).unwrap();
+    assert!(d.is_some_and(|d| !d.stalled && d.frames == (4..12)));
     // A long gap empties the window: no step until min_frames again.
     assert!(e.push(&showing(Gesture::Stop), last + 5.0).unwrap().is_none());
     assert_eq!(e.stats().gap_resets, 1);
@@ -185,7 +210,7 @@ fn classify_clip_scores_each_model_and_leaves_the_stream_alone() {
     let s = e.classify_clip(&frames).unwrap();
     for p in [&s.sttr, &s.mlp, &s.fused] {
         assert_eq!(p.len(), CLASSES);
-        assert_eq!(crate::arbiter::top2(p).0, Gesture::Level.index());
+        assert_eq!(crate::arbiter::top2(p.as_slice()).0, Gesture::Level.index());
     }
     assert_eq!(e.stats().frames_in, 0);
     assert!(matches!(e.classify_clip(&[]), Err(EngineError::EmptyClip)));

@@ -79,7 +79,11 @@ impl FrameRing {
             }
         }
         let n = self.filled.max(1) as f64;
-        Coverage { pose: c[0] as f64 / n, left_hand: c[1] as f64 / n, right_hand: c[2] as f64 / n }
+        Coverage {
+            pose: c[0] as f64 / n,
+            left_hand: c[1] as f64 / n,
+            right_hand: c[2] as f64 / n,
+        }
     }
 
     /// Share of the whole window (padding counts as empty) with any part detected.
@@ -101,7 +105,14 @@ pub struct LogitRing {
 
 impl LogitRing {
     pub fn new(cap: usize, classes: usize) -> LogitRing {
-        LogitRing { classes, cap, data: vec![0.0; cap * classes], usable: vec![false; cap], head: 0, filled: 0 }
+        LogitRing {
+            classes,
+            cap,
+            data: vec![0.0; cap * classes],
+            usable: vec![false; cap],
+            head: 0,
+            filled: 0,
+        }
     }
 
     pub fn capacity(&self) -> usize {

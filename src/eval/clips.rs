@@ -201,3 +201,40 @@ pub fn evaluate(
     }
     Ok(ClipResults { confusion, outcomes })
 }
+
+/// [`evaluate`] split over the rayon threads, one evaluator (engine and models) per chunk of clips.
+/// The result is identical to the sequential one, in the same clip order.
+pub fn evaluate_parallel(
+    bundle: &Bundle,
+    config: &Config,
+    clips: &[&Clip],
+    run: usize,
+    tick: &(dyn Fn() + Sync),
+) -> Result<ClipResults, EvalError> {
+    use rayon::prelude::*;
+    let threads = rayon::current_num_threads().max(1);
+    let chunk = clips.len().div_ceil(threads).max(1);
+    let parts: Vec<ClipResults> = clips
+        .par_chunks(chunk)
+        .map(|part| {
+            let mut eval = ClipEvaluator::new(bundle, config.clone())?;
+            evaluate(&mut eval, part, run, tick)
+        })
+        .collect::<Result<_, _>>()?;
+    let mut out = ClipResults {
+        confusion: BTreeMap::new(),
+        outcomes: Vec::with_capacity(clips.len()),
+    };
+    for part in parts {
+        for (m, c) in part.confusion {
+            out.confusion.entry(m).or_default().merge(&c);
+        }
+        out.outcomes.extend(part.outcomes);
+    }
+    if out.confusion.is_empty() {
+        // No clips: still name the models, with empty matrices.
+        let eval = ClipEvaluator::new(bundle, config.clone())?;
+        out.confusion = eval.models().iter().map(|m| (*m, Confusion::new())).collect();
+    }
+    Ok(out)
+}

@@ -13,17 +13,17 @@ pub mod sweep;
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error(transparent)]
-    Engine(#[from] crate::engine::EngineError),
+    Engine(Box<crate::engine::EngineError>),
     #[error(transparent)]
-    Config(#[from] crate::config::ConfigError),
+    Config(Box<crate::config::ConfigError>),
     #[error(transparent)]
-    Bundle(#[from] crate::recognisers::BundleError),
+    Bundle(Box<crate::recognisers::BundleError>),
     #[error(transparent)]
-    Train(#[from] crate::recognisers::train::TrainError),
+    Train(Box<crate::recognisers::train::TrainError>),
     #[error(transparent)]
-    Data(#[from] crate::sdg11::Sdg11Error),
+    Data(Box<crate::sdg11::Sdg11Error>),
     #[error(transparent)]
-    Synth(#[from] crate::synth::SynthError),
+    Synth(Box<crate::synth::SynthError>),
     #[error(transparent)]
     Plot(#[from] plots::PlotError),
     #[error(transparent)]
@@ -50,3 +50,23 @@ pub enum EvalError {
         source: std::io::Error,
     },
 }
+
+// The wrapped errors are large (paths, sources); boxing keeps every `Result<_, EvalError>` small.
+macro_rules! boxed_from {
+    ($($variant:ident: $ty:ty),* $(,)?) => {$(
+        impl From<$ty> for EvalError {
+            fn from(e: $ty) -> Self {
+                EvalError::$variant(Box::new(e))
+            }
+        }
+    )*};
+}
+
+boxed_from!(
+    Engine: crate::engine::EngineError,
+    Config: crate::config::ConfigError,
+    Bundle: crate::recognisers::BundleError,
+    Train: crate::recognisers::train::TrainError,
+    Data: crate::sdg11::Sdg11Error,
+    Synth: crate::synth::SynthError,
+);

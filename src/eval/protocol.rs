@@ -19,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use sha2::{Digest, Sha256};
 
 use super::EvalError;
-use super::clips::{ClipEvaluator, ClipOutcome, evaluate};
+use super::clips::{ClipEvaluator, ClipOutcome, evaluate_parallel};
 use super::metrics::Confusion;
 use super::plots::{self, Drawn, Series};
 use super::report::{BundleInfo, Model, ModelReport, Report, StreamsReport, SweepReport};
@@ -152,22 +152,30 @@ pub fn score_recordings(
     opts: &StreamOptions,
     pb: &ProgressBar,
 ) -> Result<StreamMetrics, EvalError> {
-    let mut total = StreamMetrics::default();
-    for rec in recordings {
-        let mut engine = Engine::new(bundle, config.clone())?;
-        let fps = if rec.fps > 0.0 && rec.fps.is_finite() {
-            rec.fps
-        } else {
-            sdg11::STREAM_FPS
-        };
-        let mut steps = Vec::with_capacity(rec.frames.len());
-        for (i, frame) in rec.frames.iter().enumerate() {
-            if let Some(d) = engine.push(frame, i as f64 / fps)? {
-                steps.push(streams::Step::from(&d));
+    use rayon::prelude::*;
+    // One engine per recording, as in deployment; recordings are independent, so they run in parallel.
+    let scored: Vec<StreamMetrics> = recordings
+        .par_iter()
+        .map(|rec| -> Result<StreamMetrics, EvalError> {
+            let mut engine = Engine::new(bundle, config.clone())?;
+            let fps = if rec.fps > 0.0 && rec.fps.is_finite() {
+                rec.fps
+            } else {
+                sdg11::STREAM_FPS
+            };
+            let mut steps = Vec::with_capacity(rec.frames.len());
+            for (i, frame) in rec.frames.iter().enumerate() {
+                if let Some(d) = engine.push(frame, i as f64 / fps)? {
+                    steps.push(streams::Step::from(&d));
+                }
             }
-        }
-        total.merge(&streams::score_steps(rec, &steps, opts));
-        pb.inc(1);
+            pb.inc(1);
+            Ok(streams::score_steps(rec, &steps, opts))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut total = StreamMetrics::default();
+    for m in &scored {
+        total.merge(m);
     }
     Ok(total)
 }
@@ -316,7 +324,8 @@ pub fn run(opts: &EvalOptions) -> Result<Evaluation, EvalError> {
 }
 
 fn sweeps(
-    eval: &mut ClipEvaluator,
+    bundle: &Bundle,
+    config: &Config,
     clips: &[&Clip],
     seed: u64,
     show: bool,
@@ -327,20 +336,22 @@ fn sweeps(
         show,
     );
     let hand_dropout = sweep::sweep(
-        eval,
+        bundle,
+        config,
         clips,
         &HAND_DROPOUT_LEVELS,
         Corruption::HandDropout,
         seed,
-        || pb.inc(1),
+        &|| pb.inc(1),
     )?;
     let jitter = sweep::sweep(
-        eval,
+        bundle,
+        config,
         clips,
         &JITTER_LEVELS,
         Corruption::Jitter,
         seed ^ 0x7177,
-        || pb.inc(1),
+        &|| pb.inc(1),
     )?;
     pb.finish_and_clear();
     Ok(SweepReport { hand_dropout, jitter })
@@ -357,7 +368,7 @@ fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Result<Evalua
         )));
     }
     let mut notes = data.notes.clone();
-    let mut eval = ClipEvaluator::new(&bundle, config.clone())?;
+    let eval = ClipEvaluator::new(&bundle, config.clone())?;
     for m in Model::ALL {
         if !eval.models().contains(&m) {
             notes.push(format!("{} left out: the bundle lacks it", m.title()));
@@ -374,7 +385,7 @@ fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Result<Evalua
     }
     let clips: Vec<&Clip> = data.clips.iter().collect();
     let pb = bar(clips.len() as u64, "clips", opts.progress);
-    let results = evaluate(&mut eval, &clips, 0, || pb.inc(1))?;
+    let results = evaluate_parallel(&bundle, &config, &clips, 0, &|| pb.inc(1))?;
     pb.finish_and_clear();
 
     let recs: Vec<&Recording> = data.recordings.iter().collect();
@@ -388,7 +399,7 @@ fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Result<Evalua
         Some(StreamsReport::new(&m, stream_opts.late_s))
     };
     let sweep = if opts.sweep {
-        Some(sweeps(&mut eval, &clips, opts.seed, opts.progress)?)
+        Some(sweeps(&bundle, &config, &clips, opts.seed, opts.progress)?)
     } else {
         None
     };
@@ -521,13 +532,12 @@ fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evaluation, Eval
 
         let test: Vec<&Clip> = split.test.iter().map(|&i| &data.clips[i]).collect();
         test_clips = test.len();
-        let mut eval = ClipEvaluator::new(&bundle, config.clone())?;
         let pb = bar(
             test.len() as u64,
             &format!("run {}/{runs}", run + 1),
             opts.progress,
         );
-        let results = evaluate(&mut eval, &test, run, || pb.inc(1))?;
+        let results = evaluate_parallel(&bundle, &config, &test, run, &|| pb.inc(1))?;
         pb.finish_and_clear();
         for (m, c) in results.confusion {
             match per_model.iter_mut().find(|(k, _)| *k == m) {
@@ -543,7 +553,7 @@ fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evaluation, Eval
             pb.finish_and_clear();
         }
         if opts.sweep && run == 0 {
-            sweep_report = Some(sweeps(&mut eval, &test, seed, opts.progress)?);
+            sweep_report = Some(sweeps(&bundle, &config, &test, seed, opts.progress)?);
         }
     }
     let split = format!(

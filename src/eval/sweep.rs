@@ -11,9 +11,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::EvalError;
-use super::clips::{ClipEvaluator, evaluate};
+use super::clips::evaluate_parallel;
 use super::report::SweepPoint;
+use crate::config::Config;
 use crate::keypoints::{Frame, Part};
+use crate::recognisers::Bundle;
 use crate::sdg11::Clip;
 
 /// The paper's range of hand drop-out (0 to 65% of frames without hands).
@@ -71,13 +73,15 @@ pub fn corrupt(frames: &[Frame], c: Corruption, rng: &mut impl Rng) -> Vec<Frame
 }
 
 /// Accuracy and macro F1 of every model at each level of one corruption.
+#[allow(clippy::too_many_arguments)]
 pub fn sweep(
-    eval: &mut ClipEvaluator,
+    bundle: &Bundle,
+    config: &Config,
     clips: &[&Clip],
     levels: &[f64],
     make: impl Fn(f64) -> Corruption,
     seed: u64,
-    mut tick: impl FnMut(),
+    tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<SweepPoint>, EvalError> {
     let mut points = Vec::with_capacity(levels.len());
     for (li, &level) in levels.iter().enumerate() {
@@ -93,7 +97,7 @@ pub fn sweep(
             })
             .collect();
         let refs: Vec<&Clip> = corrupted.iter().collect();
-        let results = evaluate(eval, &refs, 0, &mut tick)?;
+        let results = evaluate_parallel(bundle, config, &refs, 0, tick)?;
         let mut accuracy = BTreeMap::new();
         let mut macro_f1 = BTreeMap::new();
         for (m, c) in &results.confusion {

@@ -64,6 +64,35 @@ unsafe fn matmul_fma(a: Mat, b: Mat, bias: Option<&[f32]>, c: &mut [f32], ldc: u
     matmul_body::<true>(a, b, bias, c, ldc, accumulate);
 }
 
+/// `R` rows of A times a 16-column panel of B, accumulated in 2R AVX registers.
+///
+/// # Safety
+/// AVX2 and FMA must be available; `a` must hold `R` rows of `k` values at stride `lda`, `b` `k` rows of
+/// 16 values at stride `ldb`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn panel_fma<const R: usize>(a: &[f32], lda: usize, b: &[f32], ldb: usize, k: usize, acc: &mut [[f32; NR]; MR]) {
+    use std::arch::x86_64::*;
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    // SAFETY (whole body): the caller guarantees the bounds above; loads and stores are unaligned.
+    unsafe {
+        let mut c = [[_mm256_setzero_ps(); 2]; R];
+        for kk in 0..k {
+            let b0 = _mm256_loadu_ps(pb.add(kk * ldb));
+            let b1 = _mm256_loadu_ps(pb.add(kk * ldb + 8));
+            for (r, cr) in c.iter_mut().enumerate() {
+                let av = _mm256_broadcast_ss(&*pa.add(r * lda + kk));
+                cr[0] = _mm256_fmadd_ps(av, b0, cr[0]);
+                cr[1] = _mm256_fmadd_ps(av, b1, cr[1]);
+            }
+        }
+        for (r, cr) in c.iter().enumerate() {
+            _mm256_storeu_ps(acc[r].as_mut_ptr(), cr[0]);
+            _mm256_storeu_ps(acc[r].as_mut_ptr().add(8), cr[1]);
+        }
+    }
+}
+
 #[inline(always)]
 fn madd<const FMA: bool>(x: f32, y: f32, acc: f32) -> f32 {
     if FMA { x.mul_add(y, acc) } else { acc + x * y }
@@ -86,22 +115,31 @@ fn matmul_body<const FMA: bool>(
         while j < n {
             let nr = NR.min(n - j);
             let mut acc = [[0f32; NR]; MR];
-            if mr == MR && nr == NR {
-                // Full tile: fixed trip counts, so the compiler keeps `acc` in vector registers.
-                for kk in 0..k {
-                    let brow: &[f32; NR] = b.data[kk * b.stride + j..][..NR].try_into().expect("NR");
-                    for (r, accr) in acc.iter_mut().enumerate() {
-                        let av = a.data[(i + r) * a.stride + kk];
-                        for (x, bv) in accr.iter_mut().zip(brow) {
-                            *x = madd::<FMA>(av, *bv, *x);
-                        }
+            let a_rows = &a.data[i * a.stride..];
+            let b_panel = &b.data[j..];
+            #[cfg(target_arch = "x86_64")]
+            let done = if FMA && nr == NR && k > 0 {
+                // SAFETY: FMA is only true when the CPU has AVX2+FMA (see `matmul`); `mr` rows of `k`
+                // values and `k` rows of 16 values lie inside the operands (asserted in `matmul`).
+                unsafe {
+                    match mr {
+                        4 => panel_fma::<4>(a_rows, a.stride, b_panel, b.stride, k, &mut acc),
+                        3 => panel_fma::<3>(a_rows, a.stride, b_panel, b.stride, k, &mut acc),
+                        2 => panel_fma::<2>(a_rows, a.stride, b_panel, b.stride, k, &mut acc),
+                        _ => panel_fma::<1>(a_rows, a.stride, b_panel, b.stride, k, &mut acc),
                     }
                 }
+                true
             } else {
+                false
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let done = false;
+            if !done {
                 for kk in 0..k {
-                    let brow = &b.data[kk * b.stride + j..][..nr];
+                    let brow = &b_panel[kk * b.stride..][..nr];
                     for (r, accr) in acc.iter_mut().enumerate().take(mr) {
-                        let av = a.data[(i + r) * a.stride + kk];
+                        let av = a_rows[r * a.stride + kk];
                         for (x, bv) in accr.iter_mut().zip(brow) {
                             *x = madd::<FMA>(av, *bv, *x);
                         }

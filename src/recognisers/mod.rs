@@ -45,6 +45,8 @@ pub mod kernels;
 pub mod lstm;
 pub mod mlp;
 mod nn;
+#[cfg(feature = "onnx")]
+pub mod onnx;
 pub mod runtime;
 pub mod sttr;
 pub mod torch_import;

@@ -1,6 +1,7 @@
 //! Everything that can be wrong with an SDG11-layout tree, each naming the file (relative to the data
 //! root) and what was expected.
 
+use crate::gesture::Gesture;
 use crate::keypoints::FrameError;
 
 /// A defect found while reading an SDG11-layout tree. `path` is always relative to the data root, so
@@ -64,7 +65,7 @@ pub enum Sdg11Error {
         layout: &'static str,
         because: String,
     },
-    #[error("{path}: unknown class folder {name:?}; known names: {known}", known = crate::gesture::Gesture::known_names())]
+    #[error("{path}: unknown class folder {name:?}; known names: {known}", known = Gesture::known_names())]
     UnknownClass { path: String, name: String },
     #[error("{path}: class folder holds no clips; expected numbered sequence folders or <seq>.npy files")]
     EmptyClass { path: String },

@@ -68,10 +68,12 @@ pub fn resample(frames: &[Frame], len: usize) -> Vec<Frame> {
     (0..len).map(|i| sample_at(frames, i as f64 * step)).collect()
 }
 
-/// Apply a length policy. `Err(found)` when the policy cannot make the clip `target` long.
+/// Apply a length policy (`target == 0` keeps the clip). `Err(found)` when the policy cannot make the clip
+/// `target` long.
 pub fn fit_length(frames: Vec<Frame>, target: usize, policy: LengthPolicy) -> Result<Vec<Frame>, usize> {
     let n = frames.len();
-    if n == target || policy == LengthPolicy::Keep || n == 0 {
+    // A target of 0 frames would leave nothing to learn from: it means keep the clip as it is.
+    if n == target || policy == LengthPolicy::Keep || n == 0 || target == 0 {
         return Ok(frames);
     }
     match policy {

@@ -7,6 +7,12 @@
 //! <root>/streams/<name>.npy + <name>.csv  continuous recordings (N, F) with start_frame,end_frame,label
 //! <root>/manifest.csv                     optional: clip -> diver / recording day, for grouped splits
 //! ```
+//!
+//! [`load()`] reads a tree (in parallel) with the [`LoadOptions`]; every defect is an [`Sdg11Error`]
+//! naming the file relative to the root. [`npy`] reads single files, [`write`](mod@write) writes the
+//! same layout, [`split`] and [`augment`] implement the paper's protocol, and [`summary`] is what
+//! `diverlink inspect` prints.
+//! The layout, options and errors are documented in `docs/data.md`.
 
 use std::path::PathBuf;
 
@@ -38,10 +44,10 @@ pub const CLIP_LEN: usize = 60;
 /// Frame rate of the recordings in `streams/` (the authors' camera rate).
 pub const STREAM_FPS: f64 = 30.0;
 
-/// How [`load`] reads a tree.
+/// How [`load()`] reads a tree.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LoadOptions {
-    /// Frames per clip after length handling (60).
+    /// Frames per clip after length handling (60; 0 keeps every clip's length, as `LengthPolicy::Keep`).
     pub target_len: usize,
     /// What to do with clips of another length.
     pub length_policy: LengthPolicy,

@@ -267,7 +267,7 @@ mod tests {
     fn header_bytes(version: u8, dict: &str) -> Vec<u8> {
         let prefix = if version == 1 { 10 } else { 12 };
         let mut text = dict.as_bytes().to_vec();
-        while (prefix + text.len() + 1) % 64 != 0 {
+        while !(prefix + text.len() + 1).is_multiple_of(64) {
             text.push(b' ');
         }
         text.push(b'\n');

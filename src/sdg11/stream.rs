@@ -123,12 +123,12 @@ pub(super) fn read_segments(csv: &Path, rel: &str, n_frames: usize) -> Result<Ve
     Ok(out)
 }
 
+/// One recording under `streams/`: its path relative to the root, and what reading it gave.
+pub(super) type StreamRead = (String, Result<Recording, Sdg11Error>);
+
 /// Every recording under `streams/` as (relative path, result), sorted by name. A `.csv` without its
 /// `.npy` is noted in `warnings`.
-pub(super) fn read_streams(
-    dir: &Path,
-    warnings: &mut Vec<String>,
-) -> Result<Vec<(String, Result<Recording, Sdg11Error>)>, Sdg11Error> {
+pub(super) fn read_streams(dir: &Path, warnings: &mut Vec<String>) -> Result<Vec<StreamRead>, Sdg11Error> {
     let io = |source| Sdg11Error::Io {
         path: "streams".into(),
         source,

@@ -101,8 +101,16 @@ impl Diver {
     pub fn sample(id: usize, rng: &mut impl Rng) -> Diver {
         let size: f64 = rng.random_range(0.88..1.12);
         let k: [f64; 10] = std::array::from_fn(|_| size * rng.random_range(0.94..1.06));
-        let dominant = if rng.random_bool(0.85) { Side::Right } else { Side::Left };
-        let stance = if rng.random_bool(0.35) { Stance::Kneel } else { Stance::Hover };
+        let dominant = if rng.random_bool(0.85) {
+            Side::Right
+        } else {
+            Side::Left
+        };
+        let stance = if rng.random_bool(0.35) {
+            Stance::Kneel
+        } else {
+            Stance::Hover
+        };
         let idle = match rng.random_range(0..3) {
             0 => IdleStyle::Hanging,
             1 => IdleStyle::Clasped,
@@ -129,7 +137,13 @@ impl Diver {
             idle,
             cross_body: rng.random_bool(0.3),
             habits: std::array::from_fn(|_| {
-                std::array::from_fn(|i| if i < 3 { rng.random_range(-0.07..0.07) } else { rng.random_range(-0.3..0.3) })
+                std::array::from_fn(|i| {
+                    if i < 3 {
+                        rng.random_range(-0.07..0.07)
+                    } else {
+                        rng.random_range(-0.3..0.3)
+                    }
+                })
             }),
         }
     }
@@ -161,7 +175,9 @@ pub struct ArmTarget {
 impl ArmTarget {
     /// Blend towards `other`; directions are re-orthonormalised.
     pub fn lerp(&self, other: &ArmTarget, w: f64) -> ArmTarget {
-        let f = (self.f + (other.f - self.f) * w).try_normalize(1e-9).unwrap_or(other.f);
+        let f = (self.f + (other.f - self.f) * w)
+            .try_normalize(1e-9)
+            .unwrap_or(other.f);
         let n0 = self.n + (other.n - self.n) * w;
         let n = (n0 - f * n0.dot(&f)).try_normalize(1e-9).unwrap_or(other.n);
         ArmTarget {
@@ -246,7 +262,11 @@ pub fn skeleton(diver: &Diver, state: &BodyState) -> Skeleton {
         let mirror = |v: V3| V3::new(v.x * s, v.y, v.z);
         let t = &state.arms[side.slot()];
         let (elbow, wrist) = solve_arm(shoulder_c, t.wrist, diver.upper_arm, diver.forearm, t.pole);
-        let hp = HandPose { wrist, f: t.f, n: t.n };
+        let hp = HandPose {
+            wrist,
+            f: t.f,
+            n: t.n,
+        };
         let pts = hand::landmarks(&hp, &t.shape, diver.hand);
         let (sh, el, wr, pinky, index, thumb) = match side {
             Side::Left => (
@@ -278,10 +298,20 @@ pub fn skeleton(diver: &Diver, state: &BodyState) -> Skeleton {
         }
 
         let (hip, knee, ankle, heel, foot) = match side {
-            Side::Left => (pl::LEFT_HIP, pl::LEFT_KNEE, pl::LEFT_ANKLE, pl::LEFT_HEEL, pl::LEFT_FOOT_INDEX),
-            Side::Right => {
-                (pl::RIGHT_HIP, pl::RIGHT_KNEE, pl::RIGHT_ANKLE, pl::RIGHT_HEEL, pl::RIGHT_FOOT_INDEX)
-            }
+            Side::Left => (
+                pl::LEFT_HIP,
+                pl::LEFT_KNEE,
+                pl::LEFT_ANKLE,
+                pl::LEFT_HEEL,
+                pl::LEFT_FOOT_INDEX,
+            ),
+            Side::Right => (
+                pl::RIGHT_HIP,
+                pl::RIGHT_KNEE,
+                pl::RIGHT_ANKLE,
+                pl::RIGHT_HEEL,
+                pl::RIGHT_FOOT_INDEX,
+            ),
         };
         let h = V3::new(diver.hip_half * s, 0.0, 0.0);
         // Flutter kick: the legs swing in antiphase.
@@ -291,8 +321,14 @@ pub fn skeleton(diver: &Diver, state: &BodyState) -> Skeleton {
             q * v
         };
         let (thigh_dir, shin_dir) = match diver.stance {
-            Stance::Hover => (V3::new(0.0, 1.0, 0.18).normalize(), V3::new(0.0, 1.0, 0.45).normalize()),
-            Stance::Kneel => (V3::new(0.02 * s, 0.55, -0.83).normalize(), V3::new(0.0, 0.12, 1.0).normalize()),
+            Stance::Hover => (
+                V3::new(0.0, 1.0, 0.18).normalize(),
+                V3::new(0.0, 1.0, 0.45).normalize(),
+            ),
+            Stance::Kneel => (
+                V3::new(0.02 * s, 0.55, -0.83).normalize(),
+                V3::new(0.0, 0.12, 1.0).normalize(),
+            ),
         };
         let k = h + rot(thigh_dir, swing) * diver.thigh;
         let a = k + rot(shin_dir, swing * 1.5) * diver.shin;

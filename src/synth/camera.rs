@@ -44,7 +44,12 @@ pub struct ViewRanges {
 
 impl Default for ViewRanges {
     fn default() -> Self {
-        ViewRanges { distance: (1.4, 3.0), yaw: 0.6, pitch: 0.25, roll: 0.15 }
+        ViewRanges {
+            distance: (1.4, 3.0),
+            yaw: 0.6,
+            pitch: 0.25,
+            roll: 0.15,
+        }
     }
 }
 
@@ -70,7 +75,14 @@ impl View {
             rng.random_range(0.1..0.4),
             rng.random_range(0.1..0.4),
         ];
-        View { fx, fy, rot, trans, wobble, distance }
+        View {
+            fx,
+            fy,
+            rot,
+            trans,
+            wobble,
+            distance,
+        }
     }
 
     fn rot_at(&self, t: f64) -> UnitQuaternion<f64> {
@@ -104,7 +116,12 @@ fn inside(p: &Point, margin: f64) -> bool {
 pub fn render(view: &View, sk: &Skeleton, t: f64) -> Rendered {
     let rot = view.rot_at(t);
     let cam = |p: &V3| rot * p + view.trans;
-    let xy = |c: &V3| [0.5 + view.fx * c.x / c.z.max(0.05), 0.5 + view.fy * c.y / c.z.max(0.05)];
+    let xy = |c: &V3| {
+        [
+            0.5 + view.fx * c.x / c.z.max(0.05),
+            0.5 + view.fy * c.y / c.z.max(0.05),
+        ]
+    };
 
     let hip = (cam(&sk.pose[pl::LEFT_HIP]) + cam(&sk.pose[pl::RIGHT_HIP])) * 0.5;
     let mut pose = [[0.0; 3]; POSE_LANDMARKS];
@@ -124,18 +141,28 @@ pub fn render(view: &View, sk: &Skeleton, t: f64) -> Rendered {
             *dst = [x, y, view.fx * (c.z - wrist.z) / wrist.z];
         }
         let h = &hands[side];
-        hand_visible[side] =
-            wrist.z > 0.2 && inside(&h[hl::WRIST], 0.0) && inside(&h[hl::MIDDLE_MCP], 0.0) && inside(&h[hl::INDEX_TIP], 0.03);
+        hand_visible[side] = wrist.z > 0.2
+            && inside(&h[hl::WRIST], 0.0)
+            && inside(&h[hl::MIDDLE_MCP], 0.0)
+            && inside(&h[hl::INDEX_TIP], 0.03);
     }
     for side in 0..2 {
         let wrist = cam(&sk.hands[side][hl::WRIST]);
         let size = (sk.hands[side][hl::MIDDLE_MCP] - sk.hands[side][hl::WRIST]).norm();
         let face_on = view.fx * size / wrist.z.max(0.05);
         let h = &hands[side];
-        let d = |i: usize| ((h[i][0] - h[0][0]).powi(2) + ((h[i][1] - h[0][1]) * view.fy / view.fx).powi(2)).sqrt();
+        let d = |i: usize| {
+            ((h[i][0] - h[0][0]).powi(2) + ((h[i][1] - h[0][1]) * view.fy / view.fx).powi(2)).sqrt()
+        };
         let extent = d(hl::MIDDLE_MCP).max(d(hl::INDEX_MCP)).max(d(hl::PINKY_MCP));
         hand_quality[side] = (extent / face_on.max(1e-6)).clamp(0.0, 1.0);
     }
     let pose_visible = inside(&pose[pl::LEFT_SHOULDER], 0.02) && inside(&pose[pl::RIGHT_SHOULDER], 0.02);
-    Rendered { pose, hands, hand_visible, hand_quality, pose_visible }
+    Rendered {
+        pose,
+        hands,
+        hand_visible,
+        hand_quality,
+        pose_visible,
+    }
 }

@@ -35,7 +35,9 @@ impl Degrade {
     }
 
     pub fn parse(s: &str) -> Option<Degrade> {
-        Degrade::ALL.into_iter().find(|d| d.name().eq_ignore_ascii_case(s))
+        Degrade::ALL
+            .into_iter()
+            .find(|d| d.name().eq_ignore_ascii_case(s))
     }
 }
 
@@ -134,16 +136,32 @@ impl Bursty {
     fn new(target: f64, burst: f64, rng: &mut impl Rng) -> Bursty {
         let target = target.clamp(0.0, 1.0);
         if target >= 1.0 {
-            return Bursty { recover: 1.0, fail: 0.0, on: true };
+            return Bursty {
+                recover: 1.0,
+                fail: 0.0,
+                on: true,
+            };
         }
         let recover = (1.0 / burst.max(1.0)).min(1.0);
-        let fail = if target <= 0.0 { 1.0 } else { (recover * (1.0 - target) / target).min(1.0) };
-        Bursty { recover, fail, on: rng.random_bool(target) }
+        let fail = if target <= 0.0 {
+            1.0
+        } else {
+            (recover * (1.0 - target) / target).min(1.0)
+        };
+        Bursty {
+            recover,
+            fail,
+            on: rng.random_bool(target),
+        }
     }
 
     fn step(&mut self, rng: &mut impl Rng) -> bool {
         let was = self.on;
-        self.on = if self.on { !rng.random_bool(self.fail) } else { rng.random_bool(self.recover) };
+        self.on = if self.on {
+            !rng.random_bool(self.fail)
+        } else {
+            rng.random_bool(self.recover)
+        };
         was
     }
 }
@@ -205,13 +223,32 @@ fn noisy(points: &[Point], sigma: f64, offset: [f64; 2], rng: &mut impl Rng) -> 
 fn misfit(r: &Rendered, side: usize, u: f64) -> ([Point; 33], [Point; HAND_LANDMARKS]) {
     let mut pose = r.pose;
     let (sh, el, wr, hand_pts) = if side == 0 {
-        (pl::LEFT_SHOULDER, pl::LEFT_ELBOW, pl::LEFT_WRIST, [pl::LEFT_PINKY, pl::LEFT_INDEX, pl::LEFT_THUMB])
+        (
+            pl::LEFT_SHOULDER,
+            pl::LEFT_ELBOW,
+            pl::LEFT_WRIST,
+            [pl::LEFT_PINKY, pl::LEFT_INDEX, pl::LEFT_THUMB],
+        )
     } else {
-        (pl::RIGHT_SHOULDER, pl::RIGHT_ELBOW, pl::RIGHT_WRIST, [pl::RIGHT_PINKY, pl::RIGHT_INDEX, pl::RIGHT_THUMB])
+        (
+            pl::RIGHT_SHOULDER,
+            pl::RIGHT_ELBOW,
+            pl::RIGHT_WRIST,
+            [pl::RIGHT_PINKY, pl::RIGHT_INDEX, pl::RIGHT_THUMB],
+        )
     };
-    let (other_sh, hip) =
-        if side == 0 { (pl::RIGHT_SHOULDER, pl::LEFT_HIP) } else { (pl::LEFT_SHOULDER, pl::RIGHT_HIP) };
-    let lerp = |a: Point, b: Point, w: f64| [a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w];
+    let (other_sh, hip) = if side == 0 {
+        (pl::RIGHT_SHOULDER, pl::LEFT_HIP)
+    } else {
+        (pl::LEFT_SHOULDER, pl::RIGHT_HIP)
+    };
+    let lerp = |a: Point, b: Point, w: f64| {
+        [
+            a[0] + (b[0] - a[0]) * w,
+            a[1] + (b[1] - a[1]) * w,
+            a[2] + (b[2] - a[2]) * w,
+        ]
+    };
     let fake_wrist = lerp(pose[other_sh], pose[hip], u);
     let fake_elbow = lerp(pose[sh], fake_wrist, 0.5);
     let true_wrist = r.hands[side][hl::WRIST];
@@ -255,9 +292,16 @@ pub fn extract(
     let clip_target = if hand_target >= 1.0 { 1.0 } else { clip_target };
     // A foreshortened hand (pointing at the camera, seen edge-on) is found less often; the detection
     // process is scaled so the clip still lands on its share, moving detections to clearer frames.
-    let shows = |q: f64| if clip_target >= 1.0 { 1.0 } else { (q / QUALITY_FULL).min(1.0) };
+    let shows = |q: f64| {
+        if clip_target >= 1.0 {
+            1.0
+        } else {
+            (q / QUALITY_FULL).min(1.0)
+        }
+    };
     let mut hand_det: [Bursty; 2] = std::array::from_fn(|side| {
-        let mean = rendered.iter().map(|r| shows(r.hand_quality[side])).sum::<f64>() / rendered.len().max(1) as f64;
+        let mean =
+            rendered.iter().map(|r| shows(r.hand_quality[side])).sum::<f64>() / rendered.len().max(1) as f64;
         Bursty::new(clip_target / mean.max(0.2), profile.hand_burst, rng)
     });
     let (mut swap, mut fit) = (Event::default(), Event::default());
@@ -271,7 +315,11 @@ pub fn extract(
         let hand_on = [hand_det[0].step(rng), hand_det[1].step(rng)];
         let swapped = swap.step(profile.swap_rate, profile.swap_len, rng);
         let misfit_on = holistic && pose_on && fit.step(profile.misfit_rate, profile.misfit_len, rng);
-        let offs = [wob[0].step(profile.wobble, rng), wob[1].step(profile.wobble, rng), wob[2].step(profile.wobble, rng)];
+        let offs = [
+            wob[0].step(profile.wobble, rng),
+            wob[1].step(profile.wobble, rng),
+            wob[2].step(profile.wobble, rng),
+        ];
 
         let mut hands: [Option<Vec<f32>>; 2] = [None, None];
         let mut pose = r.pose;

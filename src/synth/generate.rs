@@ -41,7 +41,10 @@ pub fn work_units(opts: &SynthOptions) -> u64 {
 const VARIANTS: [Layout; 2] = [Layout::Holistic, Layout::Hands];
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SynthError + '_ {
-    move |source| SynthError::Io { path: path.to_path_buf(), source }
+    move |source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 fn prepare(out: &Path, overwrite: bool) -> Result<(), SynthError> {
@@ -76,8 +79,11 @@ pub fn generate_with_progress(
     prepare(out, opts.overwrite)?;
     let divers = divers(opts);
 
-    let jobs: Vec<(Gesture, usize)> =
-        opts.classes.iter().flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s))).collect();
+    let jobs: Vec<(Gesture, usize)> = opts
+        .classes
+        .iter()
+        .flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s)))
+        .collect();
     struct Done {
         rel: String,
         group: String,
@@ -100,7 +106,8 @@ pub fn generate_with_progress(
                     if clip.missing(layout).contains(&k) {
                         continue;
                     }
-                    write::write_frame_npy(&dir.join(format!("{k}.npy")), frame).map_err(SynthError::Write)?;
+                    write::write_frame_npy(&dir.join(format!("{k}.npy")), frame)
+                        .map_err(SynthError::Write)?;
                     written[v] += 1;
                 }
                 coverage[v] = Coverage::of(frames);
@@ -119,7 +126,8 @@ pub fn generate_with_progress(
 
     let rows: Vec<(String, String)> = done.iter().map(|d| (d.rel.clone(), d.group.clone())).collect();
     for layout in VARIANTS {
-        write::write_manifest(&out.join(layout.name()).join("manifest.csv"), &rows).map_err(SynthError::Write)?;
+        write::write_manifest(&out.join(layout.name()).join("manifest.csv"), &rows)
+            .map_err(SynthError::Write)?;
     }
 
     let stream_frames: Vec<usize> = (0..opts.streams)
@@ -144,7 +152,11 @@ pub fn generate_with_progress(
     let total = done.len().max(1) as f64;
     let mean_cov = |v: usize| {
         let sum = |f: fn(&Coverage) -> f64| done.iter().map(|d| f(&d.coverage[v])).sum::<f64>() / total;
-        Coverage { pose: sum(|c| c.pose), left_hand: sum(|c| c.left_hand), right_hand: sum(|c| c.right_hand) }
+        Coverage {
+            pose: sum(|c| c.pose),
+            left_hand: sum(|c| c.left_hand),
+            right_hand: sum(|c| c.right_hand),
+        }
     };
     Ok(SynthSummary {
         root: out.to_path_buf(),

@@ -67,7 +67,13 @@ impl Style {
             period: rng.random_range(0.85..1.15),
             side: 0.05 * normal(rng),
             variant: rng.random_bool(0.4),
-            wander: std::array::from_fn(|i| if i < 3 { rng.random_range(0.0..TAU) } else { rng.random_range(0.3..0.8) }),
+            wander: std::array::from_fn(|i| {
+                if i < 3 {
+                    rng.random_range(0.0..TAU)
+                } else {
+                    rng.random_range(0.3..0.8)
+                }
+            }),
             lean,
             fidget: rng
                 .random_bool(0.3)
@@ -109,7 +115,13 @@ const DEFAULT_POLE: [f64; 3] = [0.35, 1.0, 0.4];
 
 fn target(wrist: V3, f: V3, n: V3, shape: HandShape) -> ArmTarget {
     let n = (n - f * n.dot(&f)).normalize();
-    ArmTarget { wrist, f, n, shape, pole: V3::from(DEFAULT_POLE) }
+    ArmTarget {
+        wrist,
+        f,
+        n,
+        shape,
+        pole: V3::from(DEFAULT_POLE),
+    }
 }
 
 /// Canonical shoulder position.
@@ -124,11 +136,21 @@ pub fn idle_arms(d: &Diver, st: &Style, t: f64, tau: f64, breath: f64) -> [ArmTa
     let hang = |k: f64| {
         let wrist = V3::new(d.shoulder_half * 0.95, sh.y + 0.5 * (d.reach() / 0.57), -0.1)
             + st.wander_at(t * 0.7 + k, 0.015);
-        target(wrist, unit(0.05, 1.0, -0.15), unit(-1.0, 0.0, 0.0), HandShape::RELAXED)
+        target(
+            wrist,
+            unit(0.05, 1.0, -0.15),
+            unit(-1.0, 0.0, 0.0),
+            HandShape::RELAXED,
+        )
     };
     let clasp = |k: f64| {
         let wrist = V3::new(0.07, sh.y + 0.40, -0.22) + st.wander_at(t * 0.6 + k, 0.01);
-        target(wrist, unit(-1.0, 0.35, -0.2), unit(0.0, -1.0, 0.2), HandShape::RELAXED)
+        target(
+            wrist,
+            unit(-1.0, 0.35, -0.2),
+            unit(0.0, -1.0, 0.2),
+            HandShape::RELAXED,
+        )
     };
     let inflator = || {
         let wrist = V3::new(0.1, sh.y + 0.2, -0.2) + st.wander_at(t * 0.5, 0.01);
@@ -166,7 +188,12 @@ fn diver_face_height(d: &Diver) -> f64 {
 pub fn swim_arms(d: &Diver, t: f64) -> [ArmTarget; 2] {
     let arm = |k: f64| {
         let wrist = V3::new(d.hip_half + 0.06, 0.02 + 0.02 * (1.1 * TAU * t + k).sin(), -0.05);
-        target(wrist, unit(-0.2, 1.0, 0.3), unit(-1.0, 0.0, 0.0), HandShape::RELAXED)
+        target(
+            wrist,
+            unit(-0.2, 1.0, 0.3),
+            unit(-1.0, 0.0, 0.0),
+            HandShape::RELAXED,
+        )
     };
     [arm(0.0), arm(PI)]
 }
@@ -185,7 +212,11 @@ pub fn acting_side(g: Gesture, d: &Diver) -> Option<Side> {
 
 /// The side a LEFT/RIGHT sign points to.
 fn pointed_side(g: Gesture) -> Side {
-    if g == Gesture::Left { Side::Left } else { Side::Right }
+    if g == Gesture::Left {
+        Side::Left
+    } else {
+        Side::Right
+    }
 }
 
 /// Target of the signalling arm `tau` seconds after the onset of `g`.
@@ -234,12 +265,22 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
         Gesture::Me => {
             let chest = V3::new(0.03, sh.y + 0.16, -0.14);
             let wrist = chest + V3::new(0.1, 0.07 + 0.5 * h, -0.14) * d.hand + held * 0.5;
-            target(wrist, (chest - wrist).normalize(), unit(0.0, 1.0, 0.0), HandShape::POINT)
+            target(
+                wrist,
+                (chest - wrist).normalize(),
+                unit(0.0, 1.0, 0.0),
+                HandShape::POINT,
+            )
         }
         Gesture::You => {
             let e = out_and_back(m, 0.8) * a;
             let wrist = sh + V3::new(0.02, 0.12 + h * 0.5, -0.28 - 0.24 * e) + held * 0.5;
-            target(wrist, unit(0.0, 0.05, -1.0), unit(0.0, 1.0, 0.0), HandShape::POINT)
+            target(
+                wrist,
+                unit(0.0, 0.05, -1.0),
+                unit(0.0, 1.0, 0.0),
+                HandShape::POINT,
+            )
         }
         Gesture::FollowMe => {
             // Point at the buddy, then swing the pointing hand back over the shoulder, repeatedly.
@@ -264,7 +305,11 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
             // being indicated, turning the fingers to point that way.
             let e = out_and_back(m, 1.0);
             let across = acting_side(g, d) != Some(pointed_side(g));
-            let shape = if st.variant { HandShape::POINT } else { HandShape::FLAT };
+            let shape = if st.variant {
+                HandShape::POINT
+            } else {
+                HandShape::FLAT
+            };
             let from = target(
                 V3::new(0.04, sh.y + 0.17 + h * 0.5, -0.32 * r),
                 unit(0.1, 0.05, -1.0),
@@ -280,7 +325,12 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
                     shape,
                 )
             } else {
-                target(sh + V3::new(0.45 * a.min(1.15), 0.04 + h * 0.3, -0.18), unit(1.0, 0.0, -0.2), unit(0.0, 0.6, -0.8), shape)
+                target(
+                    sh + V3::new(0.45 * a.min(1.15), 0.04 + h * 0.3, -0.18),
+                    unit(1.0, 0.0, -0.2),
+                    unit(0.0, 0.6, -0.8),
+                    shape,
+                )
             };
             let mut tg = from.lerp(&to, e);
             tg.pole = V3::new(0.1, 0.6, 1.0);
@@ -289,9 +339,18 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
         Gesture::BuddyUp => {
             // Both index fingers side by side, the pair moved together back and forth.
             let osc = (TAU * m / 0.6).sin() * a;
-            let along = if st.variant { V3::new(0.0, 0.05 * osc, 0.0) } else { V3::new(0.0, 0.02 * osc, -0.06 * osc) };
+            let along = if st.variant {
+                V3::new(0.0, 0.05 * osc, 0.0)
+            } else {
+                V3::new(0.0, 0.02 * osc, -0.06 * osc)
+            };
             let wrist = V3::new(0.05, sh.y + 0.22 + h * 0.5, -0.33 * r) + along;
-            target(wrist, unit(-0.12, -0.35, -1.0), unit(-1.0, 0.0, 0.0), HandShape::POINT)
+            target(
+                wrist,
+                unit(-0.12, -0.35, -1.0),
+                unit(-1.0, 0.0, 0.0),
+                HandShape::POINT,
+            )
         }
         Gesture::None => return idle_arms(d, st, tau, tau, breath)[d.dominant.slot()],
     };
@@ -305,7 +364,14 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
 }
 
 /// Both arms `tau` seconds after the onset of `g`; the arm that does not sign stays idle (`idle`).
-pub fn gesture_arms(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64, idle: [ArmTarget; 2]) -> [ArmTarget; 2] {
+pub fn gesture_arms(
+    g: Gesture,
+    d: &Diver,
+    st: &Style,
+    tau: f64,
+    breath: f64,
+    idle: [ArmTarget; 2],
+) -> [ArmTarget; 2] {
     match acting_side(g, d) {
         Some(side) => {
             let mut arms = idle;
@@ -333,14 +399,27 @@ mod tests {
         let travel = |g: Gesture| {
             let side = acting_side(g, &d).unwrap_or(Side::Right).slot();
             let idle = idle_arms(&d, &st, 0.0, 0.0, 0.0);
-            let pts: Vec<V3> =
-                (0..40).map(|k| gesture_arms(g, &d, &st, 0.3 + k as f64 / 30.0, 0.0, idle)[side].wrist).collect();
+            let pts: Vec<V3> = (0..40)
+                .map(|k| gesture_arms(g, &d, &st, 0.3 + k as f64 / 30.0, 0.0, idle)[side].wrist)
+                .collect();
             pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum::<f64>()
         };
-        for g in [Gesture::You, Gesture::FollowMe, Gesture::Left, Gesture::Right, Gesture::BuddyUp] {
+        for g in [
+            Gesture::You,
+            Gesture::FollowMe,
+            Gesture::Left,
+            Gesture::Right,
+            Gesture::BuddyUp,
+        ] {
             assert!(travel(g) > 0.1, "{g:?} travels {}", travel(g));
         }
-        for g in [Gesture::Ascend, Gesture::Descend, Gesture::Okay, Gesture::Stop, Gesture::Me] {
+        for g in [
+            Gesture::Ascend,
+            Gesture::Descend,
+            Gesture::Okay,
+            Gesture::Stop,
+            Gesture::Me,
+        ] {
             assert!(travel(g) < 0.1, "{g:?} travels {}", travel(g));
         }
     }

@@ -28,20 +28,45 @@ pub struct HandShape {
 
 impl HandShape {
     /// A loose, half-open hand: what a diver's hand does when it is not signalling.
-    pub const RELAXED: HandShape =
-        HandShape { flex: [0.35, 0.42, 0.48, 0.55], spread: 0.25, thumb_abduct: 0.55, thumb_flex: 0.3, pinch: 0.0 };
+    pub const RELAXED: HandShape = HandShape {
+        flex: [0.35, 0.42, 0.48, 0.55],
+        spread: 0.25,
+        thumb_abduct: 0.55,
+        thumb_flex: 0.3,
+        pinch: 0.0,
+    };
     /// Flat hand, fingers together (STOP, LEVEL, sweeps).
-    pub const FLAT: HandShape =
-        HandShape { flex: [0.03, 0.03, 0.04, 0.05], spread: 0.08, thumb_abduct: 0.3, thumb_flex: 0.1, pinch: 0.0 };
+    pub const FLAT: HandShape = HandShape {
+        flex: [0.03, 0.03, 0.04, 0.05],
+        spread: 0.08,
+        thumb_abduct: 0.3,
+        thumb_flex: 0.1,
+        pinch: 0.0,
+    };
     /// Fist with the thumb out (ASCEND, DESCEND).
-    pub const THUMB_OUT: HandShape =
-        HandShape { flex: [0.95, 0.97, 0.97, 0.95], spread: 0.0, thumb_abduct: 1.35, thumb_flex: 0.0, pinch: 0.0 };
+    pub const THUMB_OUT: HandShape = HandShape {
+        flex: [0.95, 0.97, 0.97, 0.95],
+        spread: 0.0,
+        thumb_abduct: 1.35,
+        thumb_flex: 0.0,
+        pinch: 0.0,
+    };
     /// Index finger pointing, the other fingers curled, thumb over them (ME, YOU, FOLLOW_ME, BUDDY_UP).
-    pub const POINT: HandShape =
-        HandShape { flex: [0.02, 0.92, 0.95, 0.95], spread: 0.05, thumb_abduct: 0.45, thumb_flex: 0.85, pinch: 0.0 };
+    pub const POINT: HandShape = HandShape {
+        flex: [0.02, 0.92, 0.95, 0.95],
+        spread: 0.05,
+        thumb_abduct: 0.45,
+        thumb_flex: 0.85,
+        pinch: 0.0,
+    };
     /// Thumb and index tips touching in a ring, other fingers open (OKAY).
-    pub const RING: HandShape =
-        HandShape { flex: [0.5, 0.12, 0.16, 0.22], spread: 0.35, thumb_abduct: 0.7, thumb_flex: 0.35, pinch: 1.0 };
+    pub const RING: HandShape = HandShape {
+        flex: [0.5, 0.12, 0.16, 0.22],
+        spread: 0.35,
+        thumb_abduct: 0.7,
+        thumb_flex: 0.35,
+        pinch: 1.0,
+    };
 
     /// Linear blend towards `other` (`w` = 0 gives `self`).
     pub fn lerp(&self, other: &HandShape, w: f64) -> HandShape {
@@ -78,8 +103,12 @@ pub struct HandPose {
 
 /// Knuckle offsets (along f, towards the thumb) and phalanx lengths (m) of a 19 cm hand.
 const KNUCKLES: [(f64, f64); 4] = [(0.092, 0.027), (0.090, 0.006), (0.084, -0.014), (0.076, -0.032)];
-const PHALANGES: [[f64; 3]; 4] =
-    [[0.042, 0.025, 0.021], [0.047, 0.029, 0.022], [0.044, 0.027, 0.022], [0.034, 0.020, 0.019]];
+const PHALANGES: [[f64; 3]; 4] = [
+    [0.042, 0.025, 0.021],
+    [0.047, 0.029, 0.022],
+    [0.044, 0.027, 0.022],
+    [0.034, 0.020, 0.019],
+];
 /// Fan angle per finger at full spread (radians, positive towards the thumb).
 const FAN: [f64; 4] = [0.2, 0.05, -0.1, -0.24];
 /// Joint angles (MCP, PIP, DIP) at full flexion.
@@ -153,7 +182,11 @@ mod tests {
     use crate::keypoints::layout::hand;
 
     fn pose() -> HandPose {
-        HandPose { wrist: V3::zeros(), f: V3::new(0.0, -1.0, 0.0), n: V3::new(0.0, 0.0, -1.0) }
+        HandPose {
+            wrist: V3::zeros(),
+            f: V3::new(0.0, -1.0, 0.0),
+            n: V3::new(0.0, 0.0, -1.0),
+        }
     }
 
     #[test]
@@ -170,7 +203,11 @@ mod tests {
         let reach = |p: &[V3; 21]| (p[hand::MIDDLE_TIP] - p[hand::WRIST]).norm();
         assert!(reach(&fist) < 0.6 * reach(&open));
         // The extended thumb sticks out to the thumb side (n x f = -x here).
-        assert!(fist[hand::THUMB_TIP].x < -0.05, "thumb tip {:?}", fist[hand::THUMB_TIP]);
+        assert!(
+            fist[hand::THUMB_TIP].x < -0.05,
+            "thumb tip {:?}",
+            fist[hand::THUMB_TIP]
+        );
     }
 
     #[test]

@@ -10,11 +10,11 @@
 pub mod body;
 pub mod camera;
 pub mod degrade;
+mod generate;
 pub mod gestures;
 pub mod hand;
 pub mod stream;
 pub mod timeline;
-mod generate;
 
 use std::path::PathBuf;
 
@@ -80,7 +80,11 @@ impl Default for SynthOptions {
 impl SynthOptions {
     pub fn validate(&self) -> Result<(), SynthError> {
         let bad = |field: &'static str, expected: &str, found: String| {
-            Err(SynthError::Invalid { field, expected: expected.to_string(), found })
+            Err(SynthError::Invalid {
+                field,
+                expected: expected.to_string(),
+                found,
+            })
         };
         if self.clips_per_class == 0 {
             return bad("clips_per_class", "at least 1", "0".into());
@@ -93,13 +97,25 @@ impl SynthOptions {
         }
         let (lo, hi) = self.stream_secs;
         if !(lo.is_finite() && hi.is_finite() && (10.0..=3600.0).contains(&lo) && lo <= hi && hi <= 3600.0) {
-            return bad("stream_secs", "10 <= min <= max <= 3600 seconds", format!("{lo}..{hi}"));
+            return bad(
+                "stream_secs",
+                "10 <= min <= max <= 3600 seconds",
+                format!("{lo}..{hi}"),
+            );
         }
         if self.classes.is_empty() || self.classes.contains(&Gesture::None) {
-            return bad("classes", "one or more SDG11 classes (not NONE)", format!("{:?}", self.classes));
+            return bad(
+                "classes",
+                "one or more SDG11 classes (not NONE)",
+                format!("{:?}", self.classes),
+            );
         }
         if !(0.0..=self.clip_len as f64 / FPS).contains(&self.max_onset) {
-            return bad("max_onset", "0 up to the clip duration (s)", self.max_onset.to_string());
+            return bad(
+                "max_onset",
+                "0 up to the clip duration (s)",
+                self.max_onset.to_string(),
+            );
         }
         Ok(())
     }
@@ -115,7 +131,11 @@ impl SynthOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
     #[error("invalid option {field}: expected {expected}, found {found}")]
-    Invalid { field: &'static str, expected: String, found: String },
+    Invalid {
+        field: &'static str,
+        expected: String,
+        found: String,
+    },
     #[error("{}: already holds generated data; choose an empty folder or pass --force to replace it", .0.display())]
     NotEmpty(PathBuf),
     #[error("{}: {source}", path.display())]
@@ -153,7 +173,9 @@ pub(crate) fn rng_for(seed: u64, tag: u64, a: u64, b: u64) -> ChaCha8Rng {
 
 /// The divers of a set (the same for every degradation level).
 pub fn divers(opts: &SynthOptions) -> Vec<Diver> {
-    (0..opts.divers).map(|id| Diver::sample(id, &mut rng_for(opts.seed, tag::DIVER, 0, id as u64))).collect()
+    (0..opts.divers)
+        .map(|id| Diver::sample(id, &mut rng_for(opts.seed, tag::DIVER, 0, id as u64)))
+        .collect()
 }
 
 /// One generated clip in both extractor variants.
@@ -226,8 +248,16 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
     sign_style.lean = idle_style.lean;
     let tl = Timeline {
         spans: vec![
-            Span { action: Action::Idle, start: 0.0, style: idle_style },
-            Span { action: Action::Sign(gesture), start: onset_s, style: sign_style },
+            Span {
+                action: Action::Idle,
+                start: 0.0,
+                style: idle_style,
+            },
+            Span {
+                action: Action::Sign(gesture),
+                start: onset_s,
+                style: sign_style,
+            },
         ],
         phase: std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU)),
     };
@@ -247,7 +277,13 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
     let fps15 = footage.random_bool(p.fps15).then(|| footage.random_range(0..2));
     let run = |layout: Layout, t: u64| {
         let mut r = rng_for(opts.seed, t, key.0, key.1);
-        degrade::extract(&rendered, layout, &Profile::new(opts.degrade, layout), fps15, &mut r)
+        degrade::extract(
+            &rendered,
+            layout,
+            &Profile::new(opts.degrade, layout),
+            fps15,
+            &mut r,
+        )
     };
     let mut files = rng_for(opts.seed, tag::FILES, key.0, key.1);
     let mut missing = |layout: Layout| {
@@ -289,9 +325,14 @@ pub fn clip_frames(opts: &SynthOptions, gesture: Gesture, seq: usize, layout: La
 pub fn synth_clips(opts: &SynthOptions) -> Vec<SynthClip> {
     use rayon::prelude::*;
     let divers = divers(opts);
-    let jobs: Vec<(Gesture, usize)> =
-        opts.classes.iter().flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s))).collect();
-    jobs.par_iter().map(|(g, s)| clip_with(opts, &divers, *g, *s)).collect()
+    let jobs: Vec<(Gesture, usize)> = opts
+        .classes
+        .iter()
+        .flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s)))
+        .collect();
+    jobs.par_iter()
+        .map(|(g, s)| clip_with(opts, &divers, *g, *s))
+        .collect()
 }
 
 /// The set as loaded clips in `layout`, with diver groups (no files involved).
@@ -320,7 +361,12 @@ pub fn recordings(opts: &SynthOptions, layout: Layout) -> Vec<Recording> {
         .into_par_iter()
         .map(|i| {
             let r = stream::recording(opts, &divers, i);
-            Recording { name: r.name.clone(), frames: r.frames(layout).to_vec(), fps: FPS, segments: r.segments }
+            Recording {
+                name: r.name.clone(),
+                frames: r.frames(layout).to_vec(),
+                fps: FPS,
+                segments: r.segments,
+            }
         })
         .collect()
 }

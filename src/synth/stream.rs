@@ -41,13 +41,21 @@ impl SynthRecording {
 fn plan<R: Rng>(diver: &Diver, classes: &[Gesture], secs: f64, rng: &mut R) -> Timeline {
     let mut spans = Vec::new();
     let mut t = 0.0;
-    let span = |action: Action, start: f64, rng: &mut R| Span { action, start, style: Style::sample(diver, rng) };
+    let span = |action: Action, start: f64, rng: &mut R| Span {
+        action,
+        start,
+        style: Style::sample(diver, rng),
+    };
     spans.push(span(Action::Idle, 0.0, rng));
     t += rng.random_range(1.5..4.0);
     let mut home = V3::zeros();
     while t < secs - 3.0 {
         if rng.random_bool(0.22) {
-            let to = V3::new(rng.random_range(-0.45..0.45), rng.random_range(-0.12..0.12), rng.random_range(-0.3..0.4));
+            let to = V3::new(
+                rng.random_range(-0.45..0.45),
+                rng.random_range(-0.12..0.12),
+                rng.random_range(-0.3..0.4),
+            );
             let heading = if to.x >= home.x { -1.0 } else { 1.0 };
             home = to;
             spans.push(span(Action::Swim { to, heading }, t, rng));
@@ -66,7 +74,10 @@ fn plan<R: Rng>(diver: &Diver, classes: &[Gesture], secs: f64, rng: &mut R) -> T
         spans.push(span(Action::Idle, t, rng));
         t += rng.random_range(1.0..3.5);
     }
-    Timeline { spans, phase: std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU)) }
+    Timeline {
+        spans,
+        phase: std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU)),
+    }
 }
 
 /// Ground truth: sign spans keep their label, everything else is `NONE`, adjacent `NONE`s merged.
@@ -74,7 +85,10 @@ fn segments(tl: &Timeline, frames: usize) -> Vec<Segment> {
     let mut out: Vec<Segment> = Vec::new();
     for (k, span) in tl.spans.iter().enumerate() {
         let start = ((span.start * FPS).round() as usize).min(frames);
-        let end = tl.spans.get(k + 1).map_or(frames, |n| ((n.start * FPS).round() as usize).min(frames));
+        let end = tl
+            .spans
+            .get(k + 1)
+            .map_or(frames, |n| ((n.start * FPS).round() as usize).min(frames));
         if end <= start {
             continue;
         }
@@ -98,7 +112,10 @@ pub fn recording(opts: &SynthOptions, divers: &[Diver], index: usize) -> SynthRe
     let secs = if hi > lo { rng.random_range(lo..hi) } else { lo };
     let tl = plan(diver, &opts.classes, secs, &mut rng);
     let frames = (secs * FPS).round() as usize;
-    let ranges = ViewRanges { distance: (1.8, 3.2), ..ViewRanges::default() };
+    let ranges = ViewRanges {
+        distance: (1.8, 3.2),
+        ..ViewRanges::default()
+    };
     let chest = V3::new(0.0, -0.75 * diver.torso, 0.0);
     let view = View::sample(&mut rng, &ranges, chest);
     let rendered: Vec<camera::Rendered> = (0..frames)
@@ -113,7 +130,13 @@ pub fn recording(opts: &SynthOptions, divers: &[Diver], index: usize) -> SynthRe
     let fps15 = footage.random_bool(p.fps15).then(|| footage.random_range(0..2));
     let extract = |layout: Layout, t: u64| {
         let mut r = rng_for(opts.seed, t, 0, index as u64);
-        degrade::extract(&rendered, layout, &Profile::new(opts.degrade, layout), fps15, &mut r)
+        degrade::extract(
+            &rendered,
+            layout,
+            &Profile::new(opts.degrade, layout),
+            fps15,
+            &mut r,
+        )
     };
     SynthRecording {
         name: format!("stream_{:03}", index + 1),

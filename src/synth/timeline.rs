@@ -15,7 +15,10 @@ use crate::gesture::Gesture;
 pub enum Action {
     Idle,
     /// Swim across to a new spot, `to` being the hip-centre offset (m) reached at the end.
-    Swim { to: V3, heading: f64 },
+    Swim {
+        to: V3,
+        heading: f64,
+    },
     Sign(Gesture),
 }
 
@@ -78,7 +81,12 @@ impl Timeline {
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), st.lean + 0.02 * breath);
         let idle = gestures::idle_arms(d, st, t, tau, breath);
         match span.action {
-            Action::Idle => Eval { arms: idle, rot: sway, pos: self.home(k) + drift, kick: 0.0 },
+            Action::Idle => Eval {
+                arms: idle,
+                rot: sway,
+                pos: self.home(k) + drift,
+                kick: 0.0,
+            },
             Action::Sign(g) => Eval {
                 arms: gestures::gesture_arms(g, d, st, tau, breath, idle),
                 rot: sway,
@@ -87,7 +95,11 @@ impl Timeline {
             },
             Action::Swim { to, heading } => {
                 let from = if k == 0 { V3::zeros() } else { self.home(k - 1) };
-                let dur = self.spans.get(k + 1).map_or(4.0, |n| n.start - span.start).max(0.5);
+                let dur = self
+                    .spans
+                    .get(k + 1)
+                    .map_or(4.0, |n| n.start - span.start)
+                    .max(0.5);
                 let w = smoothstep(tau / dur);
                 // Prone and turned side-on while crossing; the turn eases in and out with the travel.
                 let turn = (std::f64::consts::PI * w).sin().max(0.0).powf(0.3);
@@ -129,6 +141,13 @@ impl Timeline {
             }
         }
         let head_yaw = 0.08 * (TAU * 0.13 * t + self.phase[3]).sin();
-        BodyState { arms: e.arms, root_rot: e.rot, root_pos: e.pos, breath, kick: e.kick, head_yaw }
+        BodyState {
+            arms: e.arms,
+            root_rot: e.rot,
+            root_pos: e.pos,
+            breath,
+            kick: e.kick,
+            head_yaw,
+        }
     }
 }

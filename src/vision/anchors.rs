@@ -85,8 +85,20 @@ mod tests {
     #[test]
     fn first_and_last_anchor_centres() {
         let a = generate(&PALM);
-        assert_eq!(a[0], Anchor { x: 0.5 / 24.0, y: 0.5 / 24.0 });
+        assert_eq!(
+            a[0],
+            Anchor {
+                x: 0.5 / 24.0,
+                y: 0.5 / 24.0
+            }
+        );
         assert_eq!(a[1], a[0]);
-        assert_eq!(*a.last().unwrap(), Anchor { x: 11.5 / 12.0, y: 11.5 / 12.0 });
+        assert_eq!(
+            *a.last().unwrap(),
+            Anchor {
+                x: 11.5 / 12.0,
+                y: 11.5 / 12.0
+            }
+        );
     }
 }

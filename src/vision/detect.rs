@@ -27,12 +27,22 @@ pub struct DecodeOptions {
 }
 
 /// palm_detection: 18 values per anchor (box + 7 keypoints).
-pub const PALM_DECODE: DecodeOptions =
-    DecodeOptions { num_coords: 18, num_keypoints: 7, scale: 192.0, score_clipping: 100.0, min_score: 0.5 };
+pub const PALM_DECODE: DecodeOptions = DecodeOptions {
+    num_coords: 18,
+    num_keypoints: 7,
+    scale: 192.0,
+    score_clipping: 100.0,
+    min_score: 0.5,
+};
 
 /// pose_detection: 12 values per anchor (box + 4 keypoints).
-pub const POSE_DECODE: DecodeOptions =
-    DecodeOptions { num_coords: 12, num_keypoints: 4, scale: 224.0, score_clipping: 100.0, min_score: 0.5 };
+pub const POSE_DECODE: DecodeOptions = DecodeOptions {
+    num_coords: 12,
+    num_keypoints: 4,
+    scale: 224.0,
+    score_clipping: 100.0,
+    min_score: 0.5,
+};
 
 /// IoU above which weighted NMS merges detections.
 pub const NMS_IOU: f32 = 0.3;
@@ -62,7 +72,12 @@ pub fn decode(boxes: &[f32], scores: &[f32], anchors: &[Anchor], opts: &DecodeOp
             continue;
         }
         let keypoints = (0..opts.num_keypoints)
-            .map(|k| (b[4 + 2 * k] / opts.scale + a.x, b[4 + 2 * k + 1] / opts.scale + a.y))
+            .map(|k| {
+                (
+                    b[4 + 2 * k] / opts.scale + a.x,
+                    b[4 + 2 * k + 1] / opts.scale + a.y,
+                )
+            })
             .collect();
         out.push(Detection {
             score,
@@ -135,7 +150,11 @@ mod tests {
     use super::*;
 
     fn det(score: f32, x: f32) -> Detection {
-        Detection { score, bbox: [x, 0.0, x + 1.0, 1.0], keypoints: vec![(x, 0.5)] }
+        Detection {
+            score,
+            bbox: [x, 0.0, x + 1.0, 1.0],
+            keypoints: vec![(x, 0.5)],
+        }
     }
 
     #[test]
@@ -147,14 +166,25 @@ mod tests {
         assert!((out[0].bbox[0] - expect).abs() < 1e-6);
         assert!((out[0].keypoints[0].0 - expect).abs() < 1e-6);
         assert_eq!(out[1].bbox[0], 5.0);
-        assert_eq!(weighted_nms(vec![det(0.6, 0.2), det(0.9, 0.0), det(0.8, 5.0)], NMS_IOU, 1).len(), 1);
+        assert_eq!(
+            weighted_nms(vec![det(0.6, 0.2), det(0.9, 0.0), det(0.8, 5.0)], NMS_IOU, 1).len(),
+            1
+        );
     }
 
     #[test]
     fn decode_applies_threshold_and_anchor_offsets() {
         let anchors = [Anchor { x: 0.5, y: 0.5 }, Anchor { x: 0.25, y: 0.25 }];
-        let opts = DecodeOptions { num_coords: 6, num_keypoints: 1, scale: 100.0, score_clipping: 100.0, min_score: 0.5 };
-        let boxes = [10.0, 0.0, 20.0, 20.0, 0.0, 10.0, /* second */ 0.0, 0.0, 10.0, 10.0, 0.0, 0.0];
+        let opts = DecodeOptions {
+            num_coords: 6,
+            num_keypoints: 1,
+            scale: 100.0,
+            score_clipping: 100.0,
+            min_score: 0.5,
+        };
+        let boxes = [
+            10.0, 0.0, 20.0, 20.0, 0.0, 10.0, /* second */ 0.0, 0.0, 10.0, 10.0, 0.0, 0.0,
+        ];
         let d = decode(&boxes, &[3.0, -3.0], &anchors, &opts);
         assert_eq!(d.len(), 1);
         assert!((d[0].bbox[0] - 0.5).abs() < 1e-6 && (d[0].bbox[2] - 0.7).abs() < 1e-6);

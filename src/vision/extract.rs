@@ -93,8 +93,10 @@ pub struct ExtractReport {
 /// Write one frame as the authors do: a 1-D float64 .npy of the layout vector.
 pub fn write_frame_npy(path: &Path, frame: &Frame) -> Result<(), VisionError> {
     let values: Vec<f64> = frame.values().iter().map(|v| *v as f64).collect();
-    npyz::to_file_1d(path, values)
-        .map_err(|e| VisionError::Write { path: path.to_path_buf(), reason: e.to_string() })
+    npyz::to_file_1d(path, values).map_err(|e| VisionError::Write {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
 }
 
 /// Extract every frame of `video` into `out_dir/<frame>.npy` (frames numbered from 0).
@@ -107,8 +109,10 @@ pub fn extract_video(
     let start = Instant::now();
     let mut source = FrameSource::open(SourceSpec::File(video.to_path_buf()))?;
     extractor.reset();
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| VisionError::Write { path: out_dir.to_path_buf(), reason: e.to_string() })?;
+    std::fs::create_dir_all(out_dir).map_err(|e| VisionError::Write {
+        path: out_dir.to_path_buf(),
+        reason: e.to_string(),
+    })?;
     let mut bgr = Mat::default();
     let mut n = 0u64;
     let mut counts = [0u64; 3];
@@ -149,12 +153,16 @@ fn is_video(p: &Path) -> bool {
 /// The class of an SDG11 video file name (`FOLLOW_ME_TANK-LOWVIZ_front_ab12.mp4` -> FollowMe).
 pub fn class_from_file_name(stem: &str) -> Option<Gesture> {
     let tokens: Vec<&str> = stem.split('_').collect();
-    (1..=tokens.len().min(3)).rev().find_map(|k| Gesture::parse_name(&tokens[..k].join("_")))
+    (1..=tokens.len().min(3))
+        .rev()
+        .find_map(|k| Gesture::parse_name(&tokens[..k].join("_")))
 }
 
 /// The recording environment of an SDG11 file name (`TANK-LOWVIZ`), used as the split group.
 fn environment_from_file_name(stem: &str) -> Option<String> {
-    stem.split('_').find(|t| ENVIRONMENTS.iter().any(|e| t.split('-').next() == Some(*e))).map(str::to_string)
+    stem.split('_')
+        .find(|t| ENVIRONMENTS.iter().any(|e| t.split('-').next() == Some(*e)))
+        .map(str::to_string)
 }
 
 /// Extract a folder into the SDG11 layout. Videos are taken from class-named subfolders
@@ -164,21 +172,31 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
     let start = Instant::now();
     let mut extractor = Extractor::new(opts.mode, opts.pipeline.clone())?;
     let mut report = ExtractReport::default();
-    let io_err = |p: &Path, e: std::io::Error| VisionError::Open { what: p.display().to_string(), reason: e.to_string() };
+    let io_err = |p: &Path, e: std::io::Error| VisionError::Open {
+        what: p.display().to_string(),
+        reason: e.to_string(),
+    };
 
     // (video, class, group)
     let mut jobs: Vec<(PathBuf, Option<Gesture>, String)> = Vec::new();
     if input.is_file() {
         jobs.push((input.to_path_buf(), None, String::new()));
     } else {
-        let mut entries: Vec<PathBuf> =
-            std::fs::read_dir(input).map_err(|e| io_err(input, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(input)
+            .map_err(|e| io_err(input, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
         entries.sort();
         for path in entries {
-            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
             if path.is_dir() {
                 let Some(class) = Gesture::parse_name(&name) else {
-                    report.ignored.push(format!("{name}/ (not a class name: {})", Gesture::known_names()));
+                    report
+                        .ignored
+                        .push(format!("{name}/ (not a class name: {})", Gesture::known_names()));
                     continue;
                 };
                 let mut vids: Vec<PathBuf> = std::fs::read_dir(&path)
@@ -188,18 +206,26 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
                     .collect();
                 vids.sort();
                 for v in vids {
-                    let stem = v.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                    let stem = v
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().into_owned())
+                        .unwrap_or_default();
                     let group = environment_from_file_name(&stem).unwrap_or_else(|| format!("{name}/{stem}"));
                     jobs.push((v, Some(class), group));
                 }
             } else if is_video(&path) {
-                let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let stem = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 match class_from_file_name(&stem) {
                     Some(class) => {
                         let group = environment_from_file_name(&stem).unwrap_or_else(|| stem.clone());
                         jobs.push((path, Some(class), group));
                     }
-                    None => report.ignored.push(format!("{name} (no class name at the start of the file name)")),
+                    None => report
+                        .ignored
+                        .push(format!("{name} (no class name at the start of the file name)")),
                 }
             }
         }
@@ -211,8 +237,10 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} videos {msg} [{elapsed_precise}<{eta}]")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} videos {msg} [{elapsed_precise}<{eta}]",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut seq_per_class = [0usize; Gesture::ALL.len()];
     let mut manifest = String::from("clip,group\n");
@@ -225,7 +253,12 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
             }
             None => (out.to_path_buf(), ".".to_string()),
         };
-        bar.set_message(video.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+        bar.set_message(
+            video
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        );
         let frames_bar = bar.clone();
         match extract_video(&mut extractor, &video, &dir, |n| {
             if n % 10 == 0 {
@@ -257,7 +290,10 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
     bar.finish_and_clear();
     if !input.is_file() && !report.videos.is_empty() {
         let path = out.join("manifest.csv");
-        std::fs::write(&path, manifest).map_err(|e| VisionError::Write { path, reason: e.to_string() })?;
+        std::fs::write(&path, manifest).map_err(|e| VisionError::Write {
+            path,
+            reason: e.to_string(),
+        })?;
     }
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
@@ -269,11 +305,17 @@ mod tests {
 
     #[test]
     fn sdg11_file_names_give_class_and_group() {
-        assert_eq!(class_from_file_name("FOLLOW_ME_TANK-LOWVIZ_front_ab12"), Some(Gesture::FollowMe));
+        assert_eq!(
+            class_from_file_name("FOLLOW_ME_TANK-LOWVIZ_front_ab12"),
+            Some(Gesture::FollowMe)
+        );
         assert_eq!(class_from_file_name("ME_SEA_left_00ff"), Some(Gesture::Me));
         assert_eq!(class_from_file_name("BUDDY_UP_REEF_x_1"), Some(Gesture::BuddyUp));
         assert_eq!(class_from_file_name("holiday_video"), None);
-        assert_eq!(environment_from_file_name("FOLLOW_ME_TANK-LOWVIZ_front_ab12").as_deref(), Some("TANK-LOWVIZ"));
+        assert_eq!(
+            environment_from_file_name("FOLLOW_ME_TANK-LOWVIZ_front_ab12").as_deref(),
+            Some("TANK-LOWVIZ")
+        );
         assert_eq!(environment_from_file_name("clip"), None);
     }
 }

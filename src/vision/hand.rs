@@ -10,16 +10,32 @@ use super::anchors::{self, Anchor};
 use super::detect::{self, Detection};
 use super::ort_model::OrtModel;
 use super::pose::two_outputs;
-use super::roi::{ImageSize, NormRect, RectTransform, alignment_rect, full_image, remove_letterbox, rotation_to_target};
+use super::roi::{
+    ImageSize, NormRect, RectTransform, alignment_rect, full_image, remove_letterbox, rotation_to_target,
+};
 use super::tensor::{Border, Cropper, TensorSpec};
 use super::{Landmark, VisionError};
 
 pub const HAND_LANDMARKS: usize = 21;
 
-const PALM_INPUT: TensorSpec = TensorSpec { width: 192, height: 192, range: (0.0, 1.0), border: Border::Zero };
-const HAND_INPUT: TensorSpec = TensorSpec { width: 224, height: 224, range: (0.0, 1.0), border: Border::Replicate };
-const RECROP_INPUT: TensorSpec =
-    TensorSpec { width: 256, height: 256, range: (0.0, 1.0), border: Border::Replicate };
+const PALM_INPUT: TensorSpec = TensorSpec {
+    width: 192,
+    height: 192,
+    range: (0.0, 1.0),
+    border: Border::Zero,
+};
+const HAND_INPUT: TensorSpec = TensorSpec {
+    width: 224,
+    height: 224,
+    range: (0.0, 1.0),
+    border: Border::Replicate,
+};
+const RECROP_INPUT: TensorSpec = TensorSpec {
+    width: 256,
+    height: 256,
+    range: (0.0, 1.0),
+    border: Border::Replicate,
+};
 /// Palm detection -> hand ROI: 2.6x, moved half a box towards the fingers, square.
 const PALM_TO_ROI: RectTransform = RectTransform::new(2.6, -0.5);
 /// Hand landmarks -> next frame's ROI.
@@ -52,7 +68,13 @@ impl HandLandmarks {
     pub fn as_landmarks(&self) -> Vec<Landmark> {
         self.landmarks
             .iter()
-            .map(|p| Landmark { x: p[0], y: p[1], z: p[2], visibility: 1.0, presence: 1.0 })
+            .map(|p| Landmark {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+                visibility: 1.0,
+                presence: 1.0,
+            })
             .collect()
     }
 }
@@ -67,7 +89,11 @@ pub struct PalmDetector {
 
 impl PalmDetector {
     pub fn load(dir: &Path, lite: bool, threads: usize, min_score: f32) -> Result<PalmDetector, VisionError> {
-        let name = if lite { "palm_detection_lite" } else { "palm_detection_full" };
+        let name = if lite {
+            "palm_detection_lite"
+        } else {
+            "palm_detection_full"
+        };
         Ok(PalmDetector {
             model: OrtModel::load(dir, name, [1, 192, 192, 3], threads)?,
             anchors: anchors::generate(&anchors::PALM),
@@ -81,8 +107,15 @@ impl PalmDetector {
         let prepared = self.cropper.prepare(rgb, full_image(), &PALM_INPUT)?;
         let out = self.model.run(&prepared.data)?;
         let (boxes, scores) = two_outputs(&out, self.anchors.len(), 18, "palm_detection")?;
-        let opts = detect::DecodeOptions { min_score: self.min_score, ..detect::PALM_DECODE };
-        let mut dets = detect::weighted_nms(detect::decode(boxes, scores, &self.anchors, &opts), detect::NMS_IOU, 0);
+        let opts = detect::DecodeOptions {
+            min_score: self.min_score,
+            ..detect::PALM_DECODE
+        };
+        let mut dets = detect::weighted_nms(
+            detect::decode(boxes, scores, &self.anchors, &opts),
+            detect::NMS_IOU,
+            0,
+        );
         dets.truncate(max);
         for d in &mut dets {
             d.remove_letterbox(&prepared.padding);
@@ -143,7 +176,11 @@ impl HandRecrop {
         let out = self.model.run(&prepared.data)?;
         let raw = out.first().map(Vec::as_slice).unwrap_or(&[]);
         if raw.len() != 4 {
-            return Err(VisionError::OutputShape { what: "hand_recrop", expected: 4, found: raw.len() });
+            return Err(VisionError::OutputShape {
+                what: "hand_recrop",
+                expected: 4,
+                found: raw.len(),
+            });
         }
         let size = RECROP_INPUT.width as f32;
         let pt = |i: usize| {
@@ -163,7 +200,11 @@ pub struct HandLandmarker {
 
 impl HandLandmarker {
     pub fn load(dir: &Path, lite: bool, threads: usize) -> Result<HandLandmarker, VisionError> {
-        let name = if lite { "hand_landmark_lite" } else { "hand_landmark_full" };
+        let name = if lite {
+            "hand_landmark_lite"
+        } else {
+            "hand_landmark_full"
+        };
         Ok(HandLandmarker {
             model: OrtModel::load(dir, name, [1, 224, 224, 3], threads)?,
             cropper: Cropper::default(),
@@ -177,7 +218,11 @@ impl HandLandmarker {
         let what = "hand_landmark";
         let raw = out.first().map(Vec::as_slice).unwrap_or(&[]);
         if raw.len() != HAND_LANDMARKS * 3 {
-            return Err(VisionError::OutputShape { what, expected: HAND_LANDMARKS * 3, found: raw.len() });
+            return Err(VisionError::OutputShape {
+                what,
+                expected: HAND_LANDMARKS * 3,
+                found: raw.len(),
+            });
         }
         let score = out.get(1).and_then(|v| v.first().copied()).unwrap_or(0.0);
         let handedness_left = out.get(2).and_then(|v| v.first().copied()).unwrap_or(0.5);
@@ -189,6 +234,11 @@ impl HandLandmarker {
             let (px, py) = rect.project(x, y);
             *dst = [px, py, p[2] / size / Z_NORMALIZE * rect.width];
         }
-        Ok(HandLandmarks { landmarks, score, handedness_left, roi })
+        Ok(HandLandmarks {
+            landmarks,
+            score,
+            handedness_left,
+            roi,
+        })
     }
 }

@@ -35,13 +35,20 @@ pub struct Hands {
 
 /// Axis-aligned bounds of a rect ignoring rotation (as AssociationNormRectCalculator compares them).
 fn plain_bounds(r: &NormRect) -> [f32; 4] {
-    [r.x_center - r.width / 2.0, r.y_center - r.height / 2.0, r.x_center + r.width / 2.0, r.y_center + r.height / 2.0]
+    [
+        r.x_center - r.width / 2.0,
+        r.y_center - r.height / 2.0,
+        r.x_center + r.width / 2.0,
+        r.y_center + r.height / 2.0,
+    ]
 }
 
 impl Hands {
     pub fn new(opts: PipelineOptions) -> Result<Hands, VisionError> {
         let dir = opts.model_dir.clone();
-        let smooth = opts.smoothing.unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
+        let smooth = opts
+            .smoothing
+            .unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
         Ok(Hands {
             palm: PalmDetector::load(&dir, opts.lite_hands, opts.threads, opts.min_detection_confidence)?,
             hand: HandLandmarker::load(&dir, opts.lite_hands, opts.threads)?,
@@ -72,14 +79,19 @@ impl Hands {
     pub fn detect_hands(&mut self, rgb: &Mat) -> Result<Vec<HandLandmarks>, VisionError> {
         let image = image_size(rgb);
         let tracking = !self.opts.static_image_mode;
-        let tracked_rois: Vec<NormRect> =
-            if tracking { self.tracked.iter().map(|h| h.tracking_roi(image)).collect() } else { Vec::new() };
+        let tracked_rois: Vec<NormRect> = if tracking {
+            self.tracked.iter().map(|h| h.tracking_roi(image)).collect()
+        } else {
+            Vec::new()
+        };
         let mut rois = Vec::new();
         if tracked_rois.len() < MAX_HANDS {
             self.detector_runs += 1;
             for d in self.palm.detect(rgb, MAX_HANDS)? {
                 let roi = palm_roi(&d, image);
-                let same = tracked_rois.iter().any(|t| iou(plain_bounds(t), plain_bounds(&roi)) > SAME_HAND_IOU);
+                let same = tracked_rois
+                    .iter()
+                    .any(|t| iou(plain_bounds(t), plain_bounds(&roi)) > SAME_HAND_IOU);
                 if !same {
                     rois.push(roi);
                 }
@@ -103,10 +115,18 @@ impl Hands {
         let mut slots: [Option<HandLandmarks>; 2] = [None, None];
         let mut order: Vec<HandLandmarks> = found;
         // Most confident handedness first, so it keeps its labelled slot.
-        order.sort_by(|a, b| (b.handedness_left - 0.5).abs().total_cmp(&(a.handedness_left - 0.5).abs()));
+        order.sort_by(|a, b| {
+            (b.handedness_left - 0.5)
+                .abs()
+                .total_cmp(&(a.handedness_left - 0.5).abs())
+        });
         for h in order {
             let labelled = if h.handedness_left > 0.5 { 1 } else { 0 };
-            let slot = if slots[labelled].is_none() { labelled } else { 1 - labelled };
+            let slot = if slots[labelled].is_none() {
+                labelled
+            } else {
+                1 - labelled
+            };
             slots[slot] = Some(h);
         }
         let mut frame = Frame::empty(Layout::Hands);
@@ -123,6 +143,10 @@ impl Hands {
                 None => self.smoothers[i].reset(),
             }
         }
-        Ok(Extraction { frame, pose: None, hands: slots })
+        Ok(Extraction {
+            frame,
+            pose: None,
+            hands: slots,
+        })
     }
 }

@@ -43,7 +43,9 @@ impl Holistic {
     pub fn new(opts: PipelineOptions) -> Result<Holistic, VisionError> {
         let dir = opts.model_dir.clone();
         let t = opts.threads;
-        let smooth = opts.smoothing.unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
+        let smooth = opts
+            .smoothing
+            .unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
         Ok(Holistic {
             detector: PoseDetector::load(&dir, t, opts.min_detection_confidence)?,
             pose: PoseLandmarker::load(&dir, t)?,
@@ -52,7 +54,11 @@ impl Holistic {
             rgb: Mat::default(),
             pose_roi: None,
             prev_hands: [None, None],
-            smoothers: [LandmarkSmoother::new(smooth), LandmarkSmoother::new(smooth), LandmarkSmoother::new(smooth)],
+            smoothers: [
+                LandmarkSmoother::new(smooth),
+                LandmarkSmoother::new(smooth),
+                LandmarkSmoother::new(smooth),
+            ],
             detector_runs: 0,
             opts,
         })
@@ -80,7 +86,11 @@ impl Holistic {
     pub fn process_rgb(&mut self, rgb: &Mat, t: f64) -> Result<Extraction, VisionError> {
         let image = image_size(rgb);
         let tracking = !self.opts.static_image_mode;
-        let mut result = Extraction { frame: Frame::empty(Layout::Holistic), pose: None, hands: [None, None] };
+        let mut result = Extraction {
+            frame: Frame::empty(Layout::Holistic),
+            pose: None,
+            hands: [None, None],
+        };
         let roi = match self.pose_roi.filter(|_| tracking) {
             Some(roi) => roi,
             None => {
@@ -128,7 +138,11 @@ impl Holistic {
                 }
             };
             if let Some(h) = &hand {
-                let part = if side == 0 { Part::LeftHand } else { Part::RightHand };
+                let part = if side == 0 {
+                    Part::LeftHand
+                } else {
+                    Part::RightHand
+                };
                 let v: Vec<f32> = h.landmarks.iter().flatten().copied().collect();
                 result.frame.set_part(part, &v);
             }
@@ -151,10 +165,17 @@ impl Holistic {
             return Ok(None);
         }
         let recrop_roi = self.recrop.run(rgb, pose_hand_roi(wrist, pinky, index, image))?;
-        let roi = match self.prev_hands[side].as_ref().filter(|_| !self.opts.static_image_mode) {
+        let roi = match self.prev_hands[side]
+            .as_ref()
+            .filter(|_| !self.opts.static_image_mode)
+        {
             Some(prev) => {
                 let prev_roi = prev.tracking_roi(image);
-                if keep_tracking(prev, &prev_roi, &recrop_roi, image) { prev_roi } else { recrop_roi }
+                if keep_tracking(prev, &prev_roi, &recrop_roi, image) {
+                    prev_roi
+                } else {
+                    recrop_roi
+                }
             }
             None => recrop_roi,
         };
@@ -186,7 +207,10 @@ fn keep_tracking(prev: &HandLandmarks, prev_rect: &NormRect, recrop: &NormRect, 
         && (py - ry).abs() <= rh * TRACK_TRANSLATION
         && (prev_rect.width * image.w() - rw).abs() <= rw * TRACK_SCALE
         && (prev_rect.height * image.h() - rh).abs() <= rh * TRACK_SCALE;
-    let (hw, hh) = (rw * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0, rh * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0);
+    let (hw, hh) = (
+        rw * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0,
+        rh * (1.0 + TRACK_LANDMARK_MARGIN) / 2.0,
+    );
     let inside = prev.landmarks.iter().all(|p| {
         let (x, y) = rot(p[0], p[1]);
         (rx - hw) < x && x < (rx + hw) && (ry - hh) < y && y < (ry + hh)

@@ -47,7 +47,11 @@ pub enum VisionError {
     #[error("ONNX Runtime: {0}")]
     Runtime(String),
     #[error("model output has {found} values, expected {expected} ({what})")]
-    OutputShape { what: &'static str, expected: usize, found: usize },
+    OutputShape {
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
     #[error("cannot open {what}: {reason}")]

@@ -14,7 +14,9 @@ pub fn default_model_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("DIVERLINK_MEDIAPIPE_DIR") {
         return PathBuf::from(dir);
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models").join("mediapipe")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join("mediapipe")
 }
 
 static ENV: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
@@ -25,9 +27,16 @@ fn environment() -> Result<&'static ort::environment::Environment, VisionError> 
         let path = std::env::var_os("ORT_DYLIB_PATH").ok_or_else(|| {
             "ORT_DYLIB_PATH is not set; run scripts/setup.sh and `source .venv/diverlink.env`".to_string()
         })?;
-        let builder = ort::init_from(&path)
-            .map_err(|e| format!("cannot load ONNX Runtime from {}: {e}", Path::new(&path).display()))?;
-        builder.with_name("diverlink-vision").build().map_err(|e| e.to_string())
+        let builder = ort::init_from(&path).map_err(|e| {
+            format!(
+                "cannot load ONNX Runtime from {}: {e}",
+                Path::new(&path).display()
+            )
+        })?;
+        builder
+            .with_name("diverlink-vision")
+            .build()
+            .map_err(|e| e.to_string())
     });
     env.as_ref().map_err(|e| VisionError::Runtime(e.clone()))
 }
@@ -41,13 +50,21 @@ pub struct OrtModel {
 
 impl OrtModel {
     /// Load `<dir>/<name>.onnx` with `threads` intra-op threads.
-    pub fn load(dir: &Path, name: &str, input_shape: [usize; 4], threads: usize) -> Result<OrtModel, VisionError> {
+    pub fn load(
+        dir: &Path,
+        name: &str,
+        input_shape: [usize; 4],
+        threads: usize,
+    ) -> Result<OrtModel, VisionError> {
         let path = dir.join(format!("{name}.onnx"));
         if !path.is_file() {
             return Err(VisionError::MissingModel { path });
         }
         let env = environment()?;
-        let err = |e: ort::Error| VisionError::Model { path: path.clone(), reason: e.to_string() };
+        let err = |e: ort::Error| VisionError::Model {
+            path: path.clone(),
+            reason: e.to_string(),
+        };
         let session = Session::builder(env)
             .map_err(err)?
             .with_optimization_level(GraphOptimizationLevel::Level3)
@@ -58,7 +75,11 @@ impl OrtModel {
             .map_err(|e| err(e.into()))?
             .commit_from_file(&path)
             .map_err(err)?;
-        Ok(OrtModel { session, name: name.to_string(), input_shape })
+        Ok(OrtModel {
+            session,
+            name: name.to_string(),
+            input_shape,
+        })
     }
 
     pub fn name(&self) -> &str {

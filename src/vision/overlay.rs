@@ -13,14 +13,53 @@ use crate::keypoints::{Frame, Part};
 
 /// MediaPipe's pose connections without the face.
 const POSE_EDGES: [(usize, usize); 23] = [
-    (11, 12), (11, 13), (13, 15), (12, 14), (14, 16), (15, 17), (15, 19), (15, 21), (17, 19), (16, 18),
-    (16, 20), (16, 22), (18, 20), (11, 23), (12, 24), (23, 24), (23, 25), (24, 26), (25, 27), (26, 28),
-    (27, 29), (28, 30), (29, 31),
+    (11, 12),
+    (11, 13),
+    (13, 15),
+    (12, 14),
+    (14, 16),
+    (15, 17),
+    (15, 19),
+    (15, 21),
+    (17, 19),
+    (16, 18),
+    (16, 20),
+    (16, 22),
+    (18, 20),
+    (11, 23),
+    (12, 24),
+    (23, 24),
+    (23, 25),
+    (24, 26),
+    (25, 27),
+    (26, 28),
+    (27, 29),
+    (28, 30),
+    (29, 31),
 ];
 /// MediaPipe's hand connections.
 const HAND_EDGES: [(usize, usize); 21] = [
-    (0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10), (10, 11), (11, 12),
-    (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (0, 5),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (5, 9),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (9, 13),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (13, 17),
+    (0, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
 ];
 
 // BGR colours.
@@ -49,13 +88,24 @@ pub struct Annotation<'a> {
 }
 
 fn to_px(img: &Mat, p: [f32; 3]) -> Point {
-    Point::new((p[0] * img.cols() as f32).round() as i32, (p[1] * img.rows() as f32).round() as i32)
+    Point::new(
+        (p[0] * img.cols() as f32).round() as i32,
+        (p[1] * img.rows() as f32).round() as i32,
+    )
 }
 
-fn draw_part(img: &mut Mat, frame: &Frame, part: Part, edges: &[(usize, usize)], color: Scalar) -> Result<(), VisionError> {
+fn draw_part(
+    img: &mut Mat,
+    frame: &Frame,
+    part: Part,
+    edges: &[(usize, usize)],
+    color: Scalar,
+) -> Result<(), VisionError> {
     let Some(_) = frame.part(part) else { return Ok(()) };
     let n = part.landmarks();
-    let pts: Vec<Option<Point>> = (0..n).map(|i| frame.landmark(part, i).map(|p| to_px(img, p))).collect();
+    let pts: Vec<Option<Point>> = (0..n)
+        .map(|i| frame.landmark(part, i).map(|p| to_px(img, p)))
+        .collect();
     for &(a, b) in edges {
         if let (Some(Some(pa)), Some(Some(pb))) = (pts.get(a), pts.get(b)) {
             imgproc::line(img, *pa, *pb, color, 2, LINE_AA, 0)?;
@@ -92,7 +142,12 @@ pub fn draw_annotation(img: &mut Mat, a: &Annotation) -> Result<(), VisionError>
     let bar_w = (160.0 * scale / 0.6).round() as i32;
     let label_w = (110.0 * scale / 0.6).round() as i32;
     if !a.probabilities.is_empty() {
-        let panel = Rect::new(0, 0, label_w + bar_w + 60, row * (a.probabilities.len() as i32 + 1));
+        let panel = Rect::new(
+            0,
+            0,
+            label_w + bar_w + 60,
+            row * (a.probabilities.len() as i32 + 1),
+        );
         let mut roi = Mat::roi_mut(img, panel & Rect::new(0, 0, img.cols(), img.rows()))?;
         let mut dark = Mat::default();
         roi.convert_to(&mut dark, -1, 0.4, 0.0)?;
@@ -108,8 +163,21 @@ pub fn draw_annotation(img: &mut Mat, a: &Annotation) -> Result<(), VisionError>
             let color = if Some(i) == best { BEST_COLOR } else { BAR_COLOR };
             text(img, name, Point::new(6, y - row / 4), scale, TEXT_COLOR)?;
             let w = (p.clamp(0.0, 1.0) * bar_w as f32).round() as i32;
-            imgproc::rectangle(img, Rect::new(label_w, y - row + 6, w.max(1), row - 8), color, -1, LINE_AA, 0)?;
-            text(img, &format!("{:.2}", p), Point::new(label_w + bar_w + 6, y - row / 4), scale, TEXT_COLOR)?;
+            imgproc::rectangle(
+                img,
+                Rect::new(label_w, y - row + 6, w.max(1), row - 8),
+                color,
+                -1,
+                LINE_AA,
+                0,
+            )?;
+            text(
+                img,
+                &format!("{:.2}", p),
+                Point::new(label_w + bar_w + 6, y - row / 4),
+                scale,
+                TEXT_COLOR,
+            )?;
         }
     }
     let mut header = Vec::new();
@@ -122,10 +190,21 @@ pub fn draw_annotation(img: &mut Mat, a: &Annotation) -> Result<(), VisionError>
     if let Some(s) = a.status {
         header.push(s.to_string());
     }
-    let x = if a.probabilities.is_empty() { 6 } else { label_w + bar_w + 72 };
+    let x = if a.probabilities.is_empty() {
+        6
+    } else {
+        label_w + bar_w + 72
+    };
     for (i, line) in header.iter().enumerate() {
         let y = row * (i as i32 + 1);
-        imgproc::rectangle(img, Rect::new(x - 4, y - row + 4, (line.len() as i32) * row / 2 + 8, row), PANEL_COLOR, -1, LINE_AA, 0)?;
+        imgproc::rectangle(
+            img,
+            Rect::new(x - 4, y - row + 4, (line.len() as i32) * row / 2 + 8, row),
+            PANEL_COLOR,
+            -1,
+            LINE_AA,
+            0,
+        )?;
         text(img, line, Point::new(x, y - row / 4), scale * 1.1, TEXT_COLOR)?;
     }
     Ok(())
@@ -141,15 +220,26 @@ pub struct AnnotatedWriter {
 impl AnnotatedWriter {
     /// Create `path` for frames of `width` x `height` at `fps`.
     pub fn create(path: &Path, fps: f64, width: i32, height: i32) -> Result<AnnotatedWriter, VisionError> {
-        let err = |reason: String| VisionError::Write { path: path.to_path_buf(), reason };
-        let name = path.to_str().ok_or_else(|| err("path is not valid UTF-8".into()))?;
+        let err = |reason: String| VisionError::Write {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let name = path
+            .to_str()
+            .ok_or_else(|| err("path is not valid UTF-8".into()))?;
         let fourcc = VideoWriter::fourcc('m', 'p', '4', 'v')?;
         let size = Size::new(width, height);
         let writer = VideoWriter::new(name, fourcc, if fps > 0.0 { fps } else { 30.0 }, size, true)?;
         if !writer.is_opened()? {
-            return Err(err("OpenCV could not open a video writer for it (codec mp4v)".into()));
+            return Err(err(
+                "OpenCV could not open a video writer for it (codec mp4v)".into()
+            ));
         }
-        Ok(AnnotatedWriter { writer, size, frames: 0 })
+        Ok(AnnotatedWriter {
+            writer,
+            size,
+            frames: 0,
+        })
     }
 
     /// Append one BGR frame; frames of another size are resized to the video's.

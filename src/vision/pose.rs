@@ -17,9 +17,18 @@ use super::{Landmark, VisionError};
 pub const MODEL_LANDMARKS: usize = 39;
 pub const POSE_LANDMARKS: usize = 33;
 
-const DETECTOR_INPUT: TensorSpec = TensorSpec { width: 224, height: 224, range: (-1.0, 1.0), border: Border::Zero };
-const LANDMARK_INPUT: TensorSpec =
-    TensorSpec { width: 256, height: 256, range: (0.0, 1.0), border: Border::Replicate };
+const DETECTOR_INPUT: TensorSpec = TensorSpec {
+    width: 224,
+    height: 224,
+    range: (-1.0, 1.0),
+    border: Border::Zero,
+};
+const LANDMARK_INPUT: TensorSpec = TensorSpec {
+    width: 256,
+    height: 256,
+    range: (0.0, 1.0),
+    border: Border::Replicate,
+};
 /// Detection / aux landmarks -> ROI: 1.25x, square.
 const ROI_TRANSFORM: RectTransform = RectTransform::new(1.25, 0.0);
 const HEATMAP_SIZE: usize = 64;
@@ -49,7 +58,10 @@ impl PoseDetector {
         let prepared = self.cropper.prepare(rgb, full_image(), &DETECTOR_INPUT)?;
         let out = self.model.run(&prepared.data)?;
         let (boxes, scores) = two_outputs(&out, self.anchors.len(), 12, "pose_detection")?;
-        let opts = detect::DecodeOptions { min_score: self.min_score, ..detect::POSE_DECODE };
+        let opts = detect::DecodeOptions {
+            min_score: self.min_score,
+            ..detect::POSE_DECODE
+        };
         let dets = detect::decode(boxes, scores, &self.anchors, &opts);
         let mut best = detect::weighted_nms(dets, detect::NMS_IOU, 1);
         Ok(best.pop().map(|mut d| {
@@ -67,13 +79,25 @@ pub(super) fn two_outputs<'a>(
     what: &'static str,
 ) -> Result<(&'a [f32], &'a [f32]), VisionError> {
     let (Some(boxes), Some(scores)) = (out.first(), out.get(1)) else {
-        return Err(VisionError::OutputShape { what, expected: 2, found: out.len() });
+        return Err(VisionError::OutputShape {
+            what,
+            expected: 2,
+            found: out.len(),
+        });
     };
     if boxes.len() != anchors * coords {
-        return Err(VisionError::OutputShape { what, expected: anchors * coords, found: boxes.len() });
+        return Err(VisionError::OutputShape {
+            what,
+            expected: anchors * coords,
+            found: boxes.len(),
+        });
     }
     if scores.len() != anchors {
-        return Err(VisionError::OutputShape { what, expected: anchors, found: scores.len() });
+        return Err(VisionError::OutputShape {
+            what,
+            expected: anchors,
+            found: scores.len(),
+        });
     }
     Ok((boxes, scores))
 }
@@ -123,9 +147,17 @@ impl PoseLandmarker {
         let prepared = self.cropper.prepare(rgb, roi, &LANDMARK_INPUT)?;
         let out = self.model.run(&prepared.data)?;
         let what = "pose_landmark_full";
-        let raw = out.first().ok_or(VisionError::OutputShape { what, expected: 5, found: 0 })?;
+        let raw = out.first().ok_or(VisionError::OutputShape {
+            what,
+            expected: 5,
+            found: 0,
+        })?;
         if raw.len() != MODEL_LANDMARKS * 5 {
-            return Err(VisionError::OutputShape { what, expected: MODEL_LANDMARKS * 5, found: raw.len() });
+            return Err(VisionError::OutputShape {
+                what,
+                expected: MODEL_LANDMARKS * 5,
+                found: raw.len(),
+            });
         }
         let score = out.get(1).and_then(|v| v.first().copied()).unwrap_or(0.0);
         let heatmap = out.get(3).map(Vec::as_slice).unwrap_or(&[]);
@@ -151,7 +183,11 @@ impl PoseLandmarker {
             lm.y = py;
             lm.z *= rect.width;
         }
-        Ok(PoseLandmarks { landmarks: lms, score, roi })
+        Ok(PoseLandmarks {
+            landmarks: lms,
+            score,
+            roi,
+        })
     }
 }
 
@@ -185,5 +221,8 @@ fn refine_from_heatmap(lms: &mut [Landmark], heatmap: &[f32]) {
 
 /// Image size of an OpenCV frame.
 pub fn image_size(m: &Mat) -> ImageSize {
-    ImageSize { width: m.cols(), height: m.rows() }
+    ImageSize {
+        width: m.cols(),
+        height: m.rows(),
+    }
 }

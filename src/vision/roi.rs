@@ -54,7 +54,13 @@ pub struct RectTransform {
 
 impl RectTransform {
     pub const fn new(scale: f32, shift_y: f32) -> RectTransform {
-        RectTransform { scale_x: scale, scale_y: scale, shift_x: 0.0, shift_y, square_long: true }
+        RectTransform {
+            scale_x: scale,
+            scale_y: scale,
+            shift_x: 0.0,
+            shift_y,
+            square_long: true,
+        }
     }
 }
 
@@ -140,7 +146,11 @@ pub fn pad_roi(roi: NormRect, image: ImageSize, tensor_w: i32, tensor_h: i32) ->
         hpad = (1.0 - tensor_aspect / roi_aspect) / 2.0;
         vpad = 0.0;
     }
-    let padded = NormRect { width: new_w / image.w(), height: new_h / image.h(), ..roi };
+    let padded = NormRect {
+        width: new_w / image.w(),
+        height: new_h / image.h(),
+        ..roi
+    };
     (padded, [hpad, vpad, hpad, vpad])
 }
 
@@ -154,7 +164,13 @@ pub fn remove_letterbox(x: f32, y: f32, pad: &[f32; 4]) -> (f32, f32) {
 
 /// The whole image as a rect (the detectors' input region).
 pub fn full_image() -> NormRect {
-    NormRect { x_center: 0.5, y_center: 0.5, width: 1.0, height: 1.0, rotation: 0.0 }
+    NormRect {
+        x_center: 0.5,
+        y_center: 0.5,
+        width: 1.0,
+        height: 1.0,
+        rotation: 0.0,
+    }
 }
 
 /// AlignmentPointsRectsCalculator: a square rect centred on `center` whose side is twice the distance to
@@ -249,7 +265,10 @@ pub fn rect_bounds(r: &NormRect, image: ImageSize) -> [f32; 4] {
 mod tests {
     use super::*;
 
-    const IMG: ImageSize = ImageSize { width: 640, height: 480 };
+    const IMG: ImageSize = ImageSize {
+        width: 640,
+        height: 480,
+    };
 
     #[test]
     fn radians_wrap_into_half_open_range() {
@@ -268,7 +287,13 @@ mod tests {
 
     #[test]
     fn square_long_makes_the_rect_square_in_pixels() {
-        let r = NormRect { x_center: 0.5, y_center: 0.5, width: 0.1, height: 0.2, rotation: 0.0 };
+        let r = NormRect {
+            x_center: 0.5,
+            y_center: 0.5,
+            width: 0.1,
+            height: 0.2,
+            rotation: 0.0,
+        };
         let t = r.transform(&RectTransform::new(2.0, 0.0), IMG);
         assert!((t.width * 640.0 - t.height * 480.0).abs() < 1e-3);
         assert!((t.height * 480.0 - 2.0 * 96.0).abs() < 1e-3);
@@ -276,7 +301,13 @@ mod tests {
 
     #[test]
     fn shift_follows_the_rotation() {
-        let r = NormRect { x_center: 0.5, y_center: 0.5, width: 0.2, height: 0.2, rotation: PI / 2.0 };
+        let r = NormRect {
+            x_center: 0.5,
+            y_center: 0.5,
+            width: 0.2,
+            height: 0.2,
+            rotation: PI / 2.0,
+        };
         let t = r.transform(&RectTransform::new(1.0, -0.5), IMG);
         // A quarter turn clockwise moves "up" (negative y in the rect) to +x on screen.
         assert!(t.x_center > 0.5 && (t.y_center - 0.5).abs() < 1e-5);
@@ -284,11 +315,21 @@ mod tests {
 
     #[test]
     fn projection_and_corners_agree() {
-        let r = NormRect { x_center: 0.4, y_center: 0.6, width: 0.25, height: 0.3, rotation: 0.3 };
+        // Square in pixels, as every ROI is (MediaPipe projects in normalised units, which is exact only then).
+        let r = NormRect {
+            x_center: 0.4,
+            y_center: 0.6,
+            width: 0.25,
+            height: 160.0 / 480.0,
+            rotation: 0.3,
+        };
         let c = r.corners_px(IMG);
         // Corner 1 is the rect's top-left, i.e. (0, 0) of its unit square.
         let (x, y) = r.project(0.0, 0.0);
-        assert!((x * 640.0 - c[1].0).abs() < 0.05 && (y * 480.0 - c[1].1).abs() < 0.05, "{c:?} {x} {y}");
+        assert!(
+            (x * 640.0 - c[1].0).abs() < 0.05 && (y * 480.0 - c[1].1).abs() < 0.05,
+            "{c:?} {x} {y}"
+        );
         let (x, y) = r.project(1.0, 1.0);
         assert!((x * 640.0 - c[3].0).abs() < 0.05 && (y * 480.0 - c[3].1).abs() < 0.05);
     }

@@ -15,7 +15,11 @@ pub struct OneEuroParams {
 
 impl OneEuroParams {
     /// MediaPipe Pose's landmark smoothing.
-    pub const MEDIAPIPE_POSE: OneEuroParams = OneEuroParams { min_cutoff: 0.05, beta: 80.0, derivate_cutoff: 1.0 };
+    pub const MEDIAPIPE_POSE: OneEuroParams = OneEuroParams {
+        min_cutoff: 0.05,
+        beta: 80.0,
+        derivate_cutoff: 1.0,
+    };
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -69,7 +73,11 @@ pub struct LandmarkSmoother {
 
 impl LandmarkSmoother {
     pub fn new(params: OneEuroParams) -> LandmarkSmoother {
-        LandmarkSmoother { params, filters: Vec::new(), last_t: None }
+        LandmarkSmoother {
+            params,
+            filters: Vec::new(),
+            last_t: None,
+        }
     }
 
     /// Forget the history (the part was lost; the next detection starts fresh).
@@ -125,7 +133,10 @@ mod tests {
                 out_dev += (pts[0][0] - 0.5).abs();
             }
         }
-        assert!(out_dev < raw_dev * 0.5, "smoothed deviation {out_dev} vs raw {raw_dev}");
+        assert!(
+            out_dev < raw_dev * 0.5,
+            "smoothed deviation {out_dev} vs raw {raw_dev}"
+        );
     }
 
     #[test]

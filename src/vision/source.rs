@@ -45,7 +45,11 @@ impl SourceSpec {
             return SourceSpec::Gstreamer(s.to_string());
         }
         let p = PathBuf::from(s);
-        if p.is_dir() { SourceSpec::ImageDir(p) } else { SourceSpec::File(p) }
+        if p.is_dir() {
+            SourceSpec::ImageDir(p)
+        } else {
+            SourceSpec::File(p)
+        }
     }
 
     /// Still images get static-image mode; streams get tracking.
@@ -89,14 +93,19 @@ pub struct FrameSource {
 
 impl FrameSource {
     pub fn open(spec: SourceSpec) -> Result<FrameSource, VisionError> {
-        let open_err = |reason: String| VisionError::Open { what: spec.to_string(), reason };
+        let open_err = |reason: String| VisionError::Open {
+            what: spec.to_string(),
+            reason,
+        };
         let mut images = Vec::new();
         let capture = match &spec {
             SourceSpec::File(p) => {
                 if !p.is_file() {
                     return Err(open_err("no such file".into()));
                 }
-                let path = p.to_str().ok_or_else(|| open_err("path is not valid UTF-8".into()))?;
+                let path = p
+                    .to_str()
+                    .ok_or_else(|| open_err("path is not valid UTF-8".into()))?;
                 Some(VideoCapture::from_file(path, videoio::CAP_ANY)?)
             }
             SourceSpec::Camera(i) => Some(VideoCapture::new(*i, videoio::CAP_ANY)?),
@@ -113,7 +122,10 @@ impl FrameSource {
             SourceSpec::ImageDir(dir) => {
                 images = list_images(dir).map_err(|e| open_err(e.to_string()))?;
                 if images.is_empty() {
-                    return Err(open_err(format!("no image files ({})", IMAGE_EXTENSIONS.join(", "))));
+                    return Err(open_err(format!(
+                        "no image files ({})",
+                        IMAGE_EXTENSIONS.join(", ")
+                    )));
                 }
                 None
             }
@@ -121,7 +133,9 @@ impl FrameSource {
         let mut fps = 0.0;
         if let Some(cap) = &capture {
             if !cap.is_opened()? {
-                return Err(open_err("OpenCV could not open it (unreadable, corrupt or unsupported)".into()));
+                return Err(open_err(
+                    "OpenCV could not open it (unreadable, corrupt or unsupported)".into(),
+                ));
             }
             fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
         }
@@ -129,7 +143,14 @@ impl FrameSource {
         if !(fps.is_finite() && fps > 0.0 && fps < 1000.0) {
             fps = 30.0;
         }
-        Ok(FrameSource { spec, capture, images, next: 0, fps, index: 0 })
+        Ok(FrameSource {
+            spec,
+            capture,
+            images,
+            next: 0,
+            fps,
+            index: 0,
+        })
     }
 
     pub fn spec(&self) -> &SourceSpec {
@@ -145,16 +166,21 @@ impl FrameSource {
     pub fn frame_count(&self) -> Option<u64> {
         match (&self.spec, &self.capture) {
             (SourceSpec::ImageDir(_), _) => Some(self.images.len() as u64),
-            (SourceSpec::File(_), Some(cap)) => {
-                cap.get(videoio::CAP_PROP_FRAME_COUNT).ok().filter(|n| *n > 0.0).map(|n| n as u64)
-            }
+            (SourceSpec::File(_), Some(cap)) => cap
+                .get(videoio::CAP_PROP_FRAME_COUNT)
+                .ok()
+                .filter(|n| *n > 0.0)
+                .map(|n| n as u64),
             _ => None,
         }
     }
 
     /// The image file the last frame came from (image folders).
     pub fn current_image(&self) -> Option<&Path> {
-        self.next.checked_sub(1).and_then(|i| self.images.get(i)).map(PathBuf::as_path)
+        self.next
+            .checked_sub(1)
+            .and_then(|i| self.images.get(i))
+            .map(PathBuf::as_path)
     }
 
     /// Read the next frame into `frame`; returns its time in seconds, or None at the end.
@@ -167,7 +193,9 @@ impl FrameSource {
                 }
             }
             None => {
-                let Some(path) = self.images.get(self.next) else { return Ok(None) };
+                let Some(path) = self.images.get(self.next) else {
+                    return Ok(None);
+                };
                 self.next += 1;
                 let name = path.to_str().ok_or_else(|| VisionError::Open {
                     what: path.display().to_string(),
@@ -209,14 +237,22 @@ mod tests {
     fn specs_parse_by_shape() {
         assert_eq!(SourceSpec::parse("camera:2"), SourceSpec::Camera(2));
         assert_eq!(SourceSpec::parse("0"), SourceSpec::Camera(0));
-        assert!(matches!(SourceSpec::parse("udpsrc port=5600 ! appsink"), SourceSpec::Gstreamer(_)));
-        assert_eq!(SourceSpec::parse("gst: videotestsrc ! appsink"), SourceSpec::Gstreamer("videotestsrc ! appsink".into()));
+        assert!(matches!(
+            SourceSpec::parse("udpsrc port=5600 ! appsink"),
+            SourceSpec::Gstreamer(_)
+        ));
+        assert_eq!(
+            SourceSpec::parse("gst: videotestsrc ! appsink"),
+            SourceSpec::Gstreamer("videotestsrc ! appsink".into())
+        );
         assert_eq!(SourceSpec::parse("clip.mp4"), SourceSpec::File("clip.mp4".into()));
     }
 
     #[test]
     fn missing_file_is_a_clear_error() {
-        let err = FrameSource::open(SourceSpec::File("/nonexistent/x.mp4".into())).err().unwrap();
+        let err = FrameSource::open(SourceSpec::File("/nonexistent/x.mp4".into()))
+            .err()
+            .unwrap();
         assert!(err.to_string().contains("no such file"), "{err}");
     }
 }

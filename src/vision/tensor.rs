@@ -41,7 +41,10 @@ pub struct Cropper {
 impl Cropper {
     /// Crop `roi` out of `rgb` (CV_8UC3) into a tensor as `spec` says.
     pub fn prepare(&mut self, rgb: &Mat, roi: NormRect, spec: &TensorSpec) -> Result<Prepared, VisionError> {
-        let image = ImageSize { width: rgb.cols(), height: rgb.rows() };
+        let image = ImageSize {
+            width: rgb.cols(),
+            height: rgb.rows(),
+        };
         let (rect, padding) = pad_roi(roi, image, spec.width, spec.height);
         let m = affine_to_tensor(&rect, image, spec.width, spec.height)?;
         let border = match spec.border {
@@ -83,5 +86,8 @@ fn affine_to_tensor(rect: &NormRect, image: ImageSize, tw: i32, th: i32) -> Resu
     let (ox, oy) = (p1.0 as f64, p1.1 as f64);
     let tx = -(a[0][0] * ox + a[0][1] * oy);
     let ty = -(a[1][0] * ox + a[1][1] * oy);
-    Ok(Mat::from_slice_2d(&[[a[0][0], a[0][1], tx], [a[1][0], a[1][1], ty]])?)
+    Ok(Mat::from_slice_2d(&[
+        [a[0][0], a[0][1], tx],
+        [a[1][0], a[1][1], ty],
+    ])?)
 }

@@ -28,7 +28,10 @@ pub fn script() -> PathBuf {
 
 /// Seconds since the Unix epoch, the clock the peer stamps its records with.
 pub fn unix_now() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
 }
 
 /// One message the peer decoded.
@@ -65,9 +68,12 @@ pub struct Transcript {
 }
 
 impl Transcript {
-    /// Messages of `kind` from our GCS (system 255).
-    pub fn from_gcs(&self, kind: &str) -> Vec<&Record> {
-        self.records.iter().filter(|r| r.kind == kind && r.src_system == 255).collect()
+    /// Messages of `kind` that came from our GCS (system 255).
+    pub fn gcs(&self, kind: &str) -> Vec<&Record> {
+        self.records
+            .iter()
+            .filter(|r| r.kind == kind && r.src_system == 255)
+            .collect()
     }
 }
 
@@ -120,7 +126,9 @@ impl Peer {
             .trim()
             .strip_prefix("PORT ")
             .and_then(|p| p.parse().ok())
-            .unwrap_or_else(|| panic!("unexpected first line from the peer: {line:?} (is pymavlink installed?)"));
+            .unwrap_or_else(|| {
+                panic!("unexpected first line from the peer: {line:?} (is pymavlink installed?)")
+            });
         let stdin = child.stdin.take();
         Peer {
             child,
@@ -168,7 +176,11 @@ impl Peer {
                 }),
             }
         }
-        Transcript { records, silent_from, bad_data }
+        Transcript {
+            records,
+            silent_from,
+            bad_data,
+        }
     }
 }
 

@@ -14,7 +14,7 @@ pub fn fixture_root() -> PathBuf {
 pub fn npy_bytes(version: u8, dict: &str, payload: &[u8]) -> Vec<u8> {
     let prefix = if version == 1 { 10 } else { 12 };
     let mut text = dict.as_bytes().to_vec();
-    while (prefix + text.len() + 1) % 64 != 0 {
+    while !(prefix + text.len() + 1).is_multiple_of(64) {
         text.push(b' ');
     }
     text.push(b'\n');

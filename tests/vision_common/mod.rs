@@ -53,14 +53,24 @@ pub fn load_image(name: &str) -> Mat {
         .unwrap_or_else(|| panic!("{name} is not in images.json"));
     let source = item["source"].as_str().expect("source");
     let path = model_dir().join("images").join(source);
-    assert!(path.is_file(), "{} is missing; run `bash scripts/setup-vision.sh` first", path.display());
-    let img = opencv::imgcodecs::imread(path.to_str().expect("utf-8 path"), opencv::imgcodecs::IMREAD_COLOR)
-        .expect("imread");
+    assert!(
+        path.is_file(),
+        "{} is missing; run `bash scripts/setup-vision.sh` first",
+        path.display()
+    );
+    let img = opencv::imgcodecs::imread(
+        path.to_str().expect("utf-8 path"),
+        opencv::imgcodecs::IMREAD_COLOR,
+    )
+    .expect("imread");
     assert!(!img.empty(), "{} could not be decoded", path.display());
     match item["crop"].as_array() {
         Some(c) => {
             let v: Vec<i32> = c.iter().map(|x| x.as_i64().expect("crop value") as i32).collect();
-            Mat::roi(&img, Rect::new(v[0], v[1], v[2], v[3])).expect("crop").try_clone().expect("clone")
+            Mat::roi(&img, Rect::new(v[0], v[1], v[2], v[3]))
+                .expect("crop")
+                .try_clone()
+                .expect("clone")
         }
         None => img,
     }

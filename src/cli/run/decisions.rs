@@ -30,6 +30,10 @@ pub trait Decider {
     /// Time passes with no frame (after the source ends).
     fn tick(&mut self, t: f64) -> Option<Decided>;
     fn describe(&self) -> String;
+    /// Counters for the end of the log.
+    fn stats(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// A line of a decision file: `{"t": 2.0, "gesture": "OKAY", "confidence": 0.9}` (`confidence` defaults
@@ -58,17 +62,31 @@ pub struct FileDecider {
 
 impl FileDecider {
     pub fn open(path: &Path) -> anyhow::Result<FileDecider> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
         let mut lines: Vec<Decided> = Vec::new();
         for (i, raw) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
             let at = || format!("{} line {}", path.display(), i + 1);
             let l: Line = serde_json::from_str(raw).with_context(|| {
-                format!("{}: expected {{\"t\": SECONDS, \"gesture\": NAME, \"confidence\": 0..1}}", at())
+                format!(
+                    "{}: expected {{\"t\": SECONDS, \"gesture\": NAME, \"confidence\": 0..1}}",
+                    at()
+                )
             })?;
-            let gesture = Gesture::parse_name(&l.gesture)
-                .with_context(|| format!("{}: unknown gesture {:?}; known: {}", at(), l.gesture, Gesture::known_names()))?;
+            let gesture = Gesture::parse_name(&l.gesture).with_context(|| {
+                format!(
+                    "{}: unknown gesture {:?}; known: {}",
+                    at(),
+                    l.gesture,
+                    Gesture::known_names()
+                )
+            })?;
             if !l.t.is_finite() || l.t < 0.0 || lines.last().is_some_and(|p| l.t < p.t) {
-                bail!("{}: t = {} must be finite, >= 0 and not before the previous line", at(), l.t);
+                bail!(
+                    "{}: t = {} must be finite, >= 0 and not before the previous line",
+                    at(),
+                    l.t
+                );
             }
             if !(0.0..=1.0).contains(&l.confidence) {
                 bail!("{}: confidence {} must be in [0, 1]", at(), l.confidence);
@@ -85,7 +103,10 @@ impl FileDecider {
         if lines.is_empty() {
             bail!("{}: no decisions in the file", path.display());
         }
-        Ok(FileDecider { lines, path: path.display().to_string() })
+        Ok(FileDecider {
+            lines,
+            path: path.display().to_string(),
+        })
     }
 
     fn at(&self, t: f64) -> Option<Decided> {
@@ -125,9 +146,14 @@ impl EngineDecider {
             Some(p) => Config::from_file(p)?,
             None => Config::for_bundle_dir(&dir)?,
         };
-        let engine = Engine::new(&b, cfg).with_context(|| format!("building the engine for {}", dir.display()))?;
+        let engine =
+            Engine::new(&b, cfg).with_context(|| format!("building the engine for {}", dir.display()))?;
         let hash = b.hash();
-        let about = format!("engine on bundle {} ({})", dir.display(), &hash[..hash.len().min(12)]);
+        let about = format!(
+            "engine on bundle {} ({})",
+            dir.display(),
+            &hash[..hash.len().min(12)]
+        );
         Ok(EngineDecider { engine, about })
     }
 
@@ -160,5 +186,9 @@ impl Decider for EngineDecider {
 
     fn describe(&self) -> String {
         self.about.clone()
+    }
+
+    fn stats(&self) -> Option<serde_json::Value> {
+        serde_json::to_value(self.engine.stats()).ok()
     }
 }

@@ -18,20 +18,46 @@ pub struct Source {
 /// `path` is a `(N, F)` `.npy` recording (with `<name>.csv` beside it when there is one), or a clip
 /// directory of per-frame `<n>.npy` files numbered from 0.
 pub fn load(path: &Path) -> anyhow::Result<Source> {
+    let source = load_any(path)?;
+    let layout = source.frames[0].layout();
+    if let Some(i) = source.frames.iter().position(|f| f.layout() != layout) {
+        bail!(
+            "{}: frame {i} is in the {} layout but frame 0 is {}; one source holds one layout",
+            path.display(),
+            source.frames[i].layout().name(),
+            layout.name()
+        );
+    }
+    Ok(source)
+}
+
+fn load_any(path: &Path) -> anyhow::Result<Source> {
     if path.is_dir() {
         return load_clip_dir(path);
     }
     if path.extension().and_then(|e| e.to_str()) != Some("npy") {
-        bail!("--source {}: expected a .npy recording or a clip directory of <frame>.npy files", path.display());
+        bail!(
+            "--source {}: expected a .npy recording or a clip directory of <frame>.npy files",
+            path.display()
+        );
     }
     let csv = path.with_extension("csv");
     if csv.is_file() {
         let rec = sdg11::read_recording(path, &csv)?;
-        return Ok(Source { name: rec.name, frames: rec.frames, fps: rec.fps, segments: rec.segments });
+        return Ok(Source {
+            name: rec.name,
+            frames: rec.frames,
+            fps: rec.fps,
+            segments: rec.segments,
+        });
     }
     let arr = read_npy(path, &path.display().to_string())?;
     let [n, f] = arr.shape[..] else {
-        bail!("{}: shape {:?}; expected (N, 225) or (N, 126) keypoints", path.display(), arr.shape);
+        bail!(
+            "{}: shape {:?}; expected (N, 225) or (N, 126) keypoints",
+            path.display(),
+            arr.shape
+        );
     };
     if n == 0 {
         bail!("{}: the recording has no frames", path.display());
@@ -42,17 +68,26 @@ pub fn load(path: &Path) -> anyhow::Result<Source> {
         .enumerate()
         .map(|(row, v)| Frame::from_values(v).with_context(|| format!("{} row {row}", path.display())))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(Source { name: stem(path), frames, fps: STREAM_FPS, segments: Vec::new() })
+    Ok(Source {
+        name: stem(path),
+        frames,
+        fps: STREAM_FPS,
+        segments: Vec::new(),
+    })
 }
 
 fn stem(path: &Path) -> String {
-    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
 fn load_clip_dir(dir: &Path) -> anyhow::Result<Source> {
     let mut numbered = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
-        let path = entry.with_context(|| format!("cannot list {}", dir.display()))?.path();
+        let path = entry
+            .with_context(|| format!("cannot list {}", dir.display()))?
+            .path();
         let index = path
             .file_stem()
             .and_then(|s| s.to_str())
@@ -63,16 +98,27 @@ fn load_clip_dir(dir: &Path) -> anyhow::Result<Source> {
         }
     }
     if numbered.is_empty() {
-        bail!("{}: no <frame>.npy files (0.npy, 1.npy, ...) in this directory", dir.display());
+        bail!(
+            "{}: no <frame>.npy files (0.npy, 1.npy, ...) in this directory",
+            dir.display()
+        );
     }
     numbered.sort();
     let mut frames = Vec::with_capacity(numbered.len());
     for (expected, (i, path)) in numbered.iter().enumerate() {
         if *i != expected as u64 {
-            bail!("{}: frame {expected}.npy is missing (next is {i}.npy)", dir.display());
+            bail!(
+                "{}: frame {expected}.npy is missing (next is {i}.npy)",
+                dir.display()
+            );
         }
         let arr = read_npy(path, &path.display().to_string())?;
         frames.push(Frame::from_values(&arr.data).with_context(|| path.display().to_string())?);
     }
-    Ok(Source { name: stem(dir), frames, fps: STREAM_FPS, segments: Vec::new() })
+    Ok(Source {
+        name: stem(dir),
+        frames,
+        fps: STREAM_FPS,
+        segments: Vec::new(),
+    })
 }

@@ -10,16 +10,22 @@ pub enum Vehicle {
     Link(Link),
     /// No network: commands are printed; the vehicle is taken as alive, in ALT_HOLD, armed unless
     /// `--no-arm`.
-    DryRun { armed: bool, map: ControlMap, last: Option<Command> },
+    DryRun {
+        armed: bool,
+        map: ControlMap,
+        last: Option<Command>,
+    },
 }
 
 impl Vehicle {
     pub fn status(&self) -> VehicleStatus {
         match self {
             Vehicle::Link(l) => l.status(),
-            Vehicle::DryRun { armed, .. } => {
-                VehicleStatus { armed: *armed, mode: Some(Mode::AltHold.number()), link_alive: true }
-            }
+            Vehicle::DryRun { armed, .. } => VehicleStatus {
+                armed: *armed,
+                mode: Some(Mode::AltHold.number()),
+                link_alive: true,
+            },
         }
     }
 
