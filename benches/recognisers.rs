@@ -12,7 +12,9 @@ use diverlink::recognisers::sttr::Sttr;
 use diverlink::recognisers::train::fit::cross_entropy;
 use diverlink::recognisers::train::seeded_varmap;
 use diverlink::recognisers::weights::Weights;
-use diverlink::recognisers::{FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init};
+use diverlink::recognisers::{
+    FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -40,11 +42,15 @@ fn inference(c: &mut Criterion) {
     let cfg = MlpConfig::standard(225, 12);
     let mut m = MlpRunner::new(&cfg, &weights(&cfg.params())).unwrap();
     let (frame, mut out) = (random(225), vec![0f32; 12]);
-    c.bench_function("mlp_frame", |b| b.iter(|| m.logits_into(black_box(&frame), &mut out).unwrap()));
+    c.bench_function("mlp_frame", |b| {
+        b.iter(|| m.logits_into(black_box(&frame), &mut out).unwrap())
+    });
     let cfg = LstmConfig::standard(225, 60, 11);
     let mut m = LstmRunner::new(&cfg, &weights(&cfg.params())).unwrap();
     let mut out = vec![0f32; 11];
-    c.bench_function("lstm_2x128_batch1", |b| b.iter(|| m.logits_into(black_box(&window), &mut out).unwrap()));
+    c.bench_function("lstm_2x128_batch1", |b| {
+        b.iter(|| m.logits_into(black_box(&window), &mut out).unwrap())
+    });
 }
 
 /// One epoch over 128 windows (2 batches of 64) of the paper ST-TR; multiply by clips/128 for a full
@@ -54,7 +60,15 @@ fn training(c: &mut Criterion) {
     let cfg = SttrPreset::Paper.config(225, 60, 11);
     let varmap = seeded_varmap(&cfg.params(), 3).unwrap();
     let model = Sttr::new(&cfg, VarBuilder::from_varmap(&varmap, DType::F32, &dev)).unwrap();
-    let mut opt = AdamW::new(varmap.all_vars(), ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() }).unwrap();
+    let mut opt = AdamW::new(
+        varmap.all_vars(),
+        ParamsAdamW {
+            lr: 1e-3,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let x = Tensor::from_vec(random(64 * 60 * 225), (64, 60, 225), &dev).unwrap();
     let y = Tensor::from_vec((0..64u32).map(|i| i % 11).collect::<Vec<_>>(), 64, &dev).unwrap();
     let rng = std::cell::RefCell::new(ChaCha8Rng::seed_from_u64(4));

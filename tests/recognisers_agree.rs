@@ -51,7 +51,9 @@ fn sttr_runtime_matches_candle_for_every_preset() {
             let want = sttr::logits(&model, &x, 3, &Device::Cpu).unwrap();
             let mut got = vec![0f32; 12];
             for s in 0..3 {
-                runner.logits_into(&x[s * 60 * features..][..60 * features], &mut got).unwrap();
+                runner
+                    .logits_into(&x[s * 60 * features..][..60 * features], &mut got)
+                    .unwrap();
                 assert_close(&got, &want[s * 12..][..12], 1e-4, preset.name());
             }
         }
@@ -66,7 +68,10 @@ fn mlp_and_lstm_runtime_match_candle() {
     let model = Mlp::new(&cfg, vb).unwrap();
     let x = random_input(4 * 225, 5);
     let want: Vec<f32> = model
-        .forward_t(&candle_core::Tensor::from_slice(&x, (4, 225), &dev).unwrap(), None)
+        .forward_t(
+            &candle_core::Tensor::from_slice(&x, (4, 225), &dev).unwrap(),
+            None,
+        )
         .unwrap()
         .flatten_all()
         .unwrap()
@@ -84,7 +89,10 @@ fn mlp_and_lstm_runtime_match_candle() {
     let model = Lstm::new(&cfg, vb).unwrap();
     let x = random_input(2 * 60 * 126, 6);
     let want: Vec<f32> = model
-        .forward_t(&candle_core::Tensor::from_slice(&x, (2, 60, 126), &dev).unwrap(), None)
+        .forward_t(
+            &candle_core::Tensor::from_slice(&x, (2, 60, 126), &dev).unwrap(),
+            None,
+        )
         .unwrap()
         .flatten_all()
         .unwrap()
@@ -93,8 +101,13 @@ fn mlp_and_lstm_runtime_match_candle() {
     let mut runner = LstmRunner::new(&cfg, &w).unwrap();
     let mut got = vec![0f32; 11];
     for s in 0..2 {
-        runner.logits_into(&x[s * 60 * 126..][..60 * 126], &mut got).unwrap();
+        runner
+            .logits_into(&x[s * 60 * 126..][..60 * 126], &mut got)
+            .unwrap();
         assert_close(&got, &want[s * 11..][..11], 1e-4, "LSTM");
     }
-    assert!(runner.logits_into(&x[..10], &mut got).is_err(), "short window is an error");
+    assert!(
+        runner.logits_into(&x[..10], &mut got).is_err(),
+        "short window is an error"
+    );
 }

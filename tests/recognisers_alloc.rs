@@ -5,7 +5,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use diverlink::recognisers::runtime::{LstmRunner, MlpRunner, SttrRunner};
 use diverlink::recognisers::weights::Weights;
-use diverlink::recognisers::{FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init};
+use diverlink::recognisers::{
+    FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init,
+};
 use rand::SeedableRng;
 
 struct Counting;
@@ -50,7 +52,12 @@ fn no_allocation_per_call() {
         let cfg = preset.config(225, 60, 12);
         let mut m = SttrRunner::new(&cfg, &weights(&cfg.params())).unwrap();
         let (x, mut out) = (vec![0.1f32; 60 * 225], vec![0f32; 12]);
-        assert_eq!(allocations(|| m.logits_into(&x, &mut out).unwrap()), 0, "{}", preset.name());
+        assert_eq!(
+            allocations(|| m.logits_into(&x, &mut out).unwrap()),
+            0,
+            "{}",
+            preset.name()
+        );
     }
     let cfg = MlpConfig::standard(225, 12);
     let mut m = MlpRunner::new(&cfg, &weights(&cfg.params())).unwrap();

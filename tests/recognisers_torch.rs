@@ -12,13 +12,23 @@ use diverlink::recognisers::weights::WeightsError;
 use diverlink::recognisers::{Bundle, SttrPreset};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/torch").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/torch")
+        .join(name)
 }
 
 fn npy(path: &Path) -> (Vec<f32>, Vec<usize>) {
     let t = Tensor::read_npy(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let dims = t.dims().to_vec();
-    (t.to_dtype(DType::F32).unwrap().flatten_all().unwrap().to_vec1().unwrap(), dims)
+    (
+        t.to_dtype(DType::F32)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap(),
+        dims,
+    )
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -35,8 +45,13 @@ const CASES: [(SttrPreset, &str, usize); 3] = [
 #[test]
 fn imported_bundles_match_pytorch_logits() {
     for (preset, name, features) in CASES {
-        let opts = ImportOptions { preset, features, window: 60 };
-        let (meta, w) = torch_import::import_sttr(&fixture(&format!("{name}.safetensors")), &opts, None).unwrap();
+        let opts = ImportOptions {
+            preset,
+            features,
+            window: 60,
+        };
+        let (meta, w) =
+            torch_import::import_sttr(&fixture(&format!("{name}.safetensors")), &opts, None).unwrap();
         let dir = tempfile::tempdir().unwrap();
         Bundle::write(dir.path(), &meta, &torch_import::weights_map(w)).unwrap();
         let bundle = Bundle::load(dir.path()).unwrap();
@@ -55,8 +70,14 @@ fn imported_bundles_match_pytorch_logits() {
         assert!(d < 1e-4, "{name}: runtime vs PyTorch max |diff| {d}");
 
         // The candle reference, from the same weights.
-        let Some(Architecture::Sttr(cfg)) = bundle.meta.sttr.as_ref().map(|e| e.arch.clone()) else { panic!() };
-        let tensors = bundle.weights(diverlink::recognisers::ModelKind::Sttr).unwrap().to_candle(&Device::Cpu).unwrap();
+        let Some(Architecture::Sttr(cfg)) = bundle.meta.sttr.as_ref().map(|e| e.arch.clone()) else {
+            panic!()
+        };
+        let tensors = bundle
+            .weights(diverlink::recognisers::ModelKind::Sttr)
+            .unwrap()
+            .to_candle(&Device::Cpu)
+            .unwrap();
         let reference = Sttr::new(&cfg, VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu)).unwrap();
         let got = sttr::logits(&reference, &x, shape[0], &Device::Cpu).unwrap();
         let d = max_diff(&got, &want);
@@ -67,14 +88,28 @@ fn imported_bundles_match_pytorch_logits() {
 #[test]
 fn wrong_preset_or_features_is_a_clear_error() {
     let paper = fixture("paper.safetensors");
-    let opts = ImportOptions { preset: SttrPreset::AuthorsDemo, features: 225, window: 60 };
+    let opts = ImportOptions {
+        preset: SttrPreset::AuthorsDemo,
+        features: 225,
+        window: 60,
+    };
     let err = torch_import::import_sttr(&paper, &opts, None).unwrap_err();
-    assert!(matches!(err, ImportError::Weights(WeightsError::Unexpected { .. })), "{err}");
+    assert!(
+        matches!(err, ImportError::Weights(WeightsError::Unexpected { .. })),
+        "{err}"
+    );
     assert!(err.to_string().contains("transformer_encoder.layers.1"), "{err}");
-    let opts = ImportOptions { preset: SttrPreset::Paper, features: 126, window: 60 };
+    let opts = ImportOptions {
+        preset: SttrPreset::Paper,
+        features: 126,
+        window: 60,
+    };
     let err = torch_import::import_sttr(&paper, &opts, None).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("input_proj.weight") && msg.contains("[64, 225]") && msg.contains("[64, 126]"), "{msg}");
+    assert!(
+        msg.contains("input_proj.weight") && msg.contains("[64, 225]") && msg.contains("[64, 126]"),
+        "{msg}"
+    );
 }
 
 #[test]

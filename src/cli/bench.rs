@@ -31,18 +31,33 @@ fn extra_entries(_bundle: &Bundle, _opts: &BenchOptions) -> anyhow::Result<Vec<(
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(args.threads >= 1 && args.calls >= 10, "--threads must be >= 1 and --calls >= 10");
+    anyhow::ensure!(
+        args.threads >= 1 && args.calls >= 10,
+        "--threads must be >= 1 and --calls >= 10"
+    );
     let dir = args.bundle.clone().unwrap_or_else(default_bundle_dir);
     let bundle = Bundle::load(&dir)?;
-    let opts = BenchOptions { warmup: (args.calls / 10).max(10), calls: args.calls, threads: args.threads };
+    let opts = BenchOptions {
+        warmup: (args.calls / 10).max(10),
+        calls: args.calls,
+        threads: args.threads,
+    };
     let mut results: BTreeMap<String, Latency> = bench::bench_bundle(&bundle, &opts);
     results.extend(extra_entries(&bundle, &opts)?);
     if args.json {
         println!("{}", serde_json::to_string(&results)?);
     } else {
-        println!("bundle {} (sha256 {}), {} thread(s)", dir.display(), &bundle.hash()[..16], args.threads);
+        println!(
+            "bundle {} (sha256 {}), {} thread(s)",
+            dir.display(),
+            &bundle.hash()[..16],
+            args.threads
+        );
         for (k, v) in &results {
-            println!("{k:<7} median {:>9.1} us   p99 {:>9.1} us   ({} calls)", v.median_us, v.p99_us, v.calls);
+            println!(
+                "{k:<7} median {:>9.1} us   p99 {:>9.1} us   ({} calls)",
+                v.median_us, v.p99_us, v.calls
+            );
         }
     }
     Ok(ExitCode::SUCCESS)

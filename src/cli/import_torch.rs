@@ -30,10 +30,22 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let layout = Layout::from_len(args.features)
-        .ok_or_else(|| anyhow::anyhow!("--features must be 225 (holistic) or 126 (hands), got {}", args.features))?;
-    let norm = args.norm.as_deref().map(|p| torch_import::read_norm_npz(p, layout)).transpose()?;
-    let opts = ImportOptions { preset: args.preset, features: args.features, window: args.window };
+    let layout = Layout::from_len(args.features).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--features must be 225 (holistic) or 126 (hands), got {}",
+            args.features
+        )
+    })?;
+    let norm = args
+        .norm
+        .as_deref()
+        .map(|p| torch_import::read_norm_npz(p, layout))
+        .transpose()?;
+    let opts = ImportOptions {
+        preset: args.preset,
+        features: args.features,
+        window: args.window,
+    };
     let (meta, weights) = torch_import::import_sttr(&args.weights, &opts, norm)?;
     Bundle::write(&args.out, &meta, &torch_import::weights_map(weights))?;
     let bundle = Bundle::load(&args.out)?;
@@ -43,7 +55,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.preset.name(),
         bundle.classes().len(),
         layout.name(),
-        if bundle.normaliser().is_some() { ", with normalisation" } else { "" },
+        if bundle.normaliser().is_some() {
+            ", with normalisation"
+        } else {
+            ""
+        },
         args.out.display(),
         &bundle.hash()[..16]
     );

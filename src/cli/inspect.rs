@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use diverlink::gesture::Gesture;
 use diverlink::keypoints::{Coverage, Layout};
 use diverlink::sdg11::summary::Summary;
 use diverlink::sdg11::{CLIP_LEN, LengthPolicy, LoadOptions, load_detailed};
@@ -115,7 +116,11 @@ fn print_table(s: &Summary) {
         "{:<10} {:>6} {:>7} {:>9} {:>7} {:>7} {:>7} {:>7}",
         "class", "clips", "frames", "src len", "pose", "left", "right", "filled"
     );
-    for (name, c) in &s.classes {
+    // Class-index order, as the models number the classes.
+    let ordered = Gesture::ALL
+        .iter()
+        .filter_map(|g| s.classes.get_key_value(g.name()));
+    for (name, c) in ordered {
         let src = format!(
             "{}..{}",
             c.source_frames_per_clip.min, c.source_frames_per_clip.max

@@ -27,12 +27,19 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let dir = args.bundle.clone().unwrap_or_else(diverlink::recognisers::default_bundle_dir);
+    let dir = args
+        .bundle
+        .clone()
+        .unwrap_or_else(diverlink::recognisers::default_bundle_dir);
     let bundle = Bundle::load(&dir)?;
     let x = Tensor::read_npy(&args.input)
         .with_context(|| format!("reading {} (expected a float .npy array)", args.input.display()))?;
     let shape = x.dims().to_vec();
-    let model = args.model.unwrap_or(if shape.len() == 2 { ModelKind::Mlp } else { ModelKind::Sttr });
+    let model = args.model.unwrap_or(if shape.len() == 2 {
+        ModelKind::Mlp
+    } else {
+        ModelKind::Sttr
+    });
     let values = x
         .to_dtype(DType::F32)
         .and_then(|t| t.flatten_all())
@@ -44,6 +51,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Tensor::from_vec(logits, (n, classes), &Device::Cpu)?
         .write_npy(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
-    eprintln!("predict: {n} x {classes} logits ({model}) -> {}", args.out.display());
+    eprintln!(
+        "predict: {n} x {classes} logits ({model}) -> {}",
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -93,7 +93,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for (name, v) in [("--holdout", args.holdout), ("--val-frac", args.val_frac)] {
         anyhow::ensure!((0.0..0.9).contains(&v), "{name} must be in [0, 0.9), got {v}");
     }
-    anyhow::ensure!(args.batch > 0 && args.epochs > 0, "--batch and --epochs must be positive");
+    anyhow::ensure!(
+        args.batch > 0 && args.epochs > 0,
+        "--batch and --epochs must be positive"
+    );
     let layout = args.layout.map(|l| match l {
         LayoutArg::Holistic => Layout::Holistic,
         LayoutArg::Hands => Layout::Hands,
@@ -109,7 +112,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         ds.layout = Layout::Hands;
     } else if let Some(l) = layout {
-        anyhow::ensure!(l == ds.layout, "the data is {}, cannot train a {} model on it", ds.layout.name(), l.name());
+        anyhow::ensure!(
+            l == ds.layout,
+            "the data is {}, cannot train a {} model on it",
+            ds.layout.name(),
+            l.name()
+        );
     }
     let models = match args.model {
         Some(m) => vec![m],
@@ -120,7 +128,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         AugmentArg::Underwater => Augment::underwater(),
         AugmentArg::None => Augment::none(),
     };
-    let created_by = format!("diverlink {}", std::env::args().skip(1).collect::<Vec<_>>().join(" "));
+    let created_by = format!(
+        "diverlink {}",
+        std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+    );
     let opts = TrainOptions {
         models,
         preset: args.preset,

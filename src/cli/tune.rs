@@ -40,6 +40,13 @@ pub struct Args {
     max_false_per_10min: f64,
 }
 
+/// Paths inside the crate are written relative to it, so that the shipped file does not name the
+/// machine it was tuned on.
+fn shown(p: &std::path::Path) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    p.strip_prefix(root).unwrap_or(p).display().to_string()
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         (0.0..1.0).contains(&args.holdout) && args.val_frac > 0.0 && args.val_frac < 1.0,
@@ -85,7 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
          # tuned on: {} validation clips, {} validation recordings ({:.1} min idle)\n\
          # temperatures fitted by NLL; weights by clip macro F1; thresholds by events detected with at most\n\
          # {} false idle commands per 10 min (cap {}); {} candidates\n",
-        dir.display(),
+        shown(&dir),
         &bundle.hash()[..16],
         args.data.display(),
         ds.clips.len(),

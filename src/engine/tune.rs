@@ -55,6 +55,20 @@ pub struct TuneOutcome {
     pub candidates_tried: usize,
 }
 
+fn grid4(a: &[usize], b: &[f32], c: &[f32], d: &[u32]) -> Vec<(usize, f32, f32, u32)> {
+    let mut out = Vec::new();
+    for &w in a {
+        for &x in b {
+            for &y in c {
+                for &z in d {
+                    out.push((w, x, y, z));
+                }
+            }
+        }
+    }
+    out
+}
+
 fn figures(method: FusionMethod, truth: &[Gesture], pred: &[Gesture]) -> ClipFigures {
     let group = |k: Kind| {
         let (t, p): (Vec<Gesture>, Vec<Gesture>) = truth
@@ -155,8 +169,8 @@ pub fn tune(
     progress("searching fusion weights");
     let mut tried = 0;
     let mut best = (f64::NEG_INFINITY, cfg.clone());
-    for a_static in [0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6] {
-        for a_dynamic in [0.4f32, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {
+    for a_static in [0.0f32, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6] {
+        for a_dynamic in [0.0f32, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {
             for gamma in [0.0f32, 1.0, 2.0] {
                 for beta in [0.0f32, 1.0] {
                     let mut c = cfg.clone();
@@ -205,37 +219,40 @@ pub fn tune(
     let stop = Gesture::Stop.name().to_string();
     // (cap met, detected - wrong, -false, candidate): lexicographic, so the cap comes first.
     let mut best: Option<((bool, i64, i64), Config, StreamMetrics)> = None;
-    for enter in [0.45f32, 0.55, 0.65, 0.75, 0.85] {
-        for margin in [0.1f32, 0.2, 0.3] {
-            for hold in [2u32, 4, 6, 9, 12] {
-                let mut c = cfg.clone();
-                c.policy.default = ClassPolicy {
-                    enter,
-                    exit: enter * 0.6,
-                    margin,
-                    hold,
-                    ..c.policy.default
-                };
-                // STOP keeps its faster settings relative to the rest.
-                let patch = c.policy.class.entry(stop.clone()).or_default();
-                patch.enter = Some((enter - 0.1).max(0.3));
-                patch.exit = Some(((enter - 0.1).max(0.3)) * 0.6);
-                patch.hold = Some((hold / 2).max(1));
-                if c.validate().is_err() {
-                    continue;
-                }
-                let mut d = engine.decider_for(&c)?;
-                let m = score_traces(&mut d, &traces, mlp_k, &opts.stream);
-                tried += 1;
-                let key = (
-                    false_per_10min(&m) <= opts.max_false_per_10min,
-                    m.detected as i64 - m.wrong_commands as i64,
-                    -(m.false_idle_commands as i64),
-                );
-                if best.as_ref().is_none_or(|(k, ..)| key > *k) {
-                    best = Some((key, c, m));
-                }
-            }
+    for (span, enter, margin, hold) in grid4(
+        &[5, 10, 20, 30],
+        &[0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+        &[0.05, 0.15, 0.3],
+        &[1, 2, 4, 8],
+    ) {
+        let mut c = cfg.clone();
+        c.fusion.mlp_span = span;
+        c.fusion.mlp_min_usable = c.fusion.mlp_min_usable.min(span);
+        c.policy.default = ClassPolicy {
+            enter,
+            exit: enter * 0.6,
+            margin,
+            hold,
+            ..c.policy.default
+        };
+        // STOP keeps its faster settings relative to the rest.
+        let patch = c.policy.class.entry(stop.clone()).or_default();
+        patch.enter = Some((enter - 0.1).max(0.3));
+        patch.exit = Some(((enter - 0.1).max(0.3)) * 0.6);
+        patch.hold = Some((hold / 2).max(1));
+        if c.validate().is_err() {
+            continue;
+        }
+        let mut d = engine.decider_for(&c)?;
+        let m = score_traces(&mut d, &traces, mlp_k, &opts.stream);
+        tried += 1;
+        let key = (
+            false_per_10min(&m) <= opts.max_false_per_10min,
+            m.detected as i64 - m.wrong_commands as i64,
+            -(m.false_idle_commands as i64),
+        );
+        if best.as_ref().is_none_or(|(k, ..)| key > *k) {
+            best = Some((key, c, m));
         }
     }
     let (cap_met, cfg, streams) = match best {

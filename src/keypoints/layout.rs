@@ -61,6 +61,7 @@ impl Layout {
         }
     }
 
+    #[allow(clippy::len_without_is_empty)] // a layout is never empty; `len` is its frame length
     pub fn len(self) -> usize {
         match self {
             Layout::Holistic => HOLISTIC_LEN,

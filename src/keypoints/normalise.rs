@@ -76,7 +76,7 @@ impl Normaliser {
             return Err(NormaliseError::Shape { mean: self.mean.len(), std: self.std.len(), expected });
         }
         for (index, &std) in self.std.iter().enumerate() {
-            if !(std.is_finite() && std > 0.0) || !self.mean[index].is_finite() {
+            if !(std.is_finite() && std > 0.0 && self.mean[index].is_finite()) {
                 return Err(NormaliseError::BadStd { index, std });
             }
         }

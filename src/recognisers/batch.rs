@@ -9,11 +9,19 @@ pub enum BatchError {
     #[error("the bundle has no {0}")]
     NoModel(ModelKind),
     #[error("input shape {shape:?} does not fit the {model}: expected {expected}")]
-    Shape { shape: Vec<usize>, model: ModelKind, expected: String },
+    Shape {
+        shape: Vec<usize>,
+        model: ModelKind,
+        expected: String,
+    },
     #[error("--normalise was asked for but the bundle carries no normalisation statistics")]
     NoNormaliser,
     #[error("sample {sample}, frame {frame}: {reason}")]
-    Frame { sample: usize, frame: usize, reason: String },
+    Frame {
+        sample: usize,
+        frame: usize,
+        reason: String,
+    },
     #[error(transparent)]
     Recogniser(#[from] RecogniserError),
 }
@@ -21,15 +29,29 @@ pub enum BatchError {
 /// Raw logits (N x classes, row-major) of `model` for `x` of shape `shape`: (N, T, F) windows for a
 /// sequence model, (N, F) frames for the MLP. With `normalise`, each frame is first standardised with the
 /// bundle's statistics (missing parts, all zeros, stay zero).
-pub fn logits(bundle: &Bundle, model: ModelKind, x: &[f32], shape: &[usize], normalise: bool) -> Result<(Vec<f32>, usize), BatchError> {
+pub fn logits(
+    bundle: &Bundle,
+    model: ModelKind,
+    x: &[f32],
+    shape: &[usize],
+    normalise: bool,
+) -> Result<(Vec<f32>, usize), BatchError> {
     let f = bundle.layout().len();
     let t = bundle.window_len();
     let (n, per) = match (model, shape) {
         (ModelKind::Mlp, [n, ff]) if *ff == f => (*n, f),
         (ModelKind::Sttr | ModelKind::Lstm, [n, tt, ff]) if *tt == t && *ff == f => (*n, t * f),
         _ => {
-            let expected = if model == ModelKind::Mlp { format!("(N, {f})") } else { format!("(N, {t}, {f})") };
-            return Err(BatchError::Shape { shape: shape.to_vec(), model, expected });
+            let expected = if model == ModelKind::Mlp {
+                format!("(N, {f})")
+            } else {
+                format!("(N, {t}, {f})")
+            };
+            return Err(BatchError::Shape {
+                shape: shape.to_vec(),
+                model,
+                expected,
+            });
         }
     };
     let mut input = x.to_vec();

@@ -29,7 +29,11 @@ pub struct BenchOptions {
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        BenchOptions { warmup: 200, calls: 2000, threads: 1 }
+        BenchOptions {
+            warmup: 200,
+            calls: 2000,
+            threads: 1,
+        }
     }
 }
 
@@ -50,8 +54,16 @@ pub fn time_calls(warmup: usize, calls: usize, mut f: impl FnMut()) -> Latency {
 
 fn summarise(mut us: Vec<f64>) -> Latency {
     us.sort_by(f64::total_cmp);
-    let at = |q: f64| us.get(((us.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
-    Latency { median_us: at(0.5), p99_us: at(0.99), calls: us.len() }
+    let at = |q: f64| {
+        us.get(((us.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    Latency {
+        median_us: at(0.5),
+        p99_us: at(0.99),
+        calls: us.len(),
+    }
 }
 
 /// Run `make()`-built closures on `threads` threads at once and pool their timings.
@@ -77,10 +89,15 @@ pub fn time_parallel<F: FnMut() + Send>(opts: &BenchOptions, make: impl Fn() -> 
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("bench thread")).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("bench thread"))
+            .collect()
     });
     // The slowest thread's figures: what a deployment would have to plan for.
-    all.into_iter().max_by(|a, b| a.median_us.total_cmp(&b.median_us)).expect("threads >= 1")
+    all.into_iter()
+        .max_by(|a, b| a.median_us.total_cmp(&b.median_us))
+        .expect("threads >= 1")
 }
 
 fn random(n: usize, seed: u64) -> Vec<f32> {
@@ -101,7 +118,10 @@ pub fn bench_bundle(bundle: &Bundle, opts: &BenchOptions) -> BTreeMap<String, La
             let mut m = bundle.sequence(kind).expect("checked above");
             let mut logits = vec![0f32; m.num_classes()];
             let window = window.clone();
-            move || m.logits_into(std::hint::black_box(&window), &mut logits).expect("shape fixed")
+            move || {
+                m.logits_into(std::hint::black_box(&window), &mut logits)
+                    .expect("shape fixed")
+            }
         });
         out.insert(kind.name().to_string(), lat);
     }
@@ -111,7 +131,10 @@ pub fn bench_bundle(bundle: &Bundle, opts: &BenchOptions) -> BTreeMap<String, La
             let mut m = bundle.mlp().expect("checked above");
             let mut logits = vec![0f32; m.num_classes()];
             let frame = frame.clone();
-            move || m.logits_into(std::hint::black_box(&frame), &mut logits).expect("shape fixed")
+            move || {
+                m.logits_into(std::hint::black_box(&frame), &mut logits)
+                    .expect("shape fixed")
+            }
         });
         out.insert("mlp".to_string(), lat);
     }

@@ -25,29 +25,68 @@ pub const META_FILE: &str = "bundle.json";
 #[derive(Debug, thiserror::Error)]
 pub enum BundleError {
     #[error("{dir} is not a model bundle: {file} is missing ({source})")]
-    NotABundle { dir: PathBuf, file: &'static str, source: std::io::Error },
+    NotABundle {
+        dir: PathBuf,
+        file: &'static str,
+        source: std::io::Error,
+    },
     #[error("{path}: invalid bundle metadata: {source}")]
-    Meta { path: PathBuf, source: serde_json::Error },
+    Meta {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
     #[error(
         "{path}: bundle format version {found} is not supported by this build (it reads version {FORMAT_VERSION})"
     )]
     UnknownVersion { path: PathBuf, found: u32 },
-    #[error("{path}: the {model} takes {features} features per frame, but the bundle's layout is {layout} ({expected} values)")]
-    FeatureMismatch { path: PathBuf, model: ModelKind, features: usize, layout: &'static str, expected: usize },
+    #[error(
+        "{path}: the {model} takes {features} features per frame, but the bundle's layout is {layout} ({expected} values)"
+    )]
+    FeatureMismatch {
+        path: PathBuf,
+        model: ModelKind,
+        features: usize,
+        layout: &'static str,
+        expected: usize,
+    },
     #[error("{path}: the {model} reads windows of {found} frames, the bundle's window is {expected}")]
-    WindowMismatch { path: PathBuf, model: ModelKind, found: usize, expected: usize },
+    WindowMismatch {
+        path: PathBuf,
+        model: ModelKind,
+        found: usize,
+        expected: usize,
+    },
     #[error("{path}: the {model} lists {listed} classes but outputs {outputs}")]
-    ClassCount { path: PathBuf, model: ModelKind, listed: usize, outputs: usize },
+    ClassCount {
+        path: PathBuf,
+        model: ModelKind,
+        listed: usize,
+        outputs: usize,
+    },
     #[error("{path}: the {model}'s classes must be the first {n} of {order} in that order, found {found}")]
-    ClassOrder { path: PathBuf, model: ModelKind, n: usize, order: String, found: String },
+    ClassOrder {
+        path: PathBuf,
+        model: ModelKind,
+        n: usize,
+        order: String,
+        found: String,
+    },
     #[error("{path}: the {model}'s calibration temperature {value} must be finite and positive")]
-    Temperature { path: PathBuf, model: ModelKind, value: f32 },
+    Temperature {
+        path: PathBuf,
+        model: ModelKind,
+        value: f32,
+    },
     #[error("{path}: {source}")]
     Config { path: PathBuf, source: ConfigError },
     #[error("{path}: normalisation statistics: {source}")]
     Normaliser { path: PathBuf, source: NormaliseError },
     #[error("{path}: normalisation statistics are for the {found} layout, the bundle is {expected}")]
-    NormaliserLayout { path: PathBuf, found: &'static str, expected: &'static str },
+    NormaliserLayout {
+        path: PathBuf,
+        found: &'static str,
+        expected: &'static str,
+    },
     #[error("{path}: the bundle holds no model")]
     Empty { path: PathBuf },
     #[error(transparent)]
@@ -201,7 +240,9 @@ pub struct Bundle {
 
 /// `<crate root>/models/default`, the committed default bundle.
 pub fn default_bundle_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models").join("default")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join("default")
 }
 
 fn features_of(arch: &Architecture) -> usize {
@@ -234,21 +275,30 @@ impl Bundle {
         struct Version {
             format_version: u32,
         }
-        let version: Version =
-            serde_json::from_slice(&text).map_err(|source| BundleError::Meta { path: meta_path.clone(), source })?;
+        let version: Version = serde_json::from_slice(&text).map_err(|source| BundleError::Meta {
+            path: meta_path.clone(),
+            source,
+        })?;
         if version.format_version != FORMAT_VERSION {
-            return Err(BundleError::UnknownVersion { path: meta_path, found: version.format_version });
+            return Err(BundleError::UnknownVersion {
+                path: meta_path,
+                found: version.format_version,
+            });
         }
-        let meta: BundleMeta =
-            serde_json::from_slice(&text).map_err(|source| BundleError::Meta { path: meta_path.clone(), source })?;
+        let meta: BundleMeta = serde_json::from_slice(&text).map_err(|source| BundleError::Meta {
+            path: meta_path.clone(),
+            source,
+        })?;
         let mut hasher = Sha256::new();
         hasher.update(&text);
         let mut weights = BTreeMap::new();
         for kind in ModelKind::ALL {
             if let Some(entry) = meta.entry(kind) {
                 let path = dir.join(&entry.weights);
-                let bytes =
-                    std::fs::read(&path).map_err(|source| WeightsError::Io { path: path.clone(), source })?;
+                let bytes = std::fs::read(&path).map_err(|source| WeightsError::Io {
+                    path: path.clone(),
+                    source,
+                })?;
                 hasher.update(&bytes);
                 weights.insert(kind, Weights::from_bytes(&bytes, &path)?);
             }
@@ -268,9 +318,16 @@ impl Bundle {
         let expected = meta.layout.len();
         if let Some(n) = &meta.normaliser {
             if n.layout != meta.layout {
-                return Err(BundleError::NormaliserLayout { path, found: n.layout.name(), expected: meta.layout.name() });
+                return Err(BundleError::NormaliserLayout {
+                    path,
+                    found: n.layout.name(),
+                    expected: meta.layout.name(),
+                });
             }
-            n.validate().map_err(|source| BundleError::Normaliser { path: path.clone(), source })?;
+            n.validate().map_err(|source| BundleError::Normaliser {
+                path: path.clone(),
+                source,
+            })?;
         }
         let mut classes: Vec<Gesture> = Vec::new();
         let mut bundle = Bundle {
@@ -297,9 +354,16 @@ impl Bundle {
             }
             let outputs = outputs_of(&entry.arch);
             if entry.classes.len() != outputs {
-                return Err(BundleError::ClassCount { path, model: kind, listed: entry.classes.len(), outputs });
+                return Err(BundleError::ClassCount {
+                    path,
+                    model: kind,
+                    listed: entry.classes.len(),
+                    outputs,
+                });
             }
-            if entry.classes.len() > Gesture::ALL.len() || entry.classes[..] != Gesture::ALL[..entry.classes.len()] {
+            if entry.classes.len() > Gesture::ALL.len()
+                || entry.classes[..] != Gesture::ALL[..entry.classes.len()]
+            {
                 let names = |g: &[Gesture]| g.iter().map(|g| g.name()).collect::<Vec<_>>().join(",");
                 return Err(BundleError::ClassOrder {
                     path,
@@ -310,10 +374,17 @@ impl Bundle {
                 });
             }
             if !(entry.temperature.is_finite() && entry.temperature > 0.0) {
-                return Err(BundleError::Temperature { path, model: kind, value: entry.temperature });
+                return Err(BundleError::Temperature {
+                    path,
+                    model: kind,
+                    value: entry.temperature,
+                });
             }
             let w = &weights[&kind];
-            let cfg_err = |source| BundleError::Config { path: path.clone(), source };
+            let cfg_err = |source| BundleError::Config {
+                path: path.clone(),
+                source,
+            };
             let window_err = |found| BundleError::WindowMismatch {
                 path: path.clone(),
                 model: kind,
@@ -359,12 +430,21 @@ impl Bundle {
     }
 
     /// Write a bundle: the weights of every model in `meta`, then `bundle.json`. The directory is created.
-    pub fn write(dir: &Path, meta: &BundleMeta, weights: &BTreeMap<ModelKind, Weights>) -> Result<(), BundleError> {
-        let werr = |reason: String| BundleError::Write { path: dir.to_path_buf(), reason };
+    pub fn write(
+        dir: &Path,
+        meta: &BundleMeta,
+        weights: &BTreeMap<ModelKind, Weights>,
+    ) -> Result<(), BundleError> {
+        let werr = |reason: String| BundleError::Write {
+            path: dir.to_path_buf(),
+            reason,
+        };
         std::fs::create_dir_all(dir).map_err(|e| werr(e.to_string()))?;
         for kind in ModelKind::ALL {
             if let Some(entry) = meta.entry(kind) {
-                let w = weights.get(&kind).ok_or_else(|| werr(format!("no weights given for the {kind}")))?;
+                let w = weights
+                    .get(&kind)
+                    .ok_or_else(|| werr(format!("no weights given for the {kind}")))?;
                 w.write(&dir.join(&entry.weights))?;
             }
         }
@@ -400,7 +480,9 @@ impl Bundle {
 
     /// A fresh runnable ST-TR.
     pub fn sttr(&self) -> Option<Box<dyn SequenceClassifier>> {
-        self.sttr.clone().map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        self.sttr
+            .clone()
+            .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
     }
 
     pub fn mlp(&self) -> Option<Box<dyn FrameClassifier>> {
@@ -408,7 +490,9 @@ impl Bundle {
     }
 
     pub fn lstm(&self) -> Option<Box<dyn SequenceClassifier>> {
-        self.lstm.clone().map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        self.lstm
+            .clone()
+            .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
     }
 
     /// The sequence model of this kind (ST-TR or LSTM).

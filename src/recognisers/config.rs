@@ -60,7 +60,11 @@ pub enum SttrPreset {
 }
 
 impl SttrPreset {
-    pub const ALL: [SttrPreset; 3] = [SttrPreset::Paper, SttrPreset::AuthorsDemo, SttrPreset::Authors4enc];
+    pub const ALL: [SttrPreset; 3] = [
+        SttrPreset::Paper,
+        SttrPreset::AuthorsDemo,
+        SttrPreset::Authors4enc,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -116,7 +120,12 @@ pub struct MlpConfig {
 impl MlpConfig {
     /// 225-128-64-12, the shape of the peer benchmark's MLP.
     pub fn standard(features: usize, classes: usize) -> MlpConfig {
-        MlpConfig { features, hidden: vec![128, 64], dropout: 0.2, classes }
+        MlpConfig {
+            features,
+            hidden: vec![128, 64],
+            dropout: 0.2,
+            classes,
+        }
     }
 }
 
@@ -135,7 +144,14 @@ pub struct LstmConfig {
 impl LstmConfig {
     /// Two layers of 128, as in the peer benchmark.
     pub fn standard(features: usize, window: usize, classes: usize) -> LstmConfig {
-        LstmConfig { features, window, hidden: 128, layers: 2, dropout: 0.1, classes }
+        LstmConfig {
+            features,
+            window,
+            hidden: 128,
+            layers: 2,
+            dropout: 0.1,
+            classes,
+        }
     }
 }
 
@@ -148,7 +164,10 @@ pub struct ConfigError {
 }
 
 fn bad(model: &'static str, reason: impl Into<String>) -> ConfigError {
-    ConfigError { model, reason: reason.into() }
+    ConfigError {
+        model,
+        reason: reason.into(),
+    }
 }
 
 /// A tensor a model needs: its name in the weights file and its shape.
@@ -160,14 +179,26 @@ impl SttrConfig {
         if self.features == 0 || self.window == 0 || self.classes == 0 || self.layers == 0 {
             return Err(bad(m, "features, window, classes and layers must be positive"));
         }
-        if self.d_model == 0 || self.heads == 0 || self.d_model % self.heads != 0 {
-            return Err(bad(m, format!("d_model {} must be a positive multiple of heads {}", self.d_model, self.heads)));
+        if self.d_model == 0 || self.heads == 0 || !self.d_model.is_multiple_of(self.heads) {
+            return Err(bad(
+                m,
+                format!(
+                    "d_model {} must be a positive multiple of heads {}",
+                    self.d_model, self.heads
+                ),
+            ));
         }
-        if self.d_model % 2 != 0 {
-            return Err(bad(m, format!("d_model {} must be even (sinusoidal encoding)", self.d_model)));
+        if !self.d_model.is_multiple_of(2) {
+            return Err(bad(
+                m,
+                format!("d_model {} must be even (sinusoidal encoding)", self.d_model),
+            ));
         }
-        if self.ff == 0 || !(0.0..1.0).contains(&self.dropout) || !(self.layer_norm_eps > 0.0) {
-            return Err(bad(m, "ff must be positive, dropout in [0, 1), layer_norm_eps positive"));
+        if self.ff == 0 || !(0.0..1.0).contains(&self.dropout) || self.layer_norm_eps.is_nan() || self.layer_norm_eps <= 0.0 {
+            return Err(bad(
+                m,
+                "ff must be positive, dropout in [0, 1), layer_norm_eps positive",
+            ));
         }
         Ok(())
     }
@@ -215,7 +246,10 @@ impl SttrConfig {
 impl MlpConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.features == 0 || self.classes == 0 || self.hidden.contains(&0) {
-            return Err(bad("MLP", "features, classes and every hidden width must be positive"));
+            return Err(bad(
+                "MLP",
+                "features, classes and every hidden width must be positive",
+            ));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(bad("MLP", "dropout must be in [0, 1)"));
@@ -245,8 +279,12 @@ impl MlpConfig {
 
 impl LstmConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.features == 0 || self.window == 0 || self.hidden == 0 || self.layers == 0 || self.classes == 0 {
-            return Err(bad("LSTM", "features, window, hidden, layers and classes must be positive"));
+        if self.features == 0 || self.window == 0 || self.hidden == 0 || self.layers == 0 || self.classes == 0
+        {
+            return Err(bad(
+                "LSTM",
+                "features, window, hidden, layers and classes must be positive",
+            ));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(bad("LSTM", "dropout must be in [0, 1)"));
@@ -301,8 +339,14 @@ mod tests {
     #[test]
     fn preset_parameter_counts_match_the_peer_table() {
         // 149,067 and 48,651 parameters for 225 features and 11 classes (reference peer table).
-        assert_eq!(count_params(&SttrPreset::Paper.config(225, 60, 11).params()), 149_067);
-        assert_eq!(count_params(&SttrPreset::AuthorsDemo.config(225, 60, 11).params()), 48_651);
+        assert_eq!(
+            count_params(&SttrPreset::Paper.config(225, 60, 11).params()),
+            149_067
+        );
+        assert_eq!(
+            count_params(&SttrPreset::AuthorsDemo.config(225, 60, 11).params()),
+            48_651
+        );
         for p in SttrPreset::ALL {
             p.config(126, 60, 12).validate().unwrap();
         }
@@ -323,7 +367,10 @@ mod tests {
         let mut c = SttrPreset::Paper.config(225, 60, 12);
         c.heads = 5;
         assert!(c.validate().unwrap_err().reason.contains("multiple of heads"));
-        let m = MlpConfig { hidden: vec![0], ..MlpConfig::standard(225, 12) };
+        let m = MlpConfig {
+            hidden: vec![0],
+            ..MlpConfig::standard(225, 12)
+        };
         assert!(m.validate().is_err());
     }
 }

@@ -21,7 +21,12 @@ pub struct Mat<'a> {
 
 impl<'a> Mat<'a> {
     pub fn new(data: &'a [f32], rows: usize, cols: usize) -> Mat<'a> {
-        Mat { data, rows, cols, stride: cols }
+        Mat {
+            data,
+            rows,
+            cols,
+            stride: cols,
+        }
     }
 }
 
@@ -43,8 +48,14 @@ fn has_fma() -> bool {
 /// stride `ldc`. `beta` is 0 (overwrite) or 1 (accumulate).
 pub fn matmul(a: Mat, b: Mat, bias: Option<&[f32]>, c: &mut [f32], ldc: usize, accumulate: bool) {
     assert_eq!(a.cols, b.rows, "inner dimensions");
-    assert!(a.rows == 0 || a.data.len() >= (a.rows - 1) * a.stride + a.cols, "A bounds");
-    assert!(b.rows == 0 || b.data.len() >= (b.rows - 1) * b.stride + b.cols, "B bounds");
+    assert!(
+        a.rows == 0 || a.data.len() >= (a.rows - 1) * a.stride + a.cols,
+        "A bounds"
+    );
+    assert!(
+        b.rows == 0 || b.data.len() >= (b.rows - 1) * b.stride + b.cols,
+        "B bounds"
+    );
     assert!(a.rows == 0 || c.len() >= (a.rows - 1) * ldc + b.cols, "C bounds");
     if let Some(bias) = bias {
         assert_eq!(bias.len(), b.cols, "bias length");
@@ -71,7 +82,14 @@ unsafe fn matmul_fma(a: Mat, b: Mat, bias: Option<&[f32]>, c: &mut [f32], ldc: u
 /// 16 values at stride `ldb`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn panel_fma<const R: usize>(a: &[f32], lda: usize, b: &[f32], ldb: usize, k: usize, acc: &mut [[f32; NR]; MR]) {
+unsafe fn panel_fma<const R: usize>(
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    k: usize,
+    acc: &mut [[f32; NR]; MR],
+) {
     use std::arch::x86_64::*;
     let (pa, pb) = (a.as_ptr(), b.as_ptr());
     // SAFETY (whole body): the caller guarantees the bounds above; loads and stores are unaligned.
@@ -229,7 +247,14 @@ mod tests {
 
     #[test]
     fn matmul_matches_naive_on_ragged_shapes() {
-        for (m, k, n) in [(1, 1, 1), (5, 7, 17), (60, 225, 64), (61, 16, 61), (4, 16, 16), (3, 33, 12)] {
+        for (m, k, n) in [
+            (1, 1, 1),
+            (5, 7, 17),
+            (60, 225, 64),
+            (61, 16, 61),
+            (4, 16, 16),
+            (3, 33, 12),
+        ] {
             let a: Vec<f32> = (0..m * k).map(|i| ((i * 37 % 11) as f32 - 5.0) / 7.0).collect();
             let b: Vec<f32> = (0..k * n).map(|i| ((i * 13 % 17) as f32 - 8.0) / 9.0).collect();
             let want = naive(&a, &b, m, k, n);
@@ -240,7 +265,14 @@ mod tests {
             }
             let bias: Vec<f32> = (0..n).map(|j| j as f32).collect();
             let mut acc = want.clone();
-            matmul(Mat::new(&a, m, k), Mat::new(&b, k, n), Some(&bias), &mut acc, n, true);
+            matmul(
+                Mat::new(&a, m, k),
+                Mat::new(&b, k, n),
+                Some(&bias),
+                &mut acc,
+                n,
+                true,
+            );
             for (idx, (g, w)) in acc.iter().zip(&want).enumerate() {
                 assert!((g - (2.0 * w + bias[idx % n])).abs() < 1e-3);
             }

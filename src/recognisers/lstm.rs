@@ -24,7 +24,10 @@ impl Lstm {
         cfg.validate().map_err(candle_core::Error::wrap)?;
         let h = cfg.hidden;
         let bound = 1.0 / (h as f64).sqrt();
-        let init = candle_nn::Init::Uniform { lo: -bound, up: bound };
+        let init = candle_nn::Init::Uniform {
+            lo: -bound,
+            up: bound,
+        };
         let lv = vb.pp("lstm");
         let mut layers = Vec::new();
         for l in 0..cfg.layers {
@@ -33,10 +36,18 @@ impl Lstm {
             let w_hh = lv.get_with_hints((4 * h, h), &format!("weight_hh_l{l}"), init)?;
             let b_ih = lv.get_with_hints(4 * h, &format!("bias_ih_l{l}"), init)?;
             let b_hh = lv.get_with_hints(4 * h, &format!("bias_hh_l{l}"), init)?;
-            layers.push(Layer { w_ih, w_hh_t: w_hh.t()?, bias: (b_ih + b_hh)? });
+            layers.push(Layer {
+                w_ih,
+                w_hh_t: w_hh.t()?,
+                bias: (b_ih + b_hh)?,
+            });
         }
         let fc = candle_nn::linear(h, cfg.classes, vb.pp("fc"))?;
-        Ok(Lstm { cfg: cfg.clone(), layers, fc })
+        Ok(Lstm {
+            cfg: cfg.clone(),
+            layers,
+            fc,
+        })
     }
 
     pub fn config(&self) -> &LstmConfig {

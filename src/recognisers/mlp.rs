@@ -21,7 +21,10 @@ impl Mlp {
             .enumerate()
             .map(|(i, p)| candle_nn::linear(p[0], p[1], vb.pp("layers").pp(i.to_string())))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Mlp { cfg: cfg.clone(), layers })
+        Ok(Mlp {
+            cfg: cfg.clone(),
+            layers,
+        })
     }
 
     pub fn config(&self) -> &MlpConfig {

@@ -26,7 +26,11 @@ pub trait FrameClassifier: Send {
 #[derive(Debug, thiserror::Error)]
 pub enum RecogniserError {
     #[error("input has {found} values, expected {expected} ({what})")]
-    InputShape { expected: usize, found: usize, what: &'static str },
+    InputShape {
+        expected: usize,
+        found: usize,
+        what: &'static str,
+    },
     #[error("model computation failed: {0}")]
     Compute(String),
 }
@@ -58,7 +62,19 @@ pub use config::{LstmConfig, MlpConfig, Pooling, SttrConfig, SttrPreset};
 pub use nn::{TrainRng, seeded_init};
 
 /// The three recognisers a bundle can hold.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
     /// The spatio-temporal transformer over a window.

@@ -28,7 +28,11 @@ impl LayerNorm {
     pub fn new(d: usize, eps: f32, vb: VarBuilder) -> Result<LayerNorm> {
         let weight = vb.get_with_hints(d, "weight", Init::Const(1.0))?;
         let bias = vb.get_with_hints(d, "bias", Init::Const(0.0))?;
-        Ok(LayerNorm { weight, bias, eps: eps as f64 })
+        Ok(LayerNorm {
+            weight,
+            bias,
+            eps: eps as f64,
+        })
     }
 }
 
@@ -58,19 +62,31 @@ pub fn dropout(x: &Tensor, p: f32, rng: Option<&TrainRng>) -> Result<Tensor> {
     }
     let keep = 1.0 / (1.0 - p);
     let mut rng = rng.borrow_mut();
-    let mask: Vec<f32> =
-        (0..x.elem_count()).map(|_| if rng.random::<f32>() < p { 0.0 } else { keep }).collect();
+    let mask: Vec<f32> = (0..x.elem_count())
+        .map(|_| if rng.random::<f32>() < p { 0.0 } else { keep })
+        .collect();
     x * Tensor::from_vec(mask, x.shape(), x.device())?
 }
 
 /// Seeded initial values for every parameter, following PyTorch's defaults by name: linear weights and
 /// biases uniform in +-1/sqrt(fan_in), the packed attention projection Xavier-uniform with zero bias,
 /// LayerNorm weight 1 and bias 0, the CLS token N(0, 0.02), LSTM tensors uniform in +-1/sqrt(hidden).
-pub fn seeded_init(params: &[ParamSpec], rng: &mut ChaCha8Rng, device: &Device) -> Result<HashMap<String, Tensor>> {
+pub fn seeded_init(
+    params: &[ParamSpec],
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> Result<HashMap<String, Tensor>> {
     let mut out = HashMap::new();
     let fan_in_of = |name: &str| -> usize {
-        let weight = name.rsplit_once('.').map(|(stem, _)| format!("{stem}.weight")).unwrap_or_default();
-        params.iter().find(|(n, _)| *n == weight).and_then(|(_, s)| s.get(1).copied()).unwrap_or(1)
+        let weight = name
+            .rsplit_once('.')
+            .map(|(stem, _)| format!("{stem}.weight"))
+            .unwrap_or_default();
+        params
+            .iter()
+            .find(|(n, _)| *n == weight)
+            .and_then(|(_, s)| s.get(1).copied())
+            .unwrap_or(1)
     };
     for (name, shape) in params {
         let n: usize = shape.iter().product();

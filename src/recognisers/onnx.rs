@@ -26,11 +26,19 @@ pub enum OnnxError {
     Model { path: PathBuf, reason: String },
 }
 
-/// The ONNX Runtime environment from `ORT_DYLIB_PATH`.
+/// The process-wide ONNX Runtime environment, loaded from `ORT_DYLIB_PATH` on first use (ONNX Runtime
+/// allows one environment per process).
 pub fn environment() -> Result<Environment, OnnxError> {
+    static ENV: std::sync::Mutex<Option<Environment>> = std::sync::Mutex::new(None);
+    let mut slot = ENV.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(env) = slot.as_ref() {
+        return Ok(env.clone());
+    }
     let path = PathBuf::from(std::env::var_os("ORT_DYLIB_PATH").ok_or(OnnxError::NoLibrary)?);
     let lib = |reason: String| OnnxError::Library { path: path.clone(), reason };
-    ort::init_from(&path).map_err(|e| lib(e.to_string()))?.build().map_err(|e| lib(e.to_string()))
+    let env = ort::init_from(&path).map_err(|e| lib(e.to_string()))?.build().map_err(|e| lib(e.to_string()))?;
+    *slot = Some(env.clone());
+    Ok(env)
 }
 
 /// A sequence classifier running an ONNX graph on one intra-op thread (batch 1).
@@ -44,9 +52,18 @@ pub struct OnnxSequence {
 
 impl OnnxSequence {
     /// Open `path` for windows of `window` frames in `layout`, `classes` logits out, on `threads` threads.
-    pub fn open(path: &Path, layout: Layout, window: usize, classes: usize, threads: usize) -> Result<Self, OnnxError> {
+    pub fn open(
+        path: &Path,
+        layout: Layout,
+        window: usize,
+        classes: usize,
+        threads: usize,
+    ) -> Result<Self, OnnxError> {
         let env = environment()?;
-        let model = |reason: String| OnnxError::Model { path: path.to_path_buf(), reason };
+        let model = |reason: String| OnnxError::Model {
+            path: path.to_path_buf(),
+            reason,
+        };
         let session = Session::builder(&env)
             .map_err(|e| model(e.to_string()))?
             .with_optimization_level(GraphOptimizationLevel::Level3)
@@ -55,7 +72,13 @@ impl OnnxSequence {
             .map_err(|e| model(e.to_string()))?
             .commit_from_file(path)
             .map_err(|e| model(e.to_string()))?;
-        Ok(OnnxSequence { session, layout, window, classes, _env: env })
+        Ok(OnnxSequence {
+            session,
+            layout,
+            window,
+            classes,
+            _env: env,
+        })
     }
 }
 
@@ -79,7 +102,11 @@ impl SequenceClassifier for OnnxSequence {
             });
         }
         if out.len() != self.classes {
-            return Err(RecogniserError::InputShape { expected: self.classes, found: out.len(), what: "ONNX logits" });
+            return Err(RecogniserError::InputShape {
+                expected: self.classes,
+                found: out.len(),
+                what: "ONNX logits",
+            });
         }
         let compute = |e: ort::Error| RecogniserError::Compute(format!("ONNX Runtime: {e}"));
         let input = TensorRef::from_array_view(([1usize, self.window, f], window)).map_err(compute)?;

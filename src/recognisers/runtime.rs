@@ -10,7 +10,11 @@ use crate::keypoints::Layout;
 
 fn check_len(found: usize, expected: usize, what: &'static str) -> Result<(), RecogniserError> {
     if found != expected {
-        return Err(RecogniserError::InputShape { expected, found, what });
+        return Err(RecogniserError::InputShape {
+            expected,
+            found,
+            what,
+        });
     }
     Ok(())
 }
@@ -75,8 +79,14 @@ impl SttrRunner {
                     l1_b: w.get(&n("linear1.bias")).to_vec(),
                     l2_wt: w.get_t(&n("linear2.weight")),
                     l2_b: w.get(&n("linear2.bias")).to_vec(),
-                    n1: (w.get(&n("norm1.weight")).to_vec(), w.get(&n("norm1.bias")).to_vec()),
-                    n2: (w.get(&n("norm2.weight")).to_vec(), w.get(&n("norm2.bias")).to_vec()),
+                    n1: (
+                        w.get(&n("norm1.weight")).to_vec(),
+                        w.get(&n("norm1.bias")).to_vec(),
+                    ),
+                    n2: (
+                        w.get(&n("norm2.weight")).to_vec(),
+                        w.get(&n("norm2.bias")).to_vec(),
+                    ),
                 }
             })
             .collect();
@@ -87,7 +97,10 @@ impl SttrRunner {
             pe: positional_encoding(t, d),
             layers,
             final_norm: cfg.final_norm.then(|| {
-                (w.get("transformer_encoder.norm.weight").to_vec(), w.get("transformer_encoder.norm.bias").to_vec())
+                (
+                    w.get("transformer_encoder.norm.weight").to_vec(),
+                    w.get("transformer_encoder.norm.bias").to_vec(),
+                )
             }),
             fc_wt: w.get_t("fc_out.weight"),
             fc_b: w.get("fc_out.bias").to_vec(),
@@ -122,12 +135,36 @@ impl SttrRunner {
                     self.kt[c * t + r] = self.qkv[r * 3 * d + k0 + c];
                 }
             }
-            let q = Mat { data: &self.qkv[q0..], rows: t, cols: dk, stride: 3 * d };
-            matmul(q, Mat::new(&self.kt[..dk * t], dk, t), None, &mut self.scores, t, false);
+            let q = Mat {
+                data: &self.qkv[q0..],
+                rows: t,
+                cols: dk,
+                stride: 3 * d,
+            };
+            matmul(
+                q,
+                Mat::new(&self.kt[..dk * t], dk, t),
+                None,
+                &mut self.scores,
+                t,
+                false,
+            );
             self.scores.iter_mut().for_each(|s| *s *= scale);
             softmax_rows(&mut self.scores, t);
-            let v = Mat { data: &self.qkv[v0..], rows: t, cols: dk, stride: 3 * d };
-            matmul(Mat::new(&self.scores, t, t), v, None, &mut self.att[hh * dk..], d, false);
+            let v = Mat {
+                data: &self.qkv[v0..],
+                rows: t,
+                cols: dk,
+                stride: 3 * d,
+            };
+            matmul(
+                Mat::new(&self.scores, t, t),
+                v,
+                None,
+                &mut self.att[hh * dk..],
+                d,
+                false,
+            );
         }
         linear(&self.att, t, &lw.out_wt, &lw.out_b, &mut self.proj);
     }
@@ -139,7 +176,14 @@ impl SttrRunner {
         linear(input, t, &lw.l1_wt, &lw.l1_b, &mut self.ff);
         relu(&mut self.ff);
         let k = self.cfg.ff;
-        matmul(Mat::new(&self.ff, t, k), Mat::new(&lw.l2_wt, k, self.cfg.d_model), Some(&lw.l2_b), &mut self.h, self.cfg.d_model, true);
+        matmul(
+            Mat::new(&self.ff, t, k),
+            Mat::new(&lw.l2_wt, k, self.cfg.d_model),
+            Some(&lw.l2_b),
+            &mut self.h,
+            self.cfg.d_model,
+            true,
+        );
     }
 
     fn forward(&mut self, window: &[f32], out: &mut [f32]) {
@@ -149,7 +193,13 @@ impl SttrRunner {
         if let Some(cls) = &self.cls {
             self.h[..d].copy_from_slice(cls);
         }
-        linear(window, self.cfg.window, &self.input_wt, &self.input_b, &mut self.h[off * d..]);
+        linear(
+            window,
+            self.cfg.window,
+            &self.input_wt,
+            &self.input_b,
+            &mut self.h[off * d..],
+        );
         for (h, p) in self.h.iter_mut().zip(&self.pe) {
             *h += p;
         }
@@ -204,7 +254,11 @@ impl SequenceClassifier for SttrRunner {
         self.cfg.classes
     }
     fn logits_into(&mut self, window: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
-        check_len(window.len(), self.cfg.window * self.cfg.features, "ST-TR window (frames x features)")?;
+        check_len(
+            window.len(),
+            self.cfg.window * self.cfg.features,
+            "ST-TR window (frames x features)",
+        )?;
         check_len(out.len(), self.cfg.classes, "ST-TR logits")?;
         self.forward(window, out);
         Ok(())
@@ -226,10 +280,21 @@ impl MlpRunner {
         w.check(&cfg.params(), "MLP", |_| false)?;
         let n = cfg.widths().len() - 1;
         let layers = (0..n)
-            .map(|i| (w.get_t(&format!("layers.{i}.weight")), w.get(&format!("layers.{i}.bias")).to_vec()))
+            .map(|i| {
+                (
+                    w.get_t(&format!("layers.{i}.weight")),
+                    w.get(&format!("layers.{i}.bias")).to_vec(),
+                )
+            })
             .collect();
         let widest = cfg.widths().into_iter().max().unwrap_or(1);
-        Ok(MlpRunner { cfg: cfg.clone(), widths: cfg.widths(), layers, a: vec![0.0; widest], b: vec![0.0; widest] })
+        Ok(MlpRunner {
+            cfg: cfg.clone(),
+            widths: cfg.widths(),
+            layers,
+            a: vec![0.0; widest],
+            b: vec![0.0; widest],
+        })
     }
 }
 
@@ -286,7 +351,11 @@ impl LstmRunner {
                     .zip(w.get(&format!("lstm.bias_hh_l{l}")))
                     .map(|(a, b)| a + b)
                     .collect();
-                (w.get_t(&format!("lstm.weight_ih_l{l}")), w.get_t(&format!("lstm.weight_hh_l{l}")), bias)
+                (
+                    w.get_t(&format!("lstm.weight_ih_l{l}")),
+                    w.get_t(&format!("lstm.weight_hh_l{l}")),
+                    bias,
+                )
             })
             .collect();
         let (t, h) = (cfg.window, cfg.hidden);
@@ -326,7 +395,14 @@ impl SequenceClassifier for LstmRunner {
             self.c.fill(0.0);
             for step in 0..t {
                 let g = &mut self.gates[step * 4 * hd..][..4 * hd];
-                matmul(Mat::new(&self.h, 1, hd), Mat::new(whh, hd, 4 * hd), None, g, 4 * hd, true);
+                matmul(
+                    Mat::new(&self.h, 1, hd),
+                    Mat::new(whh, hd, 4 * hd),
+                    None,
+                    g,
+                    4 * hd,
+                    true,
+                );
                 for j in 0..hd {
                     let i = kernels::sigmoid(g[j]);
                     let fg = kernels::sigmoid(g[hd + j]);

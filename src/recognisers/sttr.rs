@@ -21,10 +21,21 @@ struct SelfAttention {
 impl SelfAttention {
     fn new(d: usize, heads: usize, vb: VarBuilder) -> Result<Self> {
         let bound = (6.0 / (4.0 * d as f64)).sqrt(); // xavier uniform over (3d, d), as PyTorch
-        let w = vb.get_with_hints((3 * d, d), "in_proj_weight", Init::Uniform { lo: -bound, up: bound })?;
+        let w = vb.get_with_hints(
+            (3 * d, d),
+            "in_proj_weight",
+            Init::Uniform {
+                lo: -bound,
+                up: bound,
+            },
+        )?;
         let b = vb.get_with_hints(3 * d, "in_proj_bias", Init::Const(0.0))?;
         let out_proj = candle_nn::linear(d, d, vb.pp("out_proj"))?;
-        Ok(Self { in_proj: Linear::new(w, Some(b)), out_proj, heads })
+        Ok(Self {
+            in_proj: Linear::new(w, Some(b)),
+            out_proj,
+            heads,
+        })
     }
 
     /// `x`: (B, T, d).
@@ -33,7 +44,10 @@ impl SelfAttention {
         let dk = d / self.heads;
         let qkv = self.in_proj.forward(x)?;
         let split = |i: usize| -> Result<Tensor> {
-            qkv.narrow(D::Minus1, i * d, d)?.reshape((b, t, self.heads, dk))?.transpose(1, 2)?.contiguous()
+            qkv.narrow(D::Minus1, i * d, d)?
+                .reshape((b, t, self.heads, dk))?
+                .transpose(1, 2)?
+                .contiguous()
         };
         let (q, k, v) = (split(0)?, split(1)?, split(2)?);
         let q = (q * (1.0 / (dk as f64).sqrt()))?;
@@ -81,7 +95,9 @@ impl EncoderLayer {
             let y = dropout(&self.feed_forward(&self.norm2.forward(&x)?, rng)?, p, rng)?;
             x + y
         } else {
-            let x = self.norm1.forward(&(x + dropout(&self.self_attn.forward(x, p, rng)?, p, rng)?)?)?;
+            let x = self
+                .norm1
+                .forward(&(x + dropout(&self.self_attn.forward(x, p, rng)?, p, rng)?)?)?;
             let y = dropout(&self.feed_forward(&x, rng)?, p, rng)?;
             self.norm2.forward(&(x + y)?)
         }
@@ -107,7 +123,14 @@ impl Sttr {
         let d = cfg.d_model;
         let input_proj = candle_nn::linear(cfg.features, d, vb.pp("input_proj"))?;
         let cls_token = match cfg.pooling {
-            Pooling::Cls => Some(vb.get_with_hints((1, 1, d), "cls_token", Init::Randn { mean: 0.0, stdev: 0.02 })?),
+            Pooling::Cls => Some(vb.get_with_hints(
+                (1, 1, d),
+                "cls_token",
+                Init::Randn {
+                    mean: 0.0,
+                    stdev: 0.02,
+                },
+            )?),
             Pooling::Mean => None,
         };
         let enc = vb.pp("transformer_encoder");
@@ -122,7 +145,15 @@ impl Sttr {
         let fc_out = candle_nn::linear(d, cfg.classes, vb.pp("fc_out"))?;
         let tokens = cfg.tokens();
         let pe = Tensor::from_vec(positional_encoding(tokens, d), (1, tokens, d), vb.device())?;
-        Ok(Sttr { cfg: cfg.clone(), input_proj, cls_token, layers, final_norm, fc_out, pe })
+        Ok(Sttr {
+            cfg: cfg.clone(),
+            input_proj,
+            cls_token,
+            layers,
+            final_norm,
+            fc_out,
+            pe,
+        })
     }
 
     pub fn config(&self) -> &SttrConfig {
@@ -163,5 +194,8 @@ impl Sttr {
 pub fn logits(model: &Sttr, windows: &[f32], n: usize, device: &Device) -> Result<Vec<f32>> {
     let c = model.config();
     let x = Tensor::from_slice(windows, (n, c.window, c.features), device)?;
-    model.forward_t(&x.to_dtype(DType::F32)?, None)?.flatten_all()?.to_vec1()
+    model
+        .forward_t(&x.to_dtype(DType::F32)?, None)?
+        .flatten_all()?
+        .to_vec1()
 }

@@ -8,10 +8,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::ModelKind;
 use super::bundle::{Architecture, BundleMeta, ModelEntry};
 use super::config::{SttrConfig, SttrPreset, positional_encoding};
 use super::weights::{Weights, WeightsError};
-use super::ModelKind;
 use crate::gesture::Gesture;
 use crate::keypoints::{Layout, Normaliser};
 
@@ -44,34 +44,59 @@ fn is_pe_buffer(name: &str) -> bool {
 }
 
 /// Read a state dict and turn it into a bundle's metadata and weights (the caller writes them).
-pub fn import_sttr(path: &Path, opts: &ImportOptions, norm: Option<Normaliser>) -> Result<(BundleMeta, Weights), ImportError> {
-    let layout = Layout::from_len(opts.features).ok_or(ImportError::Features { features: opts.features })?;
+pub fn import_sttr(
+    path: &Path,
+    opts: &ImportOptions,
+    norm: Option<Normaliser>,
+) -> Result<(BundleMeta, Weights), ImportError> {
+    let layout = Layout::from_len(opts.features).ok_or(ImportError::Features {
+        features: opts.features,
+    })?;
     let mut w = Weights::read(path)?;
     if w.names().all(|n| n.starts_with("module.")) {
         w = w.strip_prefix("module.");
     }
-    let head = w.contains("fc_out.weight").then(|| w.get("fc_out.weight").len()).unwrap_or(0);
+    let head = if w.contains("fc_out.weight") { w.get("fc_out.weight").len() } else { 0 };
     let mut cfg: SttrConfig = opts.preset.config(opts.features, opts.window, 11);
     if head == 0 || head % cfg.d_model != 0 {
         return Err(ImportError::NoHead { path: path.into() });
     }
     cfg.classes = head / cfg.d_model;
     if !(cfg.classes == 11 || cfg.classes == 12) {
-        return Err(ImportError::Classes { path: path.into(), found: cfg.classes });
+        return Err(ImportError::Classes {
+            path: path.into(),
+            found: cfg.classes,
+        });
     }
     cfg.final_norm = w.contains("transformer_encoder.norm.weight");
-    let pe_names: Vec<String> = w.names().filter(|n| is_pe_buffer(n)).map(str::to_string).collect();
+    let pe_names: Vec<String> = w
+        .names()
+        .filter(|n| is_pe_buffer(n))
+        .map(str::to_string)
+        .collect();
     for name in pe_names {
         let (_, values) = w.remove(&name).expect("listed");
         let d = cfg.d_model;
         let rows = values.len() / d;
         let ours = positional_encoding(rows, d);
-        let diff = values.iter().zip(&ours).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        let diff = values
+            .iter()
+            .zip(&ours)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
         if diff > 1e-4 {
-            return Err(ImportError::PositionalEncoding { path: path.into(), name, diff });
+            return Err(ImportError::PositionalEncoding {
+                path: path.into(),
+                name,
+                diff,
+            });
         }
     }
-    w.check(&cfg.params(), &format!("{} ST-TR preset", opts.preset.name()), |_| false)?;
+    w.check(
+        &cfg.params(),
+        &format!("{} ST-TR preset", opts.preset.name()),
+        |_| false,
+    )?;
     let mut meta = BundleMeta::new(layout, opts.window);
     meta.normaliser = norm;
     meta.created_by = format!("import-torch {} (preset {})", path.display(), opts.preset.name());
@@ -89,14 +114,20 @@ pub fn import_sttr(path: &Path, opts: &ImportOptions, norm: Option<Normaliser>) 
 
 /// Read `mu` / `std` (or `mean` / `std`) from an `.npz`, any shape with `features` values.
 pub fn read_norm_npz(path: &Path, layout: Layout) -> Result<Normaliser, ImportError> {
-    let err = |reason: String| ImportError::Norm { path: path.into(), reason };
+    let err = |reason: String| ImportError::Norm {
+        path: path.into(),
+        reason,
+    };
     let arrays = candle_core::Tensor::read_npz(path).map_err(|e| err(e.to_string()))?;
     let map: BTreeMap<String, candle_core::Tensor> = arrays.into_iter().collect();
     let get = |names: &[&str]| -> Result<Vec<f32>, ImportError> {
-        let t = names
-            .iter()
-            .find_map(|n| map.get(*n))
-            .ok_or_else(|| err(format!("no array named {}; found {:?}", names.join(" or "), map.keys().collect::<Vec<_>>())))?;
+        let t = names.iter().find_map(|n| map.get(*n)).ok_or_else(|| {
+            err(format!(
+                "no array named {}; found {:?}",
+                names.join(" or "),
+                map.keys().collect::<Vec<_>>()
+            ))
+        })?;
         t.to_dtype(candle_core::DType::F32)
             .and_then(|t| t.flatten_all())
             .and_then(|t| t.to_vec1::<f32>())

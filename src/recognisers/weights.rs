@@ -16,13 +16,32 @@ pub enum WeightsError {
     #[error("{path} is not a valid safetensors file: {reason}")]
     Format { path: PathBuf, reason: String },
     #[error("{path}: tensor {name:?} has dtype {dtype}; only F32, F64, F16 and BF16 are read")]
-    Dtype { path: PathBuf, name: String, dtype: String },
+    Dtype {
+        path: PathBuf,
+        name: String,
+        dtype: String,
+    },
     #[error("{path}: missing tensor {name:?} (shape {shape:?}) needed by the {model}")]
-    Missing { path: PathBuf, name: String, shape: Vec<usize>, model: String },
+    Missing {
+        path: PathBuf,
+        name: String,
+        shape: Vec<usize>,
+        model: String,
+    },
     #[error("{path}: tensor {name:?} has shape {found:?}, the {model} needs {expected:?}")]
-    Shape { path: PathBuf, name: String, expected: Vec<usize>, found: Vec<usize>, model: String },
+    Shape {
+        path: PathBuf,
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+        model: String,
+    },
     #[error("{path}: tensors the {model} does not use: {names}; is the architecture or preset right?")]
-    Unexpected { path: PathBuf, names: String, model: String },
+    Unexpected {
+        path: PathBuf,
+        names: String,
+        model: String,
+    },
     #[error("{path}: tensor {name:?} holds a non-finite value")]
     NonFinite { path: PathBuf, name: String },
     #[error("cannot write weights {path}: {reason}")]
@@ -38,23 +57,34 @@ pub struct Weights {
 
 impl Weights {
     pub fn new(source: impl Into<PathBuf>) -> Weights {
-        Weights { source: source.into(), tensors: BTreeMap::new() }
+        Weights {
+            source: source.into(),
+            tensors: BTreeMap::new(),
+        }
     }
 
     /// Read every tensor of a safetensors file, converting floating types to f32.
     pub fn read(path: &Path) -> Result<Weights, WeightsError> {
-        let bytes = std::fs::read(path).map_err(|source| WeightsError::Io { path: path.into(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
+            path: path.into(),
+            source,
+        })?;
         Self::from_bytes(&bytes, path)
     }
 
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Weights, WeightsError> {
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| WeightsError::Format { path: path.into(), reason: e.to_string() })?;
+        let st = SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
         let mut w = Weights::new(path);
         for (name, view) in st.tensors() {
             let data = view.data();
             let values: Vec<f32> = match view.dtype() {
-                Dtype::F32 => data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                Dtype::F32 => data
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
                 Dtype::F64 => data
                     .chunks_exact(8)
                     .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32)
@@ -68,11 +98,18 @@ impl Weights {
                     .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
                     .collect(),
                 other => {
-                    return Err(WeightsError::Dtype { path: path.into(), name, dtype: format!("{other:?}") });
+                    return Err(WeightsError::Dtype {
+                        path: path.into(),
+                        name,
+                        dtype: format!("{other:?}"),
+                    });
                 }
             };
             if values.iter().any(|v| !v.is_finite()) {
-                return Err(WeightsError::NonFinite { path: path.into(), name });
+                return Err(WeightsError::NonFinite {
+                    path: path.into(),
+                    name,
+                });
             }
             w.tensors.insert(name, (view.shape().to_vec(), values));
         }
@@ -86,7 +123,10 @@ impl Weights {
     ) -> candle_core::Result<Weights> {
         let mut w = Weights::new(source);
         for (name, t) in tensors {
-            let values = t.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+            let values = t
+                .to_dtype(candle_core::DType::F32)?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
             w.tensors.insert(name.clone(), (t.dims().to_vec(), values));
         }
         Ok(w)
@@ -111,12 +151,19 @@ impl Weights {
 
     /// The values of a tensor. Call [`Weights::check`] first: unknown names panic.
     pub fn get(&self, name: &str) -> &[f32] {
-        &self.tensors.get(name).unwrap_or_else(|| panic!("tensor {name} checked before use")).1
+        &self
+            .tensors
+            .get(name)
+            .unwrap_or_else(|| panic!("tensor {name} checked before use"))
+            .1
     }
 
     /// The tensor transposed from (rows, cols) to (cols, rows), for the kernels' `x W^T` layout.
     pub fn get_t(&self, name: &str) -> Vec<f32> {
-        let (shape, v) = self.tensors.get(name).unwrap_or_else(|| panic!("tensor {name} checked before use"));
+        let (shape, v) = self
+            .tensors
+            .get(name)
+            .unwrap_or_else(|| panic!("tensor {name} checked before use"));
         let (r, c) = (shape[0], shape[1..].iter().product::<usize>());
         let mut out = vec![0f32; v.len()];
         super::kernels::transpose(v, r, c, &mut out);
@@ -124,7 +171,12 @@ impl Weights {
     }
 
     /// Every tensor of `params` present with its shape, and nothing else except names `ignore` accepts.
-    pub fn check(&self, params: &[ParamSpec], model: &str, ignore: impl Fn(&str) -> bool) -> Result<(), WeightsError> {
+    pub fn check(
+        &self,
+        params: &[ParamSpec],
+        model: &str,
+        ignore: impl Fn(&str) -> bool,
+    ) -> Result<(), WeightsError> {
         for (name, shape) in params {
             match self.tensors.get(name) {
                 None => {
@@ -185,7 +237,13 @@ impl Weights {
         let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = self
             .tensors
             .iter()
-            .map(|(n, (s, v))| (n.clone(), s.clone(), v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+            .map(|(n, (s, v))| {
+                (
+                    n.clone(),
+                    s.clone(),
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                )
+            })
             .collect();
         let views = bytes
             .iter()
@@ -193,8 +251,13 @@ impl Weights {
                 safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).map(|v| (n.clone(), v))
             })
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| WeightsError::Write { path: path.into(), reason: e.to_string() })?;
-        safetensors::serialize_to_file(views, None, path)
-            .map_err(|e| WeightsError::Write { path: path.into(), reason: e.to_string() })
+            .map_err(|e| WeightsError::Write {
+                path: path.into(),
+                reason: e.to_string(),
+            })?;
+        safetensors::serialize_to_file(views, None, path).map_err(|e| WeightsError::Write {
+            path: path.into(),
+            reason: e.to_string(),
+        })
     }
 }

@@ -20,7 +20,11 @@ pub struct Samples {
 
 impl Samples {
     pub fn new(len: usize) -> Samples {
-        Samples { x: Vec::new(), y: Vec::new(), len }
+        Samples {
+            x: Vec::new(),
+            y: Vec::new(),
+            len,
+        }
     }
     pub fn n(&self) -> usize {
         self.y.len()
@@ -61,8 +65,16 @@ pub fn partition(ds: &Dataset, holdout: f64, val_frac: f64, seed: u64) -> Partit
     let mut recs: Vec<usize> = (0..ds.recordings.len()).collect();
     recs.shuffle(&mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(2)));
     let n = recs.len();
-    let n_test = if holdout > 0.0 && n >= 3 { ((n as f64 * holdout).round() as usize).max(1) } else { 0 };
-    let n_val = if n - n_test >= 2 { ((n as f64 * val_frac).round() as usize).max(1) } else { 0 };
+    let n_test = if holdout > 0.0 && n >= 3 {
+        ((n as f64 * holdout).round() as usize).max(1)
+    } else {
+        0
+    };
+    let n_val = if n - n_test >= 2 {
+        ((n as f64 * val_frac).round() as usize).max(1)
+    } else {
+        0
+    };
     Partition {
         train,
         val,
@@ -108,7 +120,11 @@ pub fn windows(
     aug: Option<(&Augment, &mut ChaCha8Rng)>,
 ) -> Samples {
     let f = norm.layout.len();
-    let window = clips.first().map(|c| c.frames.len()).or(idle.first().map(|w| w.len())).unwrap_or(0);
+    let window = clips
+        .first()
+        .map(|c| c.frames.len())
+        .or(idle.first().map(|w| w.len()))
+        .unwrap_or(0);
     let mut s = Samples::new(window * f);
     let mut aug = aug;
     let mut push = |frames: &[Frame], label: Gesture, s: &mut Samples| {
@@ -131,14 +147,21 @@ pub fn windows(
 
 /// The label the per-frame MLP learns for one frame: the gesture when a hand is seen, else None.
 pub fn frame_label(frame: &Frame, gesture: Gesture) -> Gesture {
-    let hand = frame.is_present(crate::keypoints::Part::LeftHand) || frame.is_present(crate::keypoints::Part::RightHand);
+    let hand = frame.is_present(crate::keypoints::Part::LeftHand)
+        || frame.is_present(crate::keypoints::Part::RightHand);
     if hand { gesture } else { Gesture::None }
 }
 
 /// Per-frame samples: every clip frame (labelled by [`frame_label`]) and every recording frame,
 /// labelled by the segment it lies in (None outside gestures). `max_idle_share` caps recording None
 /// frames relative to the gesture frames so that None does not swamp the rest.
-pub fn frames(clips: &[&Clip], recs: &[&Recording], norm: &Normaliser, max_idle_share: f64, seed: u64) -> Samples {
+pub fn frames(
+    clips: &[&Clip],
+    recs: &[&Recording],
+    norm: &Normaliser,
+    max_idle_share: f64,
+    seed: u64,
+) -> Samples {
     let f = norm.layout.len();
     let mut s = Samples::new(f);
     let mut buf = vec![0f32; f];
@@ -152,7 +175,11 @@ pub fn frames(clips: &[&Clip], recs: &[&Recording], norm: &Normaliser, max_idle_
     for rec in recs {
         let mut labels = vec![Gesture::None; rec.frames.len()];
         for seg in &rec.segments {
-            for l in labels.iter_mut().take(seg.end.min(rec.frames.len())).skip(seg.start) {
+            for l in labels
+                .iter_mut()
+                .take(seg.end.min(rec.frames.len()))
+                .skip(seg.start)
+            {
                 *l = seg.label;
             }
         }

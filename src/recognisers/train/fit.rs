@@ -101,7 +101,12 @@ pub fn cross_entropy(logits: &Tensor, y: &Tensor, smoothing: f64) -> candle_core
     (nll * (1.0 - smoothing))? + uniform
 }
 
-fn batch_tensor(s: &Samples, idx: &[usize], shape: &[usize], dev: &Device) -> candle_core::Result<(Tensor, Tensor)> {
+fn batch_tensor(
+    s: &Samples,
+    idx: &[usize],
+    shape: &[usize],
+    dev: &Device,
+) -> candle_core::Result<(Tensor, Tensor)> {
     let mut x = Vec::with_capacity(idx.len() * s.len);
     let mut y = Vec::with_capacity(idx.len());
     for &i in idx {
@@ -110,11 +115,19 @@ fn batch_tensor(s: &Samples, idx: &[usize], shape: &[usize], dev: &Device) -> ca
     }
     let mut dims = vec![idx.len()];
     dims.extend_from_slice(shape);
-    Ok((Tensor::from_vec(x, dims, dev)?, Tensor::from_vec(y, idx.len(), dev)?))
+    Ok((
+        Tensor::from_vec(x, dims, dev)?,
+        Tensor::from_vec(y, idx.len(), dev)?,
+    ))
 }
 
 /// Logits of every sample, in inference mode, in batches. Row-major (n, classes).
-pub fn predict_all(model: &dyn Trainable, s: &Samples, batch: usize, dev: &Device) -> candle_core::Result<Vec<f32>> {
+pub fn predict_all(
+    model: &dyn Trainable,
+    s: &Samples,
+    batch: usize,
+    dev: &Device,
+) -> candle_core::Result<Vec<f32>> {
     let shape = model.sample_shape();
     let mut out = Vec::new();
     let idx: Vec<usize> = (0..s.n()).collect();
@@ -136,7 +149,11 @@ pub fn score(logits: &[f32], y: &[u32], temperature: f32) -> (f64, f64) {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let arg = row.iter().position(|v| *v == max).unwrap_or(0);
         correct += usize::from(arg == label as usize);
-        let lse: f64 = row.iter().map(|v| (((v - max) / temperature) as f64).exp()).sum::<f64>().ln();
+        let lse: f64 = row
+            .iter()
+            .map(|v| (((v - max) / temperature) as f64).exp())
+            .sum::<f64>()
+            .ln();
         nll += lse - ((row[label as usize] - max) / temperature) as f64;
     }
     (correct as f64 / y.len() as f64, nll / y.len() as f64)
@@ -204,11 +221,21 @@ pub fn fit(
     label: &str,
 ) -> candle_core::Result<FitResult> {
     let dev = Device::Cpu;
-    let mut vars: Vec<(String, Var)> = varmap.data().lock().expect("varmap lock").clone().into_iter().collect();
+    let mut vars: Vec<(String, Var)> = varmap
+        .data()
+        .lock()
+        .expect("varmap lock")
+        .clone()
+        .into_iter()
+        .collect();
     vars.sort_by(|a, b| a.0.cmp(&b.0));
     let params = ParamsAdamW {
         lr: opts.lr,
-        weight_decay: if opts.optimiser == OptimiserKind::Adamw { opts.weight_decay } else { 0.0 },
+        weight_decay: if opts.optimiser == OptimiserKind::Adamw {
+            opts.weight_decay
+        } else {
+            0.0
+        },
         ..ParamsAdamW::default()
     };
     let mut opt = AdamW::new(vars.iter().map(|(_, v)| v.clone()).collect(), params)?;
@@ -255,7 +282,11 @@ pub fn fit(
             opt.step(&grads)?;
             loss_sum += loss.to_scalar::<f32>()? as f64 * chunk.len() as f64;
             let pred = logits.argmax(D::Minus1)?.to_vec1::<u32>()?;
-            correct += pred.iter().zip(y.to_vec1::<u32>()?).filter(|(p, t)| **p == *t).count();
+            correct += pred
+                .iter()
+                .zip(y.to_vec1::<u32>()?)
+                .filter(|(p, t)| **p == *t)
+                .count();
             seen += chunk.len();
             step += 1;
         }
@@ -280,7 +311,10 @@ pub fn fit(
             best_epoch = epoch;
             best = snapshot(&vars)?;
         }
-        pb.set_message(format!("loss {:.3} val acc {:.3} (best {:.3} @{})", entry.train_loss, val_acc, best_acc, best_epoch));
+        pb.set_message(format!(
+            "loss {:.3} val acc {:.3} (best {:.3} @{})",
+            entry.train_loss, val_acc, best_acc, best_epoch
+        ));
         pb.inc(1);
         log.push(entry);
         if let Some(p) = opts.patience
@@ -293,5 +327,10 @@ pub fn fit(
     for ((_, v), t) in vars.iter().zip(&best) {
         v.set(t)?;
     }
-    Ok(FitResult { log, best_epoch, best_val_accuracy: best_acc.max(0.0), seconds: start.elapsed().as_secs_f64() })
+    Ok(FitResult {
+        log,
+        best_epoch,
+        best_val_accuracy: best_acc.max(0.0),
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }

@@ -16,14 +16,16 @@ use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::bundle::{Architecture, Bundle, BundleError, BundleMeta, DataSummary, ModelEntry, Training, Validation};
+use super::ModelKind;
+use super::bundle::{
+    Architecture, Bundle, BundleError, BundleMeta, DataSummary, ModelEntry, Training, Validation,
+};
 use super::config::{LstmConfig, MlpConfig, SttrConfig, SttrPreset};
 use super::lstm::Lstm;
 use super::mlp::Mlp;
 use super::nn::{TrainRng, seeded_init};
 use super::sttr::Sttr;
 use super::weights::Weights;
-use super::ModelKind;
 use crate::gesture::Gesture;
 use crate::keypoints::{Frame, Normaliser};
 use crate::sdg11::augment::Augment;
@@ -37,7 +39,11 @@ pub enum TrainError {
     #[error("no training data: {0}")]
     NoData(String),
     #[error("clips of {found} frames cannot train a {expected}-frame window model (clip {clip})")]
-    ClipLength { clip: String, found: usize, expected: usize },
+    ClipLength {
+        clip: String,
+        found: usize,
+        expected: usize,
+    },
     #[error("normalisation: {0}")]
     Normalise(#[from] crate::keypoints::normalise::NormaliseError),
     #[error("training computation failed: {0}")]
@@ -45,7 +51,10 @@ pub enum TrainError {
     #[error(transparent)]
     Bundle(#[from] BundleError),
     #[error("cannot write the training log {path}: {source}")]
-    Log { path: std::path::PathBuf, source: std::io::Error },
+    Log {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Everything `diverlink train` decides.
@@ -127,17 +136,27 @@ pub fn seeded_varmap(params: &[(String, Vec<usize>)], seed: u64) -> candle_core:
 
 fn weights_of(varmap: &VarMap, file: &Path) -> candle_core::Result<Weights> {
     let data = varmap.data().lock().expect("varmap lock");
-    let tensors: Vec<(String, Tensor)> = data.iter().map(|(n, v)| (n.clone(), v.as_tensor().clone())).collect();
+    let tensors: Vec<(String, Tensor)> = data
+        .iter()
+        .map(|(n, v)| (n.clone(), v.as_tensor().clone()))
+        .collect();
     Weights::from_candle(file, tensors.iter().map(|(n, t)| (n, t)))
 }
 
 fn write_log(dir: &Path, kind: ModelKind, log: &[EpochLog]) -> Result<String, TrainError> {
     let name = format!("train-log-{}.csv", kind.name());
     let path = dir.join(&name);
-    let err = |source| TrainError::Log { path: path.clone(), source };
+    let err = |source| TrainError::Log {
+        path: path.clone(),
+        source,
+    };
     std::fs::create_dir_all(dir).map_err(err)?;
     let mut f = std::fs::File::create(&path).map_err(err)?;
-    writeln!(f, "epoch,lr,train_loss,train_accuracy,val_loss,val_accuracy,seconds").map_err(err)?;
+    writeln!(
+        f,
+        "epoch,lr,train_loss,train_accuracy,val_loss,val_accuracy,seconds"
+    )
+    .map_err(err)?;
     for e in log {
         writeln!(
             f,
@@ -149,32 +168,58 @@ fn write_log(dir: &Path, kind: ModelKind, log: &[EpochLog]) -> Result<String, Tr
     Ok(name)
 }
 
-fn evaluate(model: &dyn Trainable, s: &Samples, temperature: f32, best_epoch: usize) -> candle_core::Result<Validation> {
+fn evaluate(
+    model: &dyn Trainable,
+    s: &Samples,
+    temperature: f32,
+    best_epoch: usize,
+) -> candle_core::Result<Validation> {
     let logits = fit::predict_all(model, s, 256, &Device::Cpu)?;
     let (accuracy, nll) = fit::score(&logits, &s.y, temperature);
-    Ok(Validation { samples: s.n(), accuracy, nll, best_epoch })
+    Ok(Validation {
+        samples: s.n(),
+        accuracy,
+        nll,
+        best_epoch,
+    })
 }
 
 /// Train the requested models on `ds` and write the bundle to `out`. Returns the per-model figures.
 pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelReport>, TrainError> {
     if ds.clips.is_empty() {
-        return Err(TrainError::NoData(format!("{} holds no clips", ds.root.display())));
+        return Err(TrainError::NoData(format!(
+            "{} holds no clips",
+            ds.root.display()
+        )));
     }
     let window = ds.clips[0].frames.len();
     if let Some(c) = ds.clips.iter().find(|c| c.frames.len() != window) {
-        return Err(TrainError::ClipLength { clip: c.path.clone(), found: c.frames.len(), expected: window });
+        return Err(TrainError::ClipLength {
+            clip: c.path.clone(),
+            found: c.frames.len(),
+            expected: window,
+        });
     }
     let seed = opts.fit.seed;
     let part = data::partition(ds, opts.holdout, opts.val_frac, seed);
     let pick = |idx: &[usize]| -> Vec<&Clip> { idx.iter().map(|&i| &ds.clips[i]).collect() };
     let pick_rec = |idx: &[usize]| -> Vec<&Recording> { idx.iter().map(|&i| &ds.recordings[i]).collect() };
     let (train_c, val_c, test_c) = (pick(&part.train), pick(&part.val), pick(&part.test));
-    let (train_r, val_r, test_r) = (pick_rec(&part.rec_train), pick_rec(&part.rec_val), pick_rec(&part.rec_test));
+    let (train_r, val_r, test_r) = (
+        pick_rec(&part.rec_train),
+        pick_rec(&part.rec_val),
+        pick_rec(&part.rec_test),
+    );
     if train_c.is_empty() {
-        return Err(TrainError::NoData("every clip went to the validation or test split".into()));
+        return Err(TrainError::NoData(
+            "every clip went to the validation or test split".into(),
+        ));
     }
     let layout = ds.layout;
-    let norm_frames = train_c.iter().flat_map(|c| c.frames.iter()).chain(train_r.iter().flat_map(|r| r.frames.iter()));
+    let norm_frames = train_c
+        .iter()
+        .flat_map(|c| c.frames.iter())
+        .chain(train_r.iter().flat_map(|r| r.frames.iter()));
     let norm = Normaliser::fit(layout, norm_frames)?;
 
     let mut meta = BundleMeta::new(layout, window);
@@ -223,7 +268,10 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 let n_classes = if use_none { 12 } else { 11 };
                 classes = Gesture::ALL[..n_classes].to_vec();
                 let (idle_val, idle_test) = if use_none {
-                    (idle_windows(val_r.iter().copied(), window), idle_windows(test_r.iter().copied(), window))
+                    (
+                        idle_windows(val_r.iter().copied(), window),
+                        idle_windows(test_r.iter().copied(), window),
+                    )
                 } else {
                     (Vec::new(), Vec::new())
                 };
@@ -250,8 +298,17 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 test_s = data::windows(&test_c, &idle_test, &norm, None);
                 let mut aug_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(100));
                 let augment = opts.augment.clone();
-                let epoch_samples = |_epoch: usize| data::windows(&train_c, &idle_train, &norm, Some((&augment, &mut aug_rng)));
-                result = fit::fit(model.as_ref(), &varmap, epoch_samples, &val_s, &fit_opts, kind.name())?;
+                let epoch_samples = |_epoch: usize| {
+                    data::windows(&train_c, &idle_train, &norm, Some((&augment, &mut aug_rng)))
+                };
+                result = fit::fit(
+                    model.as_ref(),
+                    &varmap,
+                    epoch_samples,
+                    &val_s,
+                    &fit_opts,
+                    kind.name(),
+                )?;
             }
             ModelKind::Mlp => {
                 classes = Gesture::ALL.to_vec();
@@ -268,20 +325,34 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 let epoch_samples = |_epoch: usize| {
                     let aug: Vec<Clip> = train_c
                         .iter()
-                        .map(|c| Clip { frames: augment.apply(&c.frames, &mut aug_rng), ..(*c).clone() })
+                        .map(|c| Clip {
+                            frames: augment.apply(&c.frames, &mut aug_rng),
+                            ..(*c).clone()
+                        })
                         .collect();
                     let refs: Vec<&Clip> = aug.iter().collect();
                     data::frames(&refs, &train_r, &norm, opts.mlp_idle_share, seed)
                 };
                 fit_opts.epochs = opts.mlp_epochs;
                 fit_opts.batch = fit_opts.batch.max(256);
-                result = fit::fit(model.as_ref(), &varmap, epoch_samples, &val_s, &fit_opts, kind.name())?;
+                result = fit::fit(
+                    model.as_ref(),
+                    &varmap,
+                    epoch_samples,
+                    &val_s,
+                    &fit_opts,
+                    kind.name(),
+                )?;
             }
         }
         let val_logits = fit::predict_all(model.as_ref(), &val_s, 256, &dev)?;
         let temperature = fit::fit_temperature(&val_logits, &val_s.y);
         let validation = evaluate(model.as_ref(), &val_s, temperature, result.best_epoch)?;
-        let test = if test_s.n() > 0 { Some(evaluate(model.as_ref(), &test_s, temperature, result.best_epoch)?) } else { None };
+        let test = if test_s.n() > 0 {
+            Some(evaluate(model.as_ref(), &test_s, temperature, result.best_epoch)?)
+        } else {
+            None
+        };
         let log = write_log(out, kind, &result.log)?;
         let epochs_run = result.log.len();
         let train_samples = match kind {
@@ -306,7 +377,11 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 schedule: format!(
                     "{:?}{}",
                     fit_opts.schedule,
-                    if fit_opts.schedule == Schedule::Cosine { format!(" (warm-up {} epochs)", fit_opts.warmup_epochs) } else { String::new() }
+                    if fit_opts.schedule == Schedule::Cosine {
+                        format!(" (warm-up {} epochs)", fit_opts.warmup_epochs)
+                    } else {
+                        String::new()
+                    }
                 )
                 .to_lowercase(),
                 label_smoothing: fit_opts.label_smoothing,
