@@ -95,11 +95,10 @@ fn kinds_table_and_class_overrides_resolve() {
     assert_eq!(r.kinds[Gesture::Ascend.index()], Kind::Static);
     assert_eq!(r.policy[Gesture::BuddyUp.index()].hold, 9);
     assert_eq!(r.policy[Gesture::BuddyUp.index()].enter, c.policy.default.enter);
-    assert_eq!(
+    assert!(
         err("[kinds]\nLEVEL = \"wobbly\"\n")
             .to_string()
-            .contains("wobbly"),
-        true
+            .contains("wobbly")
     );
 }
 

@@ -14,6 +14,9 @@ use serde_json::Value;
 use sha2::{Digest, Sha256};
 use vision_common::{fixtures, load_image, model_dir, read_json};
 
+/// Landmarks as (x, y) in normalised image coordinates.
+type Points = Vec<[f64; 2]>;
+
 const HAND_TOLERANCE_PX: f64 = 1.0;
 const POSE_TOLERANCE_PX: f64 = 2.0;
 
@@ -25,7 +28,7 @@ fn options() -> PipelineOptions {
     }
 }
 
-fn points(v: &Value) -> Option<Vec<[f64; 2]>> {
+fn points(v: &Value) -> Option<Points> {
     v.as_array().map(|rows| {
         rows.iter()
             .map(|r| [r[0].as_f64().expect("x"), r[1].as_f64().expect("y")])
@@ -97,7 +100,7 @@ fn holistic_matches_mediapipe() {
             .pose
             .as_ref()
             .map(|p| p.iter().map(|l| [l.x as f64, l.y as f64]).collect::<Vec<_>>());
-        let parts: [(&str, Option<Vec<[f64; 2]>>, f64); 3] = [
+        let parts: [(&str, Option<Points>, f64); 3] = [
             ("pose", ours_pose, POSE_TOLERANCE_PX),
             (
                 "left_hand",

@@ -215,3 +215,26 @@ fn classify_clip_scores_each_model_and_leaves_the_stream_alone() {
     assert_eq!(e.stats().frames_in, 0);
     assert!(matches!(e.classify_clip(&[]), Err(EngineError::EmptyClip)));
 }
+
+#[test]
+fn replaying_a_trace_reproduces_the_live_decisions() {
+    let mut live = engine(config());
+    let frames: Vec<Frame> = (0..60)
+        .map(|i| match i / 10 {
+            1 | 2 => showing(Gesture::Stop),
+            4 => Frame::empty(Layout::Hands),
+            _ => showing(Gesture::Okay),
+        })
+        .collect();
+    let decided: Vec<Decision> = frames
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| live.push(f, i as f64 / 30.0).unwrap())
+        .collect();
+    assert!(decided.iter().any(|d| d.fired));
+    let mut e = engine(config());
+    let trace = e.trace(&frames, 30.0).unwrap();
+    assert_eq!((trace.frames(), trace.steps()), (60, decided.len()));
+    let mut d = e.decider_for(&config()).unwrap();
+    assert_eq!(trace.replay(&mut d, CLASSES), decided);
+}

@@ -194,7 +194,11 @@ impl SttrConfig {
                 format!("d_model {} must be even (sinusoidal encoding)", self.d_model),
             ));
         }
-        if self.ff == 0 || !(0.0..1.0).contains(&self.dropout) || self.layer_norm_eps.is_nan() || self.layer_norm_eps <= 0.0 {
+        if self.ff == 0
+            || !(0.0..1.0).contains(&self.dropout)
+            || self.layer_norm_eps.is_nan()
+            || self.layer_norm_eps <= 0.0
+        {
             return Err(bad(
                 m,
                 "ff must be positive, dropout in [0, 1), layer_norm_eps positive",

@@ -126,12 +126,14 @@ fn matmul_body<const FMA: bool>(
     accumulate: bool,
 ) {
     let (m, n, k) = (a.rows, b.cols, a.cols);
-    let mut i = 0;
-    while i < m {
-        let mr = MR.min(m - i);
-        let mut j = 0;
-        while j < n {
-            let nr = NR.min(n - j);
+    // Column panels outside, row blocks inside: one k x 16 panel of B stays in L1 while every row block
+    // of A passes over it.
+    let mut j = 0;
+    while j < n {
+        let nr = NR.min(n - j);
+        let mut i = 0;
+        while i < m {
+            let mr = MR.min(m - i);
             let mut acc = [[0f32; NR]; MR];
             let a_rows = &a.data[i * a.stride..];
             let b_panel = &b.data[j..];
@@ -174,9 +176,9 @@ fn matmul_body<const FMA: bool>(
                     *dst = if accumulate { *dst + v } else { v };
                 }
             }
-            j += nr;
+            i += mr;
         }
-        i += mr;
+        j += nr;
     }
 }
 

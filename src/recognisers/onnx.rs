@@ -35,8 +35,14 @@ pub fn environment() -> Result<Environment, OnnxError> {
         return Ok(env.clone());
     }
     let path = PathBuf::from(std::env::var_os("ORT_DYLIB_PATH").ok_or(OnnxError::NoLibrary)?);
-    let lib = |reason: String| OnnxError::Library { path: path.clone(), reason };
-    let env = ort::init_from(&path).map_err(|e| lib(e.to_string()))?.build().map_err(|e| lib(e.to_string()))?;
+    let lib = |reason: String| OnnxError::Library {
+        path: path.clone(),
+        reason,
+    };
+    let env = ort::init_from(&path)
+        .map_err(|e| lib(e.to_string()))?
+        .build()
+        .map_err(|e| lib(e.to_string()))?;
     *slot = Some(env.clone());
     Ok(env)
 }

@@ -56,7 +56,11 @@ pub fn import_sttr(
     if w.names().all(|n| n.starts_with("module.")) {
         w = w.strip_prefix("module.");
     }
-    let head = if w.contains("fc_out.weight") { w.get("fc_out.weight").len() } else { 0 };
+    let head = if w.contains("fc_out.weight") {
+        w.get("fc_out.weight").len()
+    } else {
+        0
+    };
     let mut cfg: SttrConfig = opts.preset.config(opts.features, opts.window, 11);
     if head == 0 || head % cfg.d_model != 0 {
         return Err(ImportError::NoHead { path: path.into() });

@@ -8,7 +8,7 @@ use crate::keypoints::FrameError;
 /// that the message reads the same on every machine.
 #[derive(Debug, thiserror::Error)]
 pub enum Sdg11Error {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read")]
     Io {
         path: String,
         #[source]
