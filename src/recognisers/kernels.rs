@@ -111,6 +111,32 @@ unsafe fn panel_fma<const R: usize>(
     }
 }
 
+/// One row of A times a 64-column block of B: eight independent accumulators, so the FMA latency chain
+/// of a single row (the LSTM's recurrent step, a linear head) does not serialise the loop.
+///
+/// # Safety
+/// As [`panel_fma`], with 64 columns of B in bounds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn row64_fma(a: &[f32], b: &[f32], ldb: usize, k: usize, out: &mut [f32; 64]) {
+    use std::arch::x86_64::*;
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    // SAFETY (whole body): the caller guarantees the bounds; loads and stores are unaligned.
+    unsafe {
+        let mut c = [_mm256_setzero_ps(); 8];
+        for kk in 0..k {
+            let av = _mm256_broadcast_ss(&*pa.add(kk));
+            let row = pb.add(kk * ldb);
+            for (q, cq) in c.iter_mut().enumerate() {
+                *cq = _mm256_fmadd_ps(av, _mm256_loadu_ps(row.add(8 * q)), *cq);
+            }
+        }
+        for (q, cq) in c.iter().enumerate() {
+            _mm256_storeu_ps(out.as_mut_ptr().add(8 * q), *cq);
+        }
+    }
+}
+
 #[inline(always)]
 fn madd<const FMA: bool>(x: f32, y: f32, acc: f32) -> f32 {
     if FMA { x.mul_add(y, acc) } else { acc + x * y }
@@ -126,9 +152,24 @@ fn matmul_body<const FMA: bool>(
     accumulate: bool,
 ) {
     let (m, n, k) = (a.rows, b.cols, a.cols);
+    // Columns done by the single-row fast path; the panel loop below takes the rest.
+    let mut j = 0;
+    #[cfg(target_arch = "x86_64")]
+    if FMA && m == 1 && k > 0 {
+        let mut block = [0f32; 64];
+        while j + 64 <= n {
+            // SAFETY: FMA implies AVX2+FMA (see `matmul`); row 0 of A has k values and B's k rows have
+            // columns j..j+64 (bounds asserted in `matmul`).
+            unsafe { row64_fma(a.data, &b.data[j..], b.stride, k, &mut block) };
+            for (q, (dst, v)) in c[j..j + 64].iter_mut().zip(&block).enumerate() {
+                let v = v + bias.map_or(0.0, |b| b[j + q]);
+                *dst = if accumulate { *dst + v } else { v };
+            }
+            j += 64;
+        }
+    }
     // Column panels outside, row blocks inside: one k x 16 panel of B stays in L1 while every row block
     // of A passes over it.
-    let mut j = 0;
     while j < n {
         let nr = NR.min(n - j);
         let mut i = 0;
@@ -224,6 +265,13 @@ pub fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
+/// tanh through `exp` (libm's `tanhf` goes through the much slower `expm1f`); within 1e-6 of `tanh`.
+pub fn tanh(x: f32) -> f32 {
+    // Clamp so that exp cannot overflow; tanh(+-15) is +-1 in f32.
+    let x = x.clamp(-15.0, 15.0);
+    2.0 / (1.0 + (-2.0 * x).exp()) - 1.0
+}
+
 /// Transpose a row-major (rows, cols) matrix into `out` (cols, rows).
 pub fn transpose(x: &[f32], rows: usize, cols: usize, out: &mut [f32]) {
     for r in 0..rows {
@@ -290,5 +338,9 @@ mod tests {
         let mut y = vec![1.0, 3.0];
         layer_norm(&mut y, &[1.0, 1.0], &[0.0, 0.5], 0.0);
         assert!((y[0] + 1.0).abs() < 1e-6 && (y[1] - 1.5).abs() < 1e-6);
+        for i in -400..=400 {
+            let x = i as f32 / 20.0;
+            assert!((tanh(x) - x.tanh()).abs() < 1e-6, "tanh({x})");
+        }
     }
 }

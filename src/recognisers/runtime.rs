@@ -406,10 +406,10 @@ impl SequenceClassifier for LstmRunner {
                 for j in 0..hd {
                     let i = kernels::sigmoid(g[j]);
                     let fg = kernels::sigmoid(g[hd + j]);
-                    let gg = g[2 * hd + j].tanh();
+                    let gg = kernels::tanh(g[2 * hd + j]);
                     let o = kernels::sigmoid(g[3 * hd + j]);
                     self.c[j] = fg * self.c[j] + i * gg;
-                    self.h[j] = o * self.c[j].tanh();
+                    self.h[j] = o * kernels::tanh(self.c[j]);
                 }
                 self.seq[step * hd..][..hd].copy_from_slice(&self.h);
             }

@@ -90,10 +90,9 @@ pub struct ExtractReport {
     pub seconds: f64,
 }
 
-/// Write one frame as the authors do: a 1-D float64 .npy of the layout vector.
+/// Write one frame as the authors do (the SDG11 writer: a 1-D float64 .npy of the layout vector).
 pub fn write_frame_npy(path: &Path, frame: &Frame) -> Result<(), VisionError> {
-    let values: Vec<f64> = frame.values().iter().map(|v| *v as f64).collect();
-    npyz::to_file_1d(path, values).map_err(|e| VisionError::Write {
+    crate::sdg11::write_frame_npy(path, frame).map_err(|e| VisionError::Write {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })
