@@ -1,24 +1,20 @@
-//! `diverlink run` end to end against a pymavlink vehicle on loopback (`tests/peers/vehicle.py`).
+//! `diverlink run` end to end against a pymavlink vehicle on loopback (`tests/peers/vehicle.py`), with
+//! scripted decisions (`--decisions`) standing in for the engine; `mavlink_run_engine` runs the real one.
 //!
 //! Needs `DIVERLINK_PYTHON` (`source .venv/diverlink.env` after `bash scripts/setup.sh`).
 
 #[path = "peers/peer.rs"]
 mod peer;
+mod run_common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::sdg11::write_array_npy;
 use peer::{Peer, Record, Transcript, median_gap};
-use serde_json::Value;
-
-const FPS: f64 = 30.0;
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_diverlink")
-}
+use run_common::{FPS, assert_in_range, bin, commands, is_neutral, read_log, run, text};
 
 /// A diver whose pose fills the box [0.35, 0.65]²: centred, size 0.30 (the mission's follow target), so
 /// the box controller asks for no motion and Approach hands over to Engaged at once.
@@ -63,46 +59,6 @@ fn decisions(dir: &Path, lines: &[&str]) -> PathBuf {
     p
 }
 
-fn read_log(path: &Path) -> Vec<Value> {
-    std::fs::read_to_string(path)
-        .expect("run log")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("log line is JSON"))
-        .collect()
-}
-
-fn run(args: &[&str], timeout: Duration) -> Output {
-    let mut child = Command::new(bin())
-        .arg("run")
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start diverlink");
-    let end = Instant::now() + timeout;
-    while child.try_wait().expect("wait").is_none() {
-        if Instant::now() > end {
-            let _ = child.kill();
-            panic!("diverlink run did not finish within {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().expect("output")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "stdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn is_neutral(r: &Record) -> bool {
-    r.int("x") == 0 && r.int("y") == 0 && r.int("z") == 500 && r.int("r") == 0
-}
-
 /// What a MANUAL_CONTROL does, in words, for comparing sequences.
 fn phase(r: &Record) -> &'static str {
     match (r.int("x"), r.int("y"), r.int("z"), r.int("r")) {
@@ -118,36 +74,6 @@ fn phases(t: &Transcript) -> Vec<&'static str> {
     let mut out: Vec<&'static str> = t.gcs("MANUAL_CONTROL").iter().map(|r| phase(r)).collect();
     out.dedup();
     out
-}
-
-fn commands(t: &Transcript) -> Vec<(i64, i64, i64)> {
-    let mut c: Vec<_> = t
-        .gcs("COMMAND_LONG")
-        .iter()
-        .map(|r| {
-            (
-                r.int("command"),
-                r.float("param1") as i64,
-                r.float("param2") as i64,
-            )
-        })
-        .collect();
-    c.dedup();
-    c
-}
-
-fn assert_in_range(t: &Transcript) {
-    for r in t.gcs("MANUAL_CONTROL") {
-        assert!(
-            (-1000..=1000).contains(&r.int("x")) && (-1000..=1000).contains(&r.int("y")),
-            "{r:?}"
-        );
-        assert!(
-            (-1000..=1000).contains(&r.int("r")) && (0..=1000).contains(&r.int("z")),
-            "{r:?}"
-        );
-        assert_eq!((r.int("target"), r.int("buttons")), (1, 0), "{r:?}");
-    }
 }
 
 #[test]
@@ -508,162 +434,4 @@ fn bad_inputs_are_clear_errors() {
         "{}",
         text(&out)
     );
-}
-
-/// A synthetic recording in the SDG11 stream layout: the synth generator's clips of `gestures` back to
-/// back (clean detections), with the ground-truth CSV.
-fn synthetic_recording(
-    dir: &Path,
-    gestures: &[diverlink::Gesture],
-) -> (PathBuf, Vec<diverlink::sdg11::Segment>) {
-    use diverlink::sdg11::{Recording, Segment};
-    use diverlink::synth::{Degrade, SynthOptions, clip_frames};
-    let opts = SynthOptions {
-        seed: 5,
-        degrade: Degrade::Clean,
-        ..SynthOptions::default()
-    };
-    let (mut frames, mut segments) = (Vec::new(), Vec::new());
-    for (seq, g) in gestures.iter().enumerate() {
-        let clip = clip_frames(&opts, *g, seq, Layout::Holistic);
-        segments.push(Segment {
-            start: frames.len(),
-            end: frames.len() + clip.len(),
-            label: *g,
-        });
-        frames.extend(clip);
-    }
-    let rec = Recording {
-        name: "synthetic".into(),
-        frames,
-        fps: FPS,
-        segments: segments.clone(),
-    };
-    let streams = dir.join("streams");
-    diverlink::sdg11::write::write_recording(&streams, &rec).expect("write recording");
-    (streams.join("synthetic.npy"), segments)
-}
-
-#[test]
-fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
-    use diverlink::Gesture;
-    let bundle = diverlink::recognisers::default_bundle_dir();
-    assert!(
-        bundle.join("bundle.json").is_file(),
-        "the default bundle {} is missing: this test runs the real engine on it",
-        bundle.display()
-    );
-    let dir = tempfile::tempdir().expect("tmp");
-    let (source, segments) = synthetic_recording(dir.path(), &[Gesture::None, Gesture::Stop, Gesture::None]);
-    let log = dir.path().join("run.jsonl");
-    let peer = Peer::start(&["--vehicle", "--duration", "150"]);
-    let addr = format!("udpout:127.0.0.1:{}", peer.port);
-    // The engine is slow in a debug build; the replay then runs as fast as it can (mission time is
-    // recording time either way) and the link keeps its own wall-clock rate.
-    let out = run(
-        &[
-            "--source",
-            source.to_str().unwrap(),
-            "--mavlink",
-            &addr,
-            "--speed",
-            "4",
-            "--control-hz",
-            "20",
-            "--log",
-            log.to_str().unwrap(),
-        ],
-        Duration::from_secs(140),
-    );
-    let t = peer.finish();
-    assert!(out.status.success(), "{}", text(&out));
-    assert_in_range(&t);
-    assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
-
-    let entries = read_log(&log);
-    let start = entries
-        .iter()
-        .find(|e| e["kind"] == "start")
-        .expect("start entry");
-    assert!(
-        start["decisions"]
-            .as_str()
-            .unwrap()
-            .starts_with("engine on bundle"),
-        "{start}"
-    );
-    assert_eq!(start["segments"].as_array().unwrap().len(), segments.len());
-    let decisions: Vec<&Value> = entries.iter().filter(|e| e["kind"] == "decision").collect();
-    assert!(!decisions.is_empty(), "the engine decided nothing");
-    assert!(
-        decisions
-            .iter()
-            .filter(|d| d["stalled"] == false)
-            .all(|d| d["detail"]["sttr"].is_array())
-    );
-    let to: Vec<&str> = entries
-        .iter()
-        .filter(|e| e["kind"] == "transition")
-        .filter_map(|e| e["to"].as_str())
-        .collect();
-    assert_eq!(
-        to.first(),
-        Some(&"Search"),
-        "the first engine decision makes the stream live: {to:?}"
-    );
-
-    // What pymavlink decoded is what the log says was commanded, in the same order.
-    let logged: Vec<(i64, i64, i64, i64)> = entries
-        .iter()
-        .filter(|e| e["kind"] == "command")
-        .map(|e| {
-            let s = &e["sticks"];
-            let g = |k: &str| s[k].as_i64().unwrap();
-            (g("x"), g("y"), g("z"), g("r"))
-        })
-        .collect();
-    let mcs = t.gcs("MANUAL_CONTROL");
-    let mut at = 0;
-    for r in &mcs {
-        let v = (r.int("x"), r.int("y"), r.int("z"), r.int("r"));
-        if v == (0, 0, 500, 0) {
-            // Neutral may also be the link's own: before the run, or its fail-safe when a slow engine
-            // step (debug build, busy machine) leaves the command older than command_timeout.
-            continue;
-        }
-        at += logged[at..]
-            .iter()
-            .position(|l| *l == v)
-            .unwrap_or_else(|| panic!("{v:?} sent out of order"));
-    }
-    assert!(mcs.iter().any(|r| r.int("r") > 0), "Search never turned");
-
-    // The recording's gesture: a STOP the engine fires must stop the vehicle within one control period.
-    let stops: Vec<&&Value> = decisions.iter().filter(|d| d["gesture"] == "STOP").collect();
-    if let Some(first) = stops.first() {
-        let wall = entries
-            .iter()
-            .find(|e| e["kind"] == "command" && e["state"] == "Stopped")
-            .and_then(|e| e["wall"].as_f64())
-            .expect("STOP decided but the mission never commanded from Stopped");
-        let after = mcs.iter().find(|r| r.t >= wall).expect("a message after STOP");
-        assert!(
-            is_neutral(after) && after.t - wall <= 0.070,
-            "{after:?} {:.3} s after STOP",
-            after.t - wall
-        );
-        let gt = &segments[1];
-        let frame = first["t"].as_f64().unwrap() * FPS;
-        assert!(
-            frame >= gt.start as f64,
-            "STOP decided at frame {frame} before the diver signed it ({gt:?})"
-        );
-    } else {
-        eprintln!("note: the default bundle did not decide STOP on the synthetic STOP clip ({segments:?})");
-    }
-    // The stream ends: the engine stalls, the mission fails safe, the vehicle is left neutral.
-    let end = entries.last().unwrap();
-    assert_eq!(end["reason"], "finished");
-    let last = mcs.last().unwrap();
-    assert!(is_neutral(last), "{last:?}");
 }

@@ -1,21 +1,24 @@
 //! The link itself: one MAVLink connection, a sender thread and a receiver thread.
+//!
+//! This file holds the [`Link`] handle and the state the threads share; [`address`] parses and opens the
+//! connection, [`sender`] and [`receiver`] are the two threads.
 
-use std::io::ErrorKind;
-use std::net::ToSocketAddrs;
+mod address;
+mod receiver;
+mod sender;
+
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use diverlink_fsm::{Command, VehicleStatus};
-use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState,
-    MavType,
-};
-use mavlink::error::MessageReadError;
-use mavlink::{Connectable, Connection, MavConnection, MavHeader, UdpConfig, UdpMode};
+use mavlink::dialects::ardupilotmega::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavModeFlag, MavResult};
+use mavlink::{Connection, MavConnection, MavHeader};
 
-use super::manual_control::for_command;
+use self::address::{open, parse_address};
+use self::receiver::recv_loop;
+use self::sender::send_loop;
 use super::signing::SigningKey;
 use super::{Battery, LinkError, LinkStats, LinkStatus, ManualControl, Mode, Options};
 
@@ -23,8 +26,6 @@ use super::{Battery, LinkError, LinkStats, LinkStatus, ManualControl, Mode, Opti
 const RECV_POLL: Duration = Duration::from_millis(100);
 /// Commands still unconfirmed are sent again this often.
 const COMMAND_RESEND: Duration = Duration::from_secs(1);
-/// Acknowledgements kept for waiters.
-const ACKS_KEPT: usize = 32;
 
 type Conn = Connection<MavMessage>;
 
@@ -70,60 +71,6 @@ impl State {
     fn alive(&self, now: Instant, timeout: Duration) -> bool {
         self.last_heartbeat
             .is_some_and(|t| now.saturating_duration_since(t) < timeout)
-    }
-}
-
-enum Transport {
-    Udp(UdpMode),
-    TcpOut,
-}
-
-fn parse_address(address: &str) -> Result<(Transport, String), LinkError> {
-    let bad = |reason: String| LinkError::Address {
-        address: address.to_string(),
-        reason,
-    };
-    let (proto, rest) = address
-        .split_once(':')
-        .ok_or_else(|| bad("no transport prefix".into()))?;
-    let transport = match proto {
-        "udpin" => Transport::Udp(UdpMode::Udpin),
-        "udpout" => Transport::Udp(UdpMode::Udpout),
-        "tcpout" => Transport::TcpOut,
-        // tcpin blocks until a client connects and cannot be shut down cleanly; BlueOS listens on TCP
-        // itself (tcpin 127.0.0.1:5777), so the engine connects out.
-        "tcpin" => {
-            return Err(bad(
-                "tcpin is not supported; connect out with tcpout:HOST:PORT".into()
-            ));
-        }
-        other => return Err(bad(format!("unknown transport {other:?}"))),
-    };
-    let (host, port) = rest.rsplit_once(':').ok_or_else(|| bad("missing :PORT".into()))?;
-    if host.is_empty() {
-        return Err(bad("missing host".into()));
-    }
-    port.parse::<u16>()
-        .map_err(|_| bad(format!("port {port:?} is not a number 0..65535")))?;
-    rest.to_socket_addrs()
-        .map_err(|e| bad(format!("cannot resolve {rest}: {e}")))?
-        .next()
-        .ok_or_else(|| bad(format!("{rest} resolves to no address")))?;
-    Ok((transport, rest.to_string()))
-}
-
-fn open(address: &str, transport: Transport, host_port: &str) -> Result<Conn, LinkError> {
-    let connect_err = |source| LinkError::Connect {
-        address: address.to_string(),
-        source,
-    };
-    match transport {
-        Transport::Udp(mode) => UdpConfig::new(host_port.to_string(), mode)
-            .read_timeout(RECV_POLL)
-            .connect()
-            .map_err(connect_err),
-        // The crate's tcpout sets a 100 ms read timeout itself.
-        Transport::TcpOut => mavlink::connect::<MavMessage>(address).map_err(connect_err),
     }
 }
 
@@ -451,227 +398,5 @@ fn header(opts: &Options) -> MavHeader {
         system_id: u32::from(opts.system_id),
         component_id: opts.component_id,
         sequence: 0,
-    }
-}
-
-fn gcs_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
-}
-
-/// The sticks to send now: the caller's command while the vehicle is alive and the command fresh,
-/// neutral otherwise. Returns the sticks and whether neutral was forced by the fail-safe.
-fn sticks_now(st: &State, now: Instant, opts: &Options) -> (ManualControl, bool) {
-    let alive = st.alive(now, opts.vehicle_timeout);
-    let fresh = now.saturating_duration_since(st.command_at) <= opts.command_timeout;
-    if alive && fresh {
-        (for_command(&st.command, &opts.control), false)
-    } else {
-        (ManualControl::NEUTRAL, st.command.is_motion())
-    }
-}
-
-fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
-    let hb_period = opts.heartbeat_period();
-    let ctrl_period = opts.control_period();
-    let start = Instant::now();
-    let (mut next_hb, mut next_ctrl) = (start, start);
-    let send = |msg: &MavMessage| matches!(conn.send(&header(opts), msg), Ok(n) if n > 0);
-    while !shared.stop.load(Ordering::SeqCst) {
-        let now = Instant::now();
-        if now >= next_hb {
-            let ok = send(&gcs_heartbeat());
-            let mut st = lock(shared);
-            if ok {
-                st.stats.heartbeats_sent += 1
-            } else {
-                st.stats.send_errors += 1
-            }
-            next_hb = advance(next_hb, hb_period, now);
-        }
-        if now >= next_ctrl {
-            let (sticks, forced) = sticks_now(&lock(shared), now, opts);
-            let ok = send(&MavMessage::MANUAL_CONTROL(sticks.to_mavlink(opts.target_system)));
-            let mut st = lock(shared);
-            if ok {
-                st.stats.manual_control_sent += 1;
-                st.stats.failsafe_neutral_sent += u64::from(forced);
-                st.last_sent = Some(sticks);
-            } else {
-                st.stats.send_errors += 1;
-            }
-            next_ctrl = advance(next_ctrl, ctrl_period, now);
-        }
-        let wake = next_hb.min(next_ctrl);
-        std::thread::sleep(wake.saturating_duration_since(Instant::now()).min(RECV_POLL));
-    }
-    // Leave the vehicle with centred sticks rather than the last motion.
-    if send(&MavMessage::MANUAL_CONTROL(
-        ManualControl::NEUTRAL.to_mavlink(opts.target_system),
-    )) {
-        let mut st = lock(shared);
-        st.stats.manual_control_sent += 1;
-        st.last_sent = Some(ManualControl::NEUTRAL);
-    }
-}
-
-/// The next deadline on a fixed grid; after a stall, skip the missed slots instead of bursting.
-fn advance(deadline: Instant, period: Duration, now: Instant) -> Instant {
-    let next = deadline + period;
-    if next <= now { now + period } else { next }
-}
-
-fn recv_loop(conn: &Conn, shared: &Shared, opts: &Options) {
-    while !shared.stop.load(Ordering::SeqCst) {
-        match conn.recv() {
-            Ok((header, msg)) => handle(shared, opts, header, msg),
-            Err(MessageReadError::Io(e))
-                if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(MessageReadError::Io(_)) => {
-                lock(shared).stats.read_errors += 1;
-                // A closed TCP stream fails at once; don't spin on it.
-                std::thread::sleep(RECV_POLL);
-            }
-            Err(MessageReadError::Parse(_)) => lock(shared).stats.malformed += 1,
-        }
-    }
-}
-
-fn handle(shared: &Shared, opts: &Options, header: MavHeader, msg: MavMessage) {
-    let now = Instant::now();
-    let mut st = lock(shared);
-    st.stats.received += 1;
-    if header.system_id != u32::from(opts.target_system) {
-        st.stats.ignored += 1;
-        return;
-    }
-    match msg {
-        // Other components of the vehicle (camera, companion, a second GCS bridge) send heartbeats too;
-        // only the autopilot's says armed and mode.
-        MavMessage::HEARTBEAT(hb)
-            if header.component_id == opts.target_component && hb.mavtype != MavType::MAV_TYPE_GCS =>
-        {
-            st.stats.vehicle_heartbeats += 1;
-            st.last_heartbeat = Some(now);
-            st.armed = hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-            st.mode = Some(hb.custom_mode);
-            st.system_status = Some(hb.system_status as u8);
-            shared.changed.notify_all();
-        }
-        MavMessage::SYS_STATUS(s) if header.component_id == opts.target_component => {
-            st.stats.sys_status += 1;
-            st.battery = Some(Battery {
-                voltage_v: (s.voltage_battery != u16::MAX).then(|| f64::from(s.voltage_battery) / 1000.0),
-                current_a: (s.current_battery >= 0).then(|| f64::from(s.current_battery) / 100.0),
-                remaining_pct: u8::try_from(s.battery_remaining).ok().filter(|p| *p <= 100),
-            });
-        }
-        MavMessage::COMMAND_ACK(ack) => {
-            st.stats.command_acks += 1;
-            if st.acks.len() >= ACKS_KEPT {
-                st.acks.remove(0);
-            }
-            st.acks.push(Ack {
-                command: ack.command,
-                result: ack.result,
-                at: now,
-            });
-            shared.changed.notify_all();
-        }
-        _ => st.stats.ignored += 1,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn addresses_are_checked_before_opening() {
-        assert!(matches!(
-            parse_address("udpin:0.0.0.0:14550"),
-            Ok((Transport::Udp(UdpMode::Udpin), _))
-        ));
-        assert!(matches!(
-            parse_address("udpout:127.0.0.1:14550"),
-            Ok((Transport::Udp(UdpMode::Udpout), _))
-        ));
-        assert!(matches!(
-            parse_address("tcpout:127.0.0.1:5777"),
-            Ok((Transport::TcpOut, _))
-        ));
-        for (bad, says) in [
-            ("14550", "no transport prefix"),
-            ("serial:/dev/ttyACM0:115200", "unknown transport"),
-            ("udpin:0.0.0.0", "missing :PORT"),
-            ("udpout:127.0.0.1:http", "not a number"),
-            ("tcpin:0.0.0.0:5777", "tcpin is not supported"),
-            ("udpout::14550", "missing host"),
-        ] {
-            let err = parse_address(bad)
-                .err()
-                .map(|e| e.to_string())
-                .unwrap_or_default();
-            assert!(err.contains(says) && err.contains(bad), "{bad}: {err}");
-        }
-    }
-
-    #[test]
-    fn stale_commands_and_silent_vehicles_give_neutral() {
-        let opts = Options::default();
-        let now = Instant::now();
-        let motion = Command::Wrench {
-            wrench: [0.5, 0.0, 0.0, 0.0, 0.0, 0.2],
-        };
-        let mut st = State {
-            command: motion,
-            command_at: now,
-            last_heartbeat: Some(now),
-            armed: true,
-            mode: Some(2),
-            system_status: None,
-            battery: None,
-            last_sent: None,
-            acks: Vec::new(),
-            stats: LinkStats::default(),
-        };
-        assert_eq!(
-            sticks_now(&st, now, &opts),
-            (
-                ManualControl {
-                    x: 500,
-                    y: 0,
-                    z: 500,
-                    r: 200
-                },
-                false
-            )
-        );
-        let later = now + opts.command_timeout + Duration::from_millis(1);
-        st.last_heartbeat = Some(later);
-        assert_eq!(sticks_now(&st, later, &opts), (ManualControl::NEUTRAL, true));
-        st.command_at = later;
-        let silent = later + opts.vehicle_timeout;
-        st.command_at = silent;
-        assert_eq!(sticks_now(&st, silent, &opts), (ManualControl::NEUTRAL, true));
-        st.command = Command::Hold;
-        assert_eq!(sticks_now(&st, silent, &opts), (ManualControl::NEUTRAL, false));
-    }
-
-    #[test]
-    fn the_send_grid_skips_missed_slots() {
-        let t0 = Instant::now();
-        let p = Duration::from_millis(100);
-        assert_eq!(advance(t0, p, t0), t0 + p);
-        assert_eq!(
-            advance(t0, p, t0 + Duration::from_millis(350)),
-            t0 + Duration::from_millis(450)
-        );
     }
 }

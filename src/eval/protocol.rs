@@ -8,30 +8,32 @@
 //!
 //! Continuous recordings are scored with the engine's streaming decisions; in the training protocol
 //! each run's recordings are split like the clips, so the engine never streams what it trained on.
+//!
+//! This file holds the options, the entry point and what both flows share (data loading, engine config,
+//! stream scoring, sweeps, figures); [`train_runs`] and [`bundle_eval`] are the two flows.
+
+mod bundle_eval;
+mod train_runs;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 use sha2::{Digest, Sha256};
 
+use self::bundle_eval::run_bundle;
+use self::train_runs::run_training;
 use super::EvalError;
-use super::clips::{ClipEvaluator, ClipOutcome, evaluate_parallel};
-use super::metrics::Confusion;
+use super::clips::ClipOutcome;
 use super::plots::{self, Drawn, Series};
-use super::report::{BundleInfo, Model, ModelReport, Report, StreamsReport, SweepReport};
+use super::report::{Model, Report, SweepReport};
 use super::streams::{self, StreamMetrics, StreamOptions};
 use super::sweep::{self, Corruption, HAND_DROPOUT_LEVELS, JITTER_LEVELS};
 use crate::config::Config;
 use crate::engine::Engine;
 use crate::keypoints::Layout;
-use crate::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
-use crate::recognisers::{Bundle, ModelKind, SttrPreset, default_bundle_dir};
-use crate::sdg11::augment::Augment;
-use crate::sdg11::{self, Clip, Dataset, LoadOptions, LoadReport, Recording};
+use crate::recognisers::{Bundle, SttrPreset, default_bundle_dir};
+use crate::sdg11::{self, Clip, LoadOptions, Recording};
 use crate::synth::{self, Degrade, SynthOptions};
 
 /// Seed of the built-in synthetic test set; the default bundle is trained on other seeds.
@@ -292,19 +294,6 @@ fn model_title(key: &str) -> &'static str {
         .map_or("model", |m| m.title())
 }
 
-fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
-    let mut idx: Vec<usize> = (0..n).collect();
-    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x5157)));
-    let k = if n == 0 {
-        0
-    } else {
-        ((n as f64 * test_frac).round() as usize).clamp(1, n)
-    };
-    let test = idx[..k].to_vec();
-    let train = idx[k..].to_vec();
-    (train, test)
-}
-
 /// Run an evaluation and write report.json, report.md and the figures into `opts.out`.
 pub fn run(opts: &EvalOptions) -> Result<Evaluation, EvalError> {
     let started = Instant::now();
@@ -357,253 +346,9 @@ fn sweeps(
     Ok(SweepReport { hand_dropout, jitter })
 }
 
-fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Result<Evaluation, EvalError> {
-    let bundle = Bundle::load(dir)?;
-    let (config, config_source, config_hash) = load_config(opts.config.as_deref(), dir)?;
-    let data = load_data(opts, bundle.layout())?;
-    if data.clips.is_empty() {
-        return Err(EvalError::NoData(format!(
-            "{} holds no clips",
-            data.root.display()
-        )));
-    }
-    let mut notes = data.notes.clone();
-    let eval = ClipEvaluator::new(&bundle, config.clone())?;
-    for m in Model::ALL {
-        if !eval.models().contains(&m) {
-            notes.push(format!("{} left out: the bundle lacks it", m.title()));
-        }
-    }
-    if let Some(src) = bundle
-        .meta
-        .data
-        .as_ref()
-        .map(|d| d.source.clone())
-        .filter(|s| !s.is_empty())
-    {
-        notes.push(format!("bundle trained on: {src}"));
-    }
-    let clips: Vec<&Clip> = data.clips.iter().collect();
-    let pb = bar(clips.len() as u64, "clips", opts.progress);
-    let results = evaluate_parallel(&bundle, &config, &clips, 0, &|| pb.inc(1))?;
-    pb.finish_and_clear();
-
-    let recs: Vec<&Recording> = data.recordings.iter().collect();
-    let stream_opts = StreamOptions::default();
-    let streams = if recs.is_empty() {
-        None
-    } else {
-        let pb = bar(recs.len() as u64, "streams", opts.progress);
-        let m = score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?;
-        pb.finish_and_clear();
-        Some(StreamsReport::new(&m, stream_opts.late_s))
-    };
-    let sweep = if opts.sweep {
-        Some(sweeps(&bundle, &config, &clips, opts.seed, opts.progress)?)
-    } else {
-        None
-    };
-
-    let models = results
-        .confusion
-        .iter()
-        .map(|(m, c)| {
-            (
-                m.key().to_string(),
-                ModelReport::from_runs(std::slice::from_ref(c)),
-            )
-        })
-        .collect();
-    let mut report = Report {
-        data: data.description,
-        split: "none: the bundle is evaluated on every clip".into(),
-        runs: 1,
-        seeds: if opts.data.is_none() {
-            vec![opts.synthetic.seed]
-        } else {
-            Vec::new()
-        },
-        bundle: Some(BundleInfo {
-            dir: bundle.dir.display().to_string(),
-            hash: bundle.hash(),
-        }),
-        trained_bundles: Vec::new(),
-        config_hash,
-        config_source,
-        layout: data.layout.name().to_string(),
-        test_clips: clips.len(),
-        models,
-        streams,
-        sweep,
-        figures: Vec::new(),
-        notes,
-        seconds: 0.0,
-        command: opts.command.clone(),
-    };
-    finish(opts, &mut report, started)?;
-    Ok(Evaluation {
-        report,
-        outcomes: results.outcomes,
-    })
-}
-
 fn finish(opts: &EvalOptions, report: &mut Report, started: Instant) -> Result<(), EvalError> {
     draw_figures(report, &opts.out)?;
     report.seconds = started.elapsed().as_secs_f64();
     report.write(&opts.out)?;
     Ok(())
-}
-
-fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
-    TrainOptions {
-        models: vec![ModelKind::Sttr, ModelKind::Mlp, ModelKind::Lstm],
-        preset: opts.preset,
-        fit: FitOptions {
-            epochs: opts.epochs,
-            batch: 64,
-            lr: 1e-3,
-            optimiser: OptimiserKind::Adam,
-            weight_decay: 0.01,
-            schedule: Schedule::Constant,
-            warmup_epochs: 5,
-            label_smoothing: 0.0,
-            patience: None,
-            grad_clip: None,
-            seed,
-            progress: opts.progress,
-        },
-        mlp_epochs: opts.mlp_epochs,
-        // The split is made here; training carves only its validation side from the training clips.
-        holdout: 0.0,
-        val_frac: 0.15,
-        augment: Augment::paper(),
-        sequence_none: true,
-        mlp_idle_share: 0.25,
-        source: source.to_string(),
-        created_by: opts.command.clone(),
-    }
-}
-
-fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evaluation, EvalError> {
-    let data = load_data(opts, Layout::Holistic)?;
-    if data.clips.is_empty() {
-        return Err(EvalError::NoData(format!(
-            "{} holds no clips",
-            data.root.display()
-        )));
-    }
-    let runs = opts.runs.max(1);
-    let grouped = data.clips.iter().all(|c| c.group.is_some());
-    let seeds: Vec<u64> = (0..runs as u64).map(|r| opts.seed.wrapping_add(r)).collect();
-    let mut per_model: Vec<(Model, Vec<Confusion>)> = Vec::new();
-    let mut outcomes = Vec::new();
-    let mut stream_total = StreamMetrics::default();
-    let stream_opts = StreamOptions::default();
-    let mut trained = Vec::new();
-    let mut sweep_report = None;
-    let mut config_hashes = Vec::new();
-    let mut config_source = String::new();
-    let mut test_clips = 0;
-    for (run, &seed) in seeds.iter().enumerate() {
-        let split = if grouped {
-            sdg11::split::grouped(&data.clips, opts.test_frac, seed)
-        } else {
-            sdg11::split::stratified(&data.clips, opts.test_frac, seed)
-        };
-        let (rec_train, rec_test) = split_recordings(data.recordings.len(), opts.test_frac, seed);
-        let train_ds = Dataset {
-            root: data.root.clone(),
-            layout: data.layout,
-            clips: split.train.iter().map(|&i| data.clips[i].clone()).collect(),
-            recordings: rec_train.iter().map(|&i| data.recordings[i].clone()).collect(),
-            report: LoadReport::default(),
-        };
-        let bundle_dir = opts.out.join("runs").join(format!("run-{run}"));
-        let source = format!(
-            "{} (eval run {run}, training side, seed {seed})",
-            data.description
-        );
-        train::train(&train_ds, &train_options(opts, seed, &source), &bundle_dir)?;
-        let bundle = Bundle::load(&bundle_dir)?;
-        trained.push(bundle.hash());
-        let (config, src, hash) = load_config(opts.config.as_deref(), &bundle_dir)?;
-        config_source = src;
-        config_hashes.push(hash);
-
-        let test: Vec<&Clip> = split.test.iter().map(|&i| &data.clips[i]).collect();
-        test_clips = test.len();
-        let pb = bar(
-            test.len() as u64,
-            &format!("run {}/{runs}", run + 1),
-            opts.progress,
-        );
-        let results = evaluate_parallel(&bundle, &config, &test, run, &|| pb.inc(1))?;
-        pb.finish_and_clear();
-        for (m, c) in results.confusion {
-            match per_model.iter_mut().find(|(k, _)| *k == m) {
-                Some((_, v)) => v.push(c),
-                None => per_model.push((m, vec![c])),
-            }
-        }
-        outcomes.extend(results.outcomes);
-        let recs: Vec<&Recording> = rec_test.iter().map(|&i| &data.recordings[i]).collect();
-        if !recs.is_empty() {
-            let pb = bar(recs.len() as u64, "streams", opts.progress);
-            stream_total.merge(&score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?);
-            pb.finish_and_clear();
-        }
-        if opts.sweep && run == 0 {
-            sweep_report = Some(sweeps(&bundle, &config, &test, seed, opts.progress)?);
-        }
-    }
-    let split = format!(
-        "{} {:.0}/{:.0} split of {} clips, one per seed; recordings split {:.0}/{:.0} by the same seed; \
-         validation (model selection, calibration) carved from the training side only",
-        if grouped {
-            "grouped (manifest groups never on both sides)"
-        } else {
-            "stratified"
-        },
-        (1.0 - opts.test_frac) * 100.0,
-        opts.test_frac * 100.0,
-        data.clips.len(),
-        (1.0 - opts.test_frac) * 100.0,
-        opts.test_frac * 100.0,
-    );
-    config_hashes.dedup();
-    let mut notes = data.notes.clone();
-    notes.push(format!(
-        "each run trains ST-TR ({} preset, {} epochs), MLP ({} epochs) and LSTM ({} epochs) from scratch",
-        opts.preset.name(),
-        opts.epochs,
-        opts.mlp_epochs,
-        opts.epochs
-    ));
-    if opts.sweep {
-        notes.push("the robustness sweep uses the first run's models and test split".into());
-    }
-    let mut report = Report {
-        data: data.description,
-        split,
-        runs,
-        seeds,
-        bundle: None,
-        trained_bundles: trained,
-        config_hash: config_hashes.join(","),
-        config_source,
-        layout: data.layout.name().to_string(),
-        test_clips,
-        models: per_model
-            .iter()
-            .map(|(m, runs)| (m.key().to_string(), ModelReport::from_runs(runs)))
-            .collect(),
-        streams: (stream_total.recordings > 0).then(|| StreamsReport::new(&stream_total, stream_opts.late_s)),
-        sweep: sweep_report,
-        figures: Vec::new(),
-        notes,
-        seconds: 0.0,
-        command: opts.command.clone(),
-    };
-    finish(opts, &mut report, started)?;
-    Ok(Evaluation { report, outcomes })
 }
