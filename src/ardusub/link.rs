@@ -1,7 +1,7 @@
 //! The link itself: one MAVLink connection, a sender thread and a receiver thread.
 //!
-//! This file holds the [`Link`] handle and the state the threads share; [`address`] parses and opens the
-//! connection, [`sender`] and [`receiver`] are the two threads.
+//! This file holds the [`Link`] handle and the state the threads share; `address` parses and opens the
+//! connection, `sender` and `receiver` are the two threads.
 
 mod address;
 mod receiver;

@@ -10,7 +10,7 @@
 //! each run's recordings are split like the clips, so the engine never streams what it trained on.
 //!
 //! This file holds the options, the entry point and what both flows share (data loading, engine config,
-//! stream scoring, sweeps, figures); [`train_runs`] and [`bundle_eval`] are the two flows.
+//! stream scoring, sweeps, figures); `train_runs` and `bundle_eval` are the two flows.
 
 mod bundle_eval;
 mod train_runs;
