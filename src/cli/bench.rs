@@ -4,8 +4,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use diverlink::config::Config;
+use diverlink::engine;
 use diverlink::recognisers::bench::{self, BenchOptions, Latency};
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::{Bundle, ModelKind, default_bundle_dir};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -19,15 +21,25 @@ pub struct Args {
     /// Timed calls per model (after 10% as warm-up).
     #[arg(long, default_value_t = 2000)]
     calls: usize,
-    /// Print JSON: {"sttr": {"median_us": x, "p99_us": x, "calls": n}, ...}.
+    /// Print JSON: {"sttr": {"median_us": x, "p99_us": x, "calls": n}, ..., "engine": {...}}; "engine" is
+    /// the whole engine per frame at stride 1 (ST-TR + MLP + arbiter), on one thread.
     #[arg(long)]
     json: bool,
 }
 
 /// Extra per-call measurements beyond the bundle's models, each under its own key. The engine adds
 /// its per-frame figure here (key "engine"), timed with `bench::time_calls` so all figures compare.
-fn extra_entries(_bundle: &Bundle, _opts: &BenchOptions) -> anyhow::Result<Vec<(String, Latency)>> {
-    Ok(Vec::new())
+fn extra_entries(bundle: &Bundle, opts: &BenchOptions) -> anyhow::Result<Vec<(String, Latency)>> {
+    if !(bundle.has(ModelKind::Sttr) && bundle.has(ModelKind::Mlp)) {
+        return Ok(Vec::new());
+    }
+    // Per frame at stride 1 after warm-up: the ST-TR, the MLP and the arbiter on every frame.
+    let config = Config::for_bundle(bundle)?;
+    let frame = engine::bench::frame_loop(bundle, &config)?;
+    Ok(vec![(
+        "engine".to_string(),
+        bench::time_calls(opts.warmup, opts.calls, frame),
+    )])
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

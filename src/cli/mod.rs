@@ -1,16 +1,16 @@
 //! Subcommands, one file each: argument parsing and printing only; the work happens in the library.
 
-mod synth;
-mod inspect;
-mod train;
-mod predict;
-mod import_torch;
 mod bench;
-mod eval;
-mod tune;
 mod config;
-mod run;
+mod eval;
 mod extract;
+mod import_torch;
+mod inspect;
+mod predict;
+mod run;
+mod synth;
+mod train;
+mod tune;
 
 use std::process::ExitCode;
 

@@ -10,9 +10,17 @@ pub enum FrameError {
     #[error("expected 225 (holistic) or 126 (hands) values per frame, found {0}")]
     Length(usize),
     #[error("expected {expected} values per frame ({layout} layout), found {found}")]
-    LayoutMismatch { layout: &'static str, expected: usize, found: usize },
+    LayoutMismatch {
+        layout: &'static str,
+        expected: usize,
+        found: usize,
+    },
     #[error("{part} has {nan} NaN values out of {total}; a part must be all NaN (missing) or finite")]
-    PartlyNan { part: &'static str, nan: usize, total: usize },
+    PartlyNan {
+        part: &'static str,
+        nan: usize,
+        total: usize,
+    },
     #[error("value {index} is infinite ({value})")]
     Infinite { index: usize, value: f64 },
 }
@@ -40,7 +48,11 @@ fn part_slot(part: Part) -> usize {
 impl Frame {
     /// A frame with every part missing.
     pub fn empty(layout: Layout) -> Frame {
-        Frame { layout, values: vec![0.0; layout.len()], present: [false; 3] }
+        Frame {
+            layout,
+            values: vec![0.0; layout.len()],
+            present: [false; 3],
+        }
     }
 
     /// Build a frame from a raw vector in either layout; the layout follows from the length.
@@ -73,7 +85,11 @@ impl Frame {
                 continue;
             }
             if nan > 0 {
-                return Err(FrameError::PartlyNan { part: part.name(), nan, total: slice.len() });
+                return Err(FrameError::PartlyNan {
+                    part: part.name(),
+                    nan,
+                    total: slice.len(),
+                });
             }
             if slice.iter().all(|v| *v == 0.0) {
                 continue;
@@ -163,7 +179,12 @@ impl Frame {
             for p in v.chunks_exact(DIMS) {
                 let (x, y) = (p[0], p[1]);
                 b = Some(match b {
-                    None => BBox { x_min: x, y_min: y, x_max: x, y_max: y },
+                    None => BBox {
+                        x_min: x,
+                        y_min: y,
+                        x_max: x,
+                        y_max: y,
+                    },
                     Some(b) => BBox {
                         x_min: b.x_min.min(x),
                         y_min: b.y_min.min(y),
@@ -224,7 +245,11 @@ impl Coverage {
             return Coverage::default();
         }
         let r = |k: usize| c[k] as f64 / n as f64;
-        Coverage { pose: r(0), left_hand: r(1), right_hand: r(2) }
+        Coverage {
+            pose: r(0),
+            left_hand: r(1),
+            right_hand: r(2),
+        }
     }
 
     /// Share of frames with at least one hand is not derivable from the per-part shares; this is the
@@ -259,9 +284,18 @@ mod tests {
     fn partly_nan_and_inf_are_errors() {
         let mut v = holistic_with(0.5, 0.5, 0.5);
         v[100] = f64::NAN;
-        assert!(matches!(Frame::from_values(&v), Err(FrameError::PartlyNan { part: "left_hand", .. })));
+        assert!(matches!(
+            Frame::from_values(&v),
+            Err(FrameError::PartlyNan {
+                part: "left_hand",
+                ..
+            })
+        ));
         v[100] = f64::INFINITY;
-        assert!(matches!(Frame::from_values(&v), Err(FrameError::Infinite { index: 100, .. })));
+        assert!(matches!(
+            Frame::from_values(&v),
+            Err(FrameError::Infinite { index: 100, .. })
+        ));
         assert_eq!(Frame::from_values(&[0.0; 10]), Err(FrameError::Length(10)));
     }
 

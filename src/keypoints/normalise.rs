@@ -11,8 +11,14 @@ const MIN_STD: f32 = 1e-6;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NormaliseError {
-    #[error("normalisation statistics have {mean} means and {std} deviations; both must equal the frame length {expected}")]
-    Shape { mean: usize, std: usize, expected: usize },
+    #[error(
+        "normalisation statistics have {mean} means and {std} deviations; both must equal the frame length {expected}"
+    )]
+    Shape {
+        mean: usize,
+        std: usize,
+        expected: usize,
+    },
     #[error("normalisation statistic {index} is not finite or not positive (std {std})")]
     BadStd { index: usize, std: f32 },
     #[error("no frame with {0} present to fit normalisation on")]
@@ -30,12 +36,19 @@ pub struct Normaliser {
 impl Normaliser {
     /// Mean 0, deviation 1: the identity.
     pub fn identity(layout: Layout) -> Normaliser {
-        Normaliser { layout, mean: vec![0.0; layout.len()], std: vec![1.0; layout.len()] }
+        Normaliser {
+            layout,
+            mean: vec![0.0; layout.len()],
+            std: vec![1.0; layout.len()],
+        }
     }
 
     /// Fit on frames, counting each feature only over frames where its part is present.
     /// A part never seen present keeps mean 0 and deviation 1.
-    pub fn fit<'a>(layout: Layout, frames: impl IntoIterator<Item = &'a Frame>) -> Result<Normaliser, NormaliseError> {
+    pub fn fit<'a>(
+        layout: Layout,
+        frames: impl IntoIterator<Item = &'a Frame>,
+    ) -> Result<Normaliser, NormaliseError> {
         let n = layout.len();
         let (mut sum, mut sq, mut count) = (vec![0f64; n], vec![0f64; n], vec![0u64; n]);
         for f in frames {
@@ -73,7 +86,11 @@ impl Normaliser {
     pub fn validate(&self) -> Result<(), NormaliseError> {
         let expected = self.layout.len();
         if self.mean.len() != expected || self.std.len() != expected {
-            return Err(NormaliseError::Shape { mean: self.mean.len(), std: self.std.len(), expected });
+            return Err(NormaliseError::Shape {
+                mean: self.mean.len(),
+                std: self.std.len(),
+                expected,
+            });
         }
         for (index, &std) in self.std.iter().enumerate() {
             if !(std.is_finite() && std > 0.0 && self.mean[index].is_finite()) {
@@ -133,7 +150,10 @@ mod tests {
     fn validate_rejects_bad_stats() {
         let mut n = Normaliser::identity(Layout::Hands);
         n.std[3] = 0.0;
-        assert!(matches!(n.validate(), Err(NormaliseError::BadStd { index: 3, .. })));
+        assert!(matches!(
+            n.validate(),
+            Err(NormaliseError::BadStd { index: 3, .. })
+        ));
         n.std.pop();
         assert!(matches!(n.validate(), Err(NormaliseError::Shape { .. })));
     }
