@@ -15,26 +15,41 @@ use peer::Peer;
 use run_common::{FPS, assert_in_range, commands, is_neutral, read_log, run, text};
 use serde_json::Value;
 
-/// A synthetic recording in the SDG11 stream layout: the synth generator's clips of `gestures` back to
-/// back (clean detections), with the ground-truth CSV.
+/// Seed of the synthetic recording. The generator is a pure function of the seed, the class and the
+/// clip's sequence number, so the recording below is the same on every run and machine.
+const SEED: u64 = 11;
+
+/// The recording: idle, STOP, idle (clean detections). STOP clip 7 of seed 11 is one the committed
+/// default bundle with its engine.toml decides as STOP (checked with `diverlink synth --seed 11
+/// --degrade clean --clip-len 90` then `diverlink run --dry-run --log` on `holistic/STOP/7`); 90 frames
+/// hold the sign for 3 s so the decision does not hinge on the last frames of a 2 s clip.
+const CLIPS: [(diverlink::Gesture, usize, usize); 3] = [
+    (diverlink::Gesture::None, 1, 60),
+    (diverlink::Gesture::Stop, 7, 90),
+    (diverlink::Gesture::None, 2, 60),
+];
+
+/// A synthetic recording in the SDG11 stream layout: the synth generator's clips `(gesture, seq, frames)`
+/// back to back (clean detections), with the ground-truth CSV.
 fn synthetic_recording(
     dir: &Path,
-    gestures: &[diverlink::Gesture],
+    clips: &[(diverlink::Gesture, usize, usize)],
 ) -> (PathBuf, Vec<diverlink::sdg11::Segment>) {
     use diverlink::sdg11::{Recording, Segment};
     use diverlink::synth::{Degrade, SynthOptions, clip_frames};
-    let opts = SynthOptions {
-        seed: 5,
-        degrade: Degrade::Clean,
-        ..SynthOptions::default()
-    };
     let (mut frames, mut segments) = (Vec::new(), Vec::new());
-    for (seq, g) in gestures.iter().enumerate() {
-        let clip = clip_frames(&opts, *g, seq, Layout::Holistic);
+    for &(g, seq, len) in clips {
+        let opts = SynthOptions {
+            seed: SEED,
+            degrade: Degrade::Clean,
+            clip_len: len,
+            ..SynthOptions::default()
+        };
+        let clip = clip_frames(&opts, g, seq, Layout::Holistic);
         segments.push(Segment {
             start: frames.len(),
             end: frames.len() + clip.len(),
-            label: *g,
+            label: g,
         });
         frames.extend(clip);
     }
@@ -59,7 +74,7 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
         bundle.display()
     );
     let dir = tempfile::tempdir().expect("tmp");
-    let (source, segments) = synthetic_recording(dir.path(), &[Gesture::None, Gesture::Stop, Gesture::None]);
+    let (source, segments) = synthetic_recording(dir.path(), &CLIPS);
     let log = dir.path().join("run.jsonl");
     let peer = Peer::start(&["--vehicle", "--duration", "150"]);
     let addr = format!("udpout:127.0.0.1:{}", peer.port);
@@ -143,29 +158,47 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     }
     assert!(mcs.iter().any(|r| r.int("r") > 0), "Search never turned");
 
-    // The recording's gesture: a STOP the engine fires must stop the vehicle within one control period.
-    let stops: Vec<&&Value> = decisions.iter().filter(|d| d["gesture"] == "STOP").collect();
-    if let Some(first) = stops.first() {
-        let wall = entries
-            .iter()
-            .find(|e| e["kind"] == "command" && e["state"] == "Stopped")
-            .and_then(|e| e["wall"].as_f64())
-            .expect("STOP decided but the mission never commanded from Stopped");
-        let after = mcs.iter().find(|r| r.t >= wall).expect("a message after STOP");
-        assert!(
-            is_neutral(after) && after.t - wall <= 0.070,
-            "{after:?} {:.3} s after STOP",
-            after.t - wall
-        );
-        let gt = &segments[1];
-        let frame = first["t"].as_f64().unwrap() * FPS;
-        assert!(
-            frame >= gt.start as f64,
-            "STOP decided at frame {frame} before the diver signed it ({gt:?})"
-        );
-    } else {
-        eprintln!("note: the default bundle did not decide STOP on the synthetic STOP clip ({segments:?})");
-    }
+    // The recording's gesture: the engine must fire STOP while the diver signs it, and the vehicle must be
+    // neutral within one control period (20 Hz: 50 ms, plus 20 ms for scheduling and loopback) and stay
+    // neutral: Stopped is left only by an operator restart, which this run never sends.
+    let gt = &segments[1];
+    assert_eq!(gt.label, Gesture::Stop);
+    let first = decisions
+        .iter()
+        .find(|d| d["gesture"] == "STOP" && d["fired"] == true)
+        .unwrap_or_else(|| panic!("the engine never fired STOP on the STOP clip {gt:?}: {decisions:?}"));
+    let frame = first["t"].as_f64().unwrap() * FPS;
+    assert!(
+        (gt.start as f64..gt.end as f64).contains(&frame),
+        "STOP fired at frame {frame}, outside the segment where the diver signs it ({gt:?})"
+    );
+    let stopped = entries
+        .iter()
+        .find(|e| e["kind"] == "transition" && e["to"] == "Stopped")
+        .expect("STOP fired but the mission never went to Stopped");
+    assert_eq!(stopped["reason"], "STOP gesture", "{stopped}");
+    let wall = first["wall"].as_f64().expect("decision wall time");
+    let after = mcs
+        .iter()
+        .find(|r| r.t >= wall)
+        .expect("no MANUAL_CONTROL after STOP");
+    assert!(
+        is_neutral(after) && after.t - wall <= 0.050 + 0.020,
+        "{after:?} {:.3} s after STOP",
+        after.t - wall
+    );
+    let moving: Vec<_> = mcs.iter().filter(|r| r.t >= wall && !is_neutral(r)).collect();
+    assert!(moving.is_empty(), "motion after STOP: {moving:?}");
+    let t_stop = first["t"].as_f64().unwrap();
+    let logged_motion: Vec<&Value> = entries
+        .iter()
+        .filter(|e| e["kind"] == "command" && e["t"].as_f64().unwrap() >= t_stop)
+        .filter(|e| e["sticks"] != serde_json::json!({"x": 0, "y": 0, "z": 500, "r": 0}))
+        .collect();
+    assert!(
+        logged_motion.is_empty(),
+        "commanded motion after STOP: {logged_motion:?}"
+    );
     // The stream ends: the engine stalls, the mission fails safe, the vehicle is left neutral.
     let end = entries.last().unwrap();
     assert_eq!(end["reason"], "finished");
