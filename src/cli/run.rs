@@ -1,9 +1,12 @@
 //! `diverlink run`: keypoints -> engine -> mission -> BlueROV2 over MAVLink.
 
 mod decisions;
+mod feed;
 mod journal;
 mod source;
 mod vehicle;
+#[cfg(feature = "video")]
+mod video;
 
 use std::io::{BufRead, IsTerminal};
 use std::path::PathBuf;
@@ -19,15 +22,25 @@ use diverlink::fsm::{Command, DiverBox, Event, Mission, MissionConfig, Operator}
 use serde_json::json;
 
 use decisions::{Decided, Decider, EngineDecider, FileDecider};
+use feed::Feed;
 use journal::Journal;
 use vehicle::Vehicle;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Keypoints: a recording `streams/<name>.npy` of shape (N, F) (its `.csv` beside it is read when
-    /// present) or a clip directory of `<frame>.npy` files
+    /// present) or a clip directory of `<frame>.npy` files. With `--features video` also a video file
+    /// (.mp4/.avi/.mkv/.mov), a camera (`camera:0` or `0`), an image folder or a GStreamer pipeline
+    /// (`gst:...` or anything with ` ! `), turned into keypoints by the MediaPipe extractor
     #[arg(long)]
     source: PathBuf,
+    /// Write the video source's frames, annotated with keypoints, votes, decision, mission state and
+    /// command, to this MP4 (feature `video`)
+    #[arg(long)]
+    annotate: Option<PathBuf>,
+    /// Folder with the converted MediaPipe models for video sources [default: models/mediapipe]
+    #[arg(long)]
+    models: Option<PathBuf>,
     /// MAVLink address: udpin:0.0.0.0:14550, udpout:192.168.2.1:14550 or tcpout:127.0.0.1:5777
     #[arg(long, default_value = "udpin:0.0.0.0:14550")]
     mavlink: String,
@@ -136,6 +149,7 @@ struct Seen {
     command: Option<Command>,
     link_alive: Option<bool>,
     last_decision: String,
+    last_decided: Option<Decided>,
 }
 
 struct Run {
@@ -168,6 +182,7 @@ impl Run {
         } else {
             format!("{} {:.2}", d.gesture, d.confidence)
         };
+        self.seen.last_decided = Some(d);
         Ok(())
     }
 
@@ -263,7 +278,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let linger = seconds("linger", args.linger, 3600.0)?;
     let wait_heartbeat = seconds("wait-heartbeat", args.wait_heartbeat, 3600.0)?;
-    let source = source::load(&args.source)?;
+    let video = feed::check_video_args(&args)?;
+    // Keypoints load (and fail) before anything else opens; video opens once the engine's layout is known.
+    let source = if video {
+        None
+    } else {
+        Some(source::load(&args.source)?)
+    };
     let mission_cfg = match &args.mission_config {
         Some(p) => MissionConfig::from_file(p)?,
         None => MissionConfig::default(),
@@ -275,6 +296,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.bundle.as_deref(),
             args.config.as_deref(),
         )?),
+    };
+    let (mut feed, start_info) = match source {
+        Some(src) => Feed::replay(src, decider.as_ref(), &args.source)?,
+        None => feed::open_video(&args, decider.as_ref())?,
     };
     let opts = link_options(&args)?;
     let mut journal = Journal::open(args.log.as_deref())?;
@@ -319,13 +344,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         0.0,
         json!({
             "source": args.source.display().to_string(),
-            "name": source.name,
-            "frames": source.frames.len(),
-            "fps": source.fps,
+            "name": start_info["name"],
+            "frames": start_info["frames"],
+            "fps": start_info["fps"],
             "speed": args.speed,
             "decisions": decider.describe(),
             "mavlink": if args.dry_run { "dry-run".to_string() } else { args.mavlink.clone() },
-            "segments": source.segments,
+            "segments": start_info["segments"],
         }),
     )?;
     let operator = (args.wait_start || std::io::stdin().is_terminal()).then(operator_input);
@@ -343,21 +368,35 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let wall0 = Instant::now();
     let mut outcome: anyhow::Result<&str> = Ok("finished");
-    let dt = 1.0 / source.fps;
-    for (i, frame) in source.frames.iter().enumerate() {
-        let t = i as f64 * dt;
+    let dt = 1.0 / feed.fps();
+    let mut last_t = None;
+    loop {
+        let (t, frame) = match feed.next_frame() {
+            Ok(Some(next)) => next,
+            Ok(None) => break,
+            Err(e) => {
+                outcome = Err(e);
+                break;
+            }
+        };
         if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), &stop) {
             outcome = Ok("interrupted");
             break;
         }
-        if let Err(e) = run.step(t, Some(frame), i == 0 && !args.wait_start) {
+        let first = last_t.is_none();
+        last_t = Some(t);
+        let stepped = run
+            .step(t, Some(&frame), first && !args.wait_start)
+            .and_then(|()| feed.after_step(&frame, &run));
+        if let Err(e) = stepped {
             outcome = Err(e);
             break;
         }
     }
+    let annotated = feed.finish();
     // Linger past the last frame at the control rate, so the mission sees the stream end.
     if matches!(outcome, Ok("finished")) {
-        let end = source.frames.len() as f64 * dt;
+        let end = last_t.map_or(0.0, |t| t + dt);
         let step = 1.0 / args.control_hz;
         let mut t = end;
         while t < end + linger.as_secs_f64() {
@@ -388,11 +427,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "state": run.mission.state_name(),
             "link": stats,
             "engine": run.decider.stats(),
+            "annotated_frames": annotated.as_ref().ok().copied().flatten(),
         }),
     )?;
     run.journal.finish()?;
     drop(run);
     let outcome = outcome?;
+    annotated?;
     shut.context("shutting down: the vehicle may still be armed")?;
     if let Some(s) = stats {
         eprintln!(

@@ -5,6 +5,7 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use diverlink::config::Config;
 use diverlink::engine::{Decision, Engine};
+use diverlink::keypoints::Layout;
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 use diverlink::{Frame, Gesture};
 use serde::{Deserialize, Serialize};
@@ -22,6 +23,9 @@ pub struct Decided {
     /// The recognisers' own votes, for the log (engine only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub detail: Option<serde_json::Value>,
+    /// The (ST-TR, MLP) top classes and probabilities, for the annotated video (engine only).
+    #[serde(skip)]
+    pub votes: Option<[(Gesture, f32); 2]>,
 }
 
 pub trait Decider {
@@ -32,6 +36,10 @@ pub trait Decider {
     fn describe(&self) -> String;
     /// Counters for the end of the log.
     fn stats(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// The keypoint layout the decider expects (None: any).
+    fn layout(&self) -> Option<Layout> {
         None
     }
 }
@@ -98,6 +106,7 @@ impl FileDecider {
                 fired: false,
                 stalled: l.stalled,
                 detail: None,
+                votes: None,
             });
         }
         if lines.is_empty() {
@@ -135,6 +144,7 @@ impl Decider for FileDecider {
 pub struct EngineDecider {
     engine: Engine,
     about: String,
+    layout: Layout,
 }
 
 impl EngineDecider {
@@ -154,7 +164,11 @@ impl EngineDecider {
             dir.display(),
             &hash[..hash.len().min(12)]
         );
-        Ok(EngineDecider { engine, about })
+        Ok(EngineDecider {
+            engine,
+            about,
+            layout: b.layout(),
+        })
     }
 
     fn decided(d: Decision) -> Decided {
@@ -171,6 +185,7 @@ impl EngineDecider {
             fired: d.fired,
             stalled: d.stalled,
             detail: Some(detail),
+            votes: Some([d.sttr, d.mlp]),
         }
     }
 }
@@ -190,5 +205,9 @@ impl Decider for EngineDecider {
 
     fn stats(&self) -> Option<serde_json::Value> {
         serde_json::to_value(self.engine.stats()).ok()
+    }
+
+    fn layout(&self) -> Option<Layout> {
+        Some(self.layout)
     }
 }

@@ -122,3 +122,31 @@ fn load_clip_dir(dir: &Path) -> anyhow::Result<Source> {
         segments: Vec::new(),
     })
 }
+
+/// Video file extensions `--source` treats as video rather than keypoints.
+const VIDEO_EXTENSIONS: [&str; 4] = ["mp4", "avi", "mkv", "mov"];
+const IMAGE_EXTENSIONS: [&str; 6] = ["jpg", "jpeg", "png", "bmp", "tif", "tiff"];
+
+fn has_extension(path: &Path, list: &[&str]) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| list.iter().any(|x| e.eq_ignore_ascii_case(x)))
+}
+
+/// Is `--source` a video source (video file, camera, GStreamer pipeline, image folder) rather than
+/// keypoints? Decided without OpenCV, so that a build without video support can say so.
+pub fn is_video(path: &Path) -> bool {
+    let s = path.to_string_lossy();
+    if s.starts_with("camera:") || s.starts_with("gst:") || s.contains(" ! ") || s.parse::<i32>().is_ok() {
+        return true;
+    }
+    if path.is_dir() {
+        let Ok(entries) = std::fs::read_dir(path) else {
+            return false;
+        };
+        let files: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let npy = files.iter().any(|p| has_extension(p, &["npy"]));
+        return !npy && files.iter().any(|p| has_extension(p, &IMAGE_EXTENSIONS));
+    }
+    has_extension(path, &VIDEO_EXTENSIONS)
+}

@@ -1,0 +1,152 @@
+//! Where `diverlink run`'s frames come from: recorded keypoints, or (feature `video`) video turned into
+//! keypoints as it plays.
+
+use std::path::Path;
+
+#[cfg(feature = "video")]
+use anyhow::Context;
+use anyhow::bail;
+use serde_json::json;
+
+#[cfg(feature = "video")]
+use super::describe;
+#[cfg(feature = "video")]
+use super::video;
+use super::{Args, Decider, Run, source};
+
+/// Where the run's frames come from: recorded keypoints, or video turned into keypoints as it plays.
+pub enum Feed {
+    Replay {
+        frames: std::vec::IntoIter<diverlink::Frame>,
+        fps: f64,
+        next: usize,
+    },
+    #[cfg(feature = "video")]
+    Video(video::VideoFeed),
+}
+
+impl Feed {
+    /// The next frame and its time in seconds from the start.
+    pub fn next_frame(&mut self) -> anyhow::Result<Option<(f64, diverlink::Frame)>> {
+        match self {
+            Feed::Replay { frames, fps, next } => Ok(frames.next().map(|f| {
+                *next += 1;
+                ((*next - 1) as f64 / *fps, f)
+            })),
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.next_frame(),
+        }
+    }
+
+    pub fn fps(&self) -> f64 {
+        match self {
+            Feed::Replay { fps, .. } => *fps,
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.fps(),
+        }
+    }
+
+    /// After the step for `frame`: draw it into the annotated video, when there is one.
+    #[cfg_attr(not(feature = "video"), allow(unused_variables))]
+    pub fn after_step(&mut self, frame: &diverlink::Frame, run: &Run) -> anyhow::Result<()> {
+        match self {
+            Feed::Replay { .. } => Ok(()),
+            #[cfg(feature = "video")]
+            Feed::Video(v) => {
+                let command = run.seen.command.as_ref().map(describe).unwrap_or_default();
+                let state = run.mission.state_name();
+                v.annotate(frame, run.seen.last_decided.as_ref(), state, &command)
+            }
+        }
+    }
+
+    /// Close the annotated video; returns the frames written to it.
+    pub fn finish(self) -> anyhow::Result<Option<u64>> {
+        match self {
+            Feed::Replay { .. } => Ok(None),
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.finish(),
+        }
+    }
+}
+
+impl Feed {
+    /// Recorded keypoints, checked against the engine's layout; also the start line's details.
+    pub fn replay(
+        src: source::Source,
+        decider: &dyn Decider,
+        path: &Path,
+    ) -> anyhow::Result<(Feed, serde_json::Value)> {
+        let layout = src.frames.first().map(|f| f.layout());
+        if let (Some(layout), Some(want)) = (layout, decider.layout().filter(|l| Some(*l) != layout)) {
+            bail!(
+                "--source {} holds {} keypoints but the model bundle expects {}",
+                path.display(),
+                layout.name(),
+                want.name()
+            );
+        }
+        let info = json!({
+            "name": src.name,
+            "frames": src.frames.len(),
+            "fps": src.fps,
+            "segments": src.segments,
+        });
+        let feed = Feed::Replay {
+            frames: src.frames.into_iter(),
+            fps: src.fps,
+            next: 0,
+        };
+        Ok((feed, info))
+    }
+}
+
+/// Is `--source` video? Errors when video is asked for and this build cannot do it, or when `--annotate`
+/// has no images to draw on.
+pub fn check_video_args(args: &Args) -> anyhow::Result<bool> {
+    let video = source::is_video(&args.source);
+    #[cfg(not(feature = "video"))]
+    if video || args.annotate.is_some() {
+        bail!(
+            "{} needs video support, and this diverlink was built without it; rebuild with \
+             `cargo build --features video`",
+            if video {
+                format!("--source {} (a video source)", args.source.display())
+            } else {
+                "--annotate".to_string()
+            }
+        );
+    }
+    if args.annotate.is_some() && !video {
+        bail!(
+            "--annotate needs a video --source (video file, camera, image folder or GStreamer pipeline); \
+             {} is not one (keypoint recordings have no images to draw on)",
+            args.source.display()
+        );
+    }
+    Ok(video)
+}
+
+#[cfg(feature = "video")]
+pub fn open_video(args: &Args, decider: &dyn Decider) -> anyhow::Result<(Feed, serde_json::Value)> {
+    let spec = args
+        .source
+        .to_str()
+        .with_context(|| format!("--source {}: not valid UTF-8", args.source.display()))?;
+    // A decision file carries no layout: Holistic, as SDG11 and the paper.
+    let layout = decider.layout().unwrap_or(diverlink::keypoints::Layout::Holistic);
+    let v = video::VideoFeed::open(spec, layout, args.models.as_deref(), args.annotate.as_deref())?;
+    let info = json!({
+        "name": v.describe(),
+        "frames": v.frame_count(),
+        "fps": v.fps(),
+        "segments": [],
+        "layout": layout.name(),
+    });
+    Ok((Feed::Video(v), info))
+}
+
+#[cfg(not(feature = "video"))]
+pub fn open_video(_args: &Args, _decider: &dyn Decider) -> anyhow::Result<(Feed, serde_json::Value)> {
+    bail!("video sources need `--features video`")
+}
