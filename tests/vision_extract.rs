@@ -12,34 +12,11 @@ use diverlink::vision::{
     AnnotatedWriter, Annotation, ExtractOptions, Mode, PipelineOptions, draw_annotation, extract_folder,
     source::{FrameSource, SourceSpec},
 };
-use opencv::core::{Mat, Size};
+use opencv::core::Mat;
 use opencv::prelude::*;
-use vision_common::{load_image, model_dir};
+use vision_common::{model_dir, write_drifting_video};
 
 const FRAMES: usize = 8;
-
-/// A short video of the photograph drifting a few pixels per frame (so tracking has work to do).
-fn write_video(path: &Path, frames: usize) {
-    let img = load_image("bus_man");
-    let (w, h) = (img.cols() / 2 * 2, img.rows() / 2 * 2);
-    let mut writer = AnnotatedWriter::create(path, 30.0, w, h).expect("writer");
-    for i in 0..frames {
-        let m = Mat::from_slice_2d(&[[1.0f64, 0.0, i as f64], [0.0, 1.0, 0.0]]).expect("matrix");
-        let mut shifted = Mat::default();
-        opencv::imgproc::warp_affine(
-            &img,
-            &mut shifted,
-            &m,
-            Size::new(w, h),
-            opencv::imgproc::INTER_LINEAR,
-            opencv::core::BORDER_REPLICATE,
-            opencv::core::Scalar::default(),
-        )
-        .expect("warp");
-        writer.write(&shifted).expect("write");
-    }
-    assert_eq!(writer.finish().expect("finish"), frames as u64);
-}
 
 fn read_npy(path: &Path) -> (Vec<u64>, Vec<f64>) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -62,7 +39,7 @@ fn extract_writes_the_sdg11_layout_and_skips_bad_videos() {
     std::fs::create_dir_all(input.join("ASCEND")).unwrap();
     std::fs::create_dir_all(input.join("STOP")).unwrap();
     std::fs::create_dir_all(input.join("holiday")).unwrap();
-    write_video(&input.join("ASCEND/ASCEND_TANK-LOWVIZ_front_ab12.mp4"), FRAMES);
+    write_drifting_video(&input.join("ASCEND/ASCEND_TANK-LOWVIZ_front_ab12.mp4"), FRAMES);
     std::fs::write(input.join("STOP/STOP_SEA_left_00.mp4"), b"this is not a video").unwrap();
     let out = tmp.path().join("out");
 

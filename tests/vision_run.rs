@@ -8,38 +8,13 @@ mod vision_common;
 use std::path::Path;
 use std::process::Command;
 
-use diverlink::vision::AnnotatedWriter;
-use opencv::core::{Mat, Size};
+use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use serde_json::Value;
-use vision_common::{load_image, model_dir};
+use vision_common::{model_dir, write_drifting_video};
 
 const FRAMES: usize = 12;
-
-/// The photograph drifting a pixel per frame, so the extractor tracks rather than re-detects.
-fn write_video(path: &Path) -> (i32, i32) {
-    let img = load_image("bus_man");
-    let (w, h) = (img.cols() / 2 * 2, img.rows() / 2 * 2);
-    let mut writer = AnnotatedWriter::create(path, 30.0, w, h).expect("writer");
-    for i in 0..FRAMES {
-        let m = Mat::from_slice_2d(&[[1.0f64, 0.0, i as f64], [0.0, 1.0, 0.0]]).expect("matrix");
-        let mut shifted = Mat::default();
-        opencv::imgproc::warp_affine(
-            &img,
-            &mut shifted,
-            &m,
-            Size::new(w, h),
-            opencv::imgproc::INTER_LINEAR,
-            opencv::core::BORDER_REPLICATE,
-            opencv::core::Scalar::default(),
-        )
-        .expect("warp");
-        writer.write(&shifted).expect("write");
-    }
-    assert_eq!(writer.finish().expect("finish"), FRAMES as u64);
-    (w, h)
-}
 
 /// Frames actually decoded from `path` (not the container's claim), and their size.
 fn decode(path: &Path) -> (usize, Vec<(i32, i32)>) {
@@ -64,7 +39,7 @@ fn run_on_video_writes_one_annotated_frame_per_engine_step() {
     let video = dir.path().join("diver.mp4");
     let out = dir.path().join("annotated.mp4");
     let log = dir.path().join("run.jsonl");
-    let (w, h) = write_video(&video);
+    let (w, h) = write_drifting_video(&video, FRAMES);
 
     let o = Command::new(env!("CARGO_BIN_EXE_diverlink"))
         .arg("run")

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use diverlink::vision::default_model_dir;
-use opencv::core::{Mat, Rect};
+use diverlink::vision::{AnnotatedWriter, default_model_dir};
+use opencv::core::{Mat, Rect, Size};
 use opencv::prelude::*;
 use serde_json::Value;
 
@@ -74,4 +74,30 @@ pub fn load_image(name: &str) -> Mat {
         }
         None => img,
     }
+}
+
+/// Write `frames` frames of the `bus_man` photograph drifting a pixel per frame (so the extractor
+/// tracks rather than re-detects) as a 30 fps video; returns its (width, height).
+#[allow(dead_code)] // not every test binary that includes this module writes videos
+pub fn write_drifting_video(path: &Path, frames: usize) -> (i32, i32) {
+    let img = load_image("bus_man");
+    let (w, h) = (img.cols() / 2 * 2, img.rows() / 2 * 2);
+    let mut writer = AnnotatedWriter::create(path, 30.0, w, h).expect("writer");
+    for i in 0..frames {
+        let m = Mat::from_slice_2d(&[[1.0f64, 0.0, i as f64], [0.0, 1.0, 0.0]]).expect("matrix");
+        let mut shifted = Mat::default();
+        opencv::imgproc::warp_affine(
+            &img,
+            &mut shifted,
+            &m,
+            Size::new(w, h),
+            opencv::imgproc::INTER_LINEAR,
+            opencv::core::BORDER_REPLICATE,
+            opencv::core::Scalar::default(),
+        )
+        .expect("warp");
+        writer.write(&shifted).expect("write");
+    }
+    assert_eq!(writer.finish().expect("finish"), frames as u64);
+    (w, h)
 }
