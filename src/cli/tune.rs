@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use diverlink::config::Config;
 use diverlink::engine::Engine;
-use diverlink::engine::tune::{TuneOptions, tune};
+use diverlink::eval::tune::{TuneOptions, tune};
 use diverlink::recognisers::train::data::partition;
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 use diverlink::sdg11::{self, LoadOptions};

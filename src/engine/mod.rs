@@ -11,7 +11,6 @@
 pub mod bench;
 mod decide;
 pub mod trace;
-pub mod tune;
 mod window;
 
 use std::ops::Range;

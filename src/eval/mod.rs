@@ -8,6 +8,7 @@ pub mod protocol;
 pub mod report;
 pub mod streams;
 pub mod sweep;
+pub mod tune;
 
 /// Why an evaluation could not run.
 #[derive(Debug, thiserror::Error)]

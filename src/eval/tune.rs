@@ -2,18 +2,32 @@
 //! macro F1) and decision thresholds (stream events detected, under a cap on false idle commands).
 //!
 //! The recognisers run once per clip and once per recording; every candidate config is then scored by
-//! replaying their recorded outputs through a [`Decider`] (see [`super::trace`]).
+//! replaying their recorded outputs through a [`Decider`] (see [`crate::engine::trace`]).
 
+use super::clips::decide;
+use super::metrics::{accuracy, macro_f1};
+use super::streams::{Step, StreamMetrics, StreamOptions, score_steps};
 use crate::arbiter::fit_temperature;
 use crate::config::{ClassPolicy, Config, FusionMethod};
-use crate::eval::clips::decide;
-use crate::eval::metrics::{accuracy, macro_f1};
-use crate::eval::streams::{Step, StreamMetrics, StreamOptions, score_steps};
 use crate::gesture::{Gesture, Kind};
 use crate::sdg11::{Clip, Recording};
 
-use super::trace::Trace;
-use super::{ClipLogits, Decider, Engine, EngineError};
+use crate::engine::trace::Trace;
+use crate::engine::{ClipLogits, Decider, Engine, EngineError};
+
+/// Why tuning could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error(
+        "the validation split is empty: too few clips per class for the held-out and validation shares; \
+         give more clips (e.g. `diverlink synth --clips-per-class 8`) or a larger --val-frac"
+    )]
+    NoValidationClips,
+}
 
 /// What to optimise under.
 #[derive(Debug, Clone)]
@@ -130,7 +144,11 @@ pub fn tune(
     recordings: &[&Recording],
     opts: &TuneOptions,
     mut progress: impl FnMut(&str),
-) -> Result<TuneOutcome, EngineError> {
+) -> Result<TuneOutcome, TuneError> {
+    // Every figure below would be fitted on nothing and the config written as if tuned.
+    if clips.is_empty() {
+        return Err(TuneError::NoValidationClips);
+    }
     let (sttr_k, mlp_k) = engine.class_counts();
     let mut record_cfg = base.clone();
     record_cfg.fusion.method = FusionMethod::KindAware;
