@@ -252,8 +252,8 @@ impl Coverage {
         }
     }
 
-    /// Share of frames with at least one hand is not derivable from the per-part shares; this is the
-    /// mean hand coverage, a summary used by the arbiter.
+    /// Mean of the two hands' coverage: a one-number summary of how often hands were seen. (The share of
+    /// frames with at least one hand cannot be derived from the per-part shares.)
     pub fn hands(&self) -> f64 {
         (self.left_hand + self.right_hand) / 2.0
     }
