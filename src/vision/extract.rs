@@ -8,7 +8,7 @@ use opencv::core::Mat;
 use serde::Serialize;
 
 use super::source::{FrameSource, SourceSpec};
-use super::{Extraction, Hands, Holistic, Mode, PipelineOptions, VisionError};
+use super::{Extraction, Hands, Holistic, Mode, PipelineOptions, VisionError, to_rgb};
 use crate::gesture::Gesture;
 use crate::keypoints::{Frame, Layout, Part};
 
@@ -17,40 +17,51 @@ const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "avi", "mov", "mkv", "m4v", "webm"];
 /// SDG11 file names: `{action}_{ENV}[-LOWVIZ|-LOWLIGHT]_{orientation}_{hash}`.
 const ENVIRONMENTS: [&str; 5] = ["TANK", "AQUARIUM", "SEA", "SPRINGS", "REEF"];
 
-/// Either extractor behind one interface.
-pub enum Extractor {
+/// Either extractor behind one interface, taking BGR frames as OpenCV reads them.
+pub struct Extractor {
+    pipeline: Pipeline,
+    /// The RGB copy of the current frame, kept so that a stream converts without allocating.
+    rgb: Mat,
+}
+
+enum Pipeline {
     Holistic(Box<Holistic>),
     Hands(Box<Hands>),
 }
 
 impl Extractor {
     pub fn new(mode: Mode, opts: PipelineOptions) -> Result<Extractor, VisionError> {
-        Ok(match mode {
-            Mode::Holistic => Extractor::Holistic(Box::new(Holistic::new(opts)?)),
-            Mode::Hands => Extractor::Hands(Box::new(Hands::new(opts)?)),
+        let pipeline = match mode {
+            Mode::Holistic => Pipeline::Holistic(Box::new(Holistic::new(opts)?)),
+            Mode::Hands => Pipeline::Hands(Box::new(Hands::new(opts)?)),
+        };
+        Ok(Extractor {
+            pipeline,
+            rgb: Mat::default(),
         })
     }
 
     pub fn layout(&self) -> Layout {
-        match self {
-            Extractor::Holistic(_) => Layout::Holistic,
-            Extractor::Hands(_) => Layout::Hands,
+        match self.pipeline {
+            Pipeline::Holistic(_) => Layout::Holistic,
+            Pipeline::Hands(_) => Layout::Hands,
         }
     }
 
     /// One BGR frame at time `t` seconds.
     pub fn process(&mut self, bgr: &Mat, t: f64) -> Result<Extraction, VisionError> {
-        match self {
-            Extractor::Holistic(h) => h.process(bgr, t),
-            Extractor::Hands(h) => h.process(bgr, t),
+        to_rgb(bgr, &mut self.rgb)?;
+        match &mut self.pipeline {
+            Pipeline::Holistic(h) => h.process_rgb(&self.rgb, t),
+            Pipeline::Hands(h) => h.process_rgb(&self.rgb, t),
         }
     }
 
     /// Forget tracking between unrelated videos.
     pub fn reset(&mut self) {
-        match self {
-            Extractor::Holistic(h) => h.reset(),
-            Extractor::Hands(h) => h.reset(),
+        match &mut self.pipeline {
+            Pipeline::Holistic(h) => h.reset(),
+            Pipeline::Hands(h) => h.reset(),
         }
     }
 }

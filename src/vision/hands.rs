@@ -13,7 +13,7 @@ use super::hand::{HandLandmarker, HandLandmarks, PalmDetector, palm_roi};
 use super::pose::image_size;
 use super::roi::{NormRect, iou};
 use super::smoothing::LandmarkSmoother;
-use super::{Extraction, PipelineOptions, VisionError, to_rgb};
+use super::{Extraction, PipelineOptions, VisionError};
 use crate::keypoints::{Frame, Layout, Part};
 
 /// Hands tracked at most.
@@ -26,7 +26,6 @@ pub struct Hands {
     opts: PipelineOptions,
     palm: PalmDetector,
     hand: HandLandmarker,
-    rgb: Mat,
     tracked: Vec<HandLandmarks>,
     smoothers: [LandmarkSmoother; 2],
     /// Frames on which the palm detector ran.
@@ -52,7 +51,6 @@ impl Hands {
         Ok(Hands {
             palm: PalmDetector::load(&dir, opts.lite_hands, opts.threads, opts.min_detection_confidence)?,
             hand: HandLandmarker::load(&dir, opts.lite_hands, opts.threads)?,
-            rgb: Mat::default(),
             tracked: Vec::new(),
             smoothers: [LandmarkSmoother::new(smooth), LandmarkSmoother::new(smooth)],
             detector_runs: 0,
@@ -65,14 +63,6 @@ impl Hands {
         for s in &mut self.smoothers {
             s.reset();
         }
-    }
-
-    pub fn process(&mut self, bgr: &Mat, t: f64) -> Result<Extraction, VisionError> {
-        let mut rgb = std::mem::take(&mut self.rgb);
-        to_rgb(bgr, &mut rgb)?;
-        let out = self.process_rgb(&rgb, t);
-        self.rgb = rgb;
-        out
     }
 
     /// Every hand found in `rgb` (not assigned to slots), best palm first.

@@ -7,7 +7,7 @@ use super::hand::{HandLandmarker, HandLandmarks, HandRecrop, pose_hand_roi};
 use super::pose::{POSE_LANDMARKS, PoseDetector, PoseLandmarker, detection_roi, image_size};
 use super::roi::{ImageSize, NormRect};
 use super::smoothing::LandmarkSmoother;
-use super::{Extraction, Landmark, PipelineOptions, VisionError, to_rgb};
+use super::{Extraction, Landmark, PipelineOptions, VisionError};
 use crate::keypoints::{Frame, Layout, Part};
 
 /// Hand landmarks are predicted only where the pose wrist is at least this visible.
@@ -31,7 +31,6 @@ pub struct Holistic {
     pose: PoseLandmarker,
     recrop: HandRecrop,
     hand: HandLandmarker,
-    rgb: Mat,
     pose_roi: Option<NormRect>,
     prev_hands: [Option<HandLandmarks>; 2],
     smoothers: [LandmarkSmoother; 3],
@@ -51,7 +50,6 @@ impl Holistic {
             pose: PoseLandmarker::load(&dir, t)?,
             recrop: HandRecrop::load(&dir, t)?,
             hand: HandLandmarker::load(&dir, false, t)?,
-            rgb: Mat::default(),
             pose_roi: None,
             prev_hands: [None, None],
             smoothers: [
@@ -71,15 +69,6 @@ impl Holistic {
         for s in &mut self.smoothers {
             s.reset();
         }
-    }
-
-    /// One BGR frame (as OpenCV reads it) at time `t` seconds.
-    pub fn process(&mut self, bgr: &Mat, t: f64) -> Result<Extraction, VisionError> {
-        let mut rgb = std::mem::take(&mut self.rgb);
-        to_rgb(bgr, &mut rgb)?;
-        let out = self.process_rgb(&rgb, t);
-        self.rgb = rgb;
-        out
     }
 
     /// One RGB frame.
