@@ -9,7 +9,11 @@ shows), then saves
   <name>.logits.npy       PyTorch's logits for them (eval mode)
   <name>.onnx             the same model exported with torch.onnx.export (input "x", output "logits"),
                           for the paper and authors-demo presets
-and a normaliser fixture norm.npz (mu, std) for the import path.
+and a normaliser fixture norm.npz (mu, std) for the import path, and a per-frame MLP (225-128-64-12,
+DiverLink's parameter names `layers.N.*`) as
+  mlp.safetensors, mlp.input.npy (N, 225) frames, mlp.logits.npy, mlp.onnx (input "x" (N, 225))
+for the ONNX bundle tests. Each part draws from its own seeded generator, so adding one leaves the
+others' files unchanged.
 
 Usage (a venv with torch, safetensors and onnx):  python scripts/make_torch_fixture.py [--out DIR]
 """
@@ -64,6 +68,38 @@ class ActionTransformer(nn.Module):
         x = self.transformer_encoder(x)
         x = x[:, 0] if self.cls else x.mean(dim=1)
         return self.fc_out(x)
+
+
+class FrameMlp(nn.Module):
+    """DiverLink's per-frame MLP: Linear layers named layers.N, ReLU between them (dropout is off in eval)."""
+
+    def __init__(self, widths):
+        super().__init__()
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+
+    def forward(self, x):
+        for i, layer in enumerate(self.layers):
+            x = layer(x)
+            if i + 1 < len(self.layers):
+                x = torch.relu(x)
+        return x
+
+
+def make_mlp(out, samples):
+    gen = torch.Generator().manual_seed(4321)
+    model = FrameMlp([225, 128, 64, 12])
+    randomise(model, gen)
+    model.eval()
+    state = {k: v.detach().contiguous() for k, v in model.state_dict().items()}
+    save_file(state, os.path.join(out, "mlp.safetensors"))
+    x = torch.randn(samples, 225, generator=gen)
+    with torch.no_grad():
+        logits = model(x)
+    np.save(os.path.join(out, "mlp.input.npy"), x.numpy().astype(np.float32))
+    np.save(os.path.join(out, "mlp.logits.npy"), logits.numpy().astype(np.float32))
+    torch.onnx.export(model, (x[:1],), os.path.join(out, "mlp.onnx"), input_names=["x"], output_names=["logits"],
+                      dynamic_axes={"x": {0: "batch"}, "logits": {0: "batch"}}, opset_version=17, dynamo=False)
+    print(f"mlp: {sum(p.numel() for p in model.parameters())} parameters, logits {tuple(logits.shape)}")
 
 
 PRESETS = {
@@ -121,6 +157,7 @@ def main():
     mu = rng.normal(0.5, 0.1, 225).astype(np.float32)
     std = rng.uniform(0.05, 0.3, 225).astype(np.float32)
     np.savez(os.path.join(args.out, "norm.npz"), mu=mu, std=std)
+    make_mlp(args.out, 4)
     for f in os.listdir(args.out):
         os.chmod(os.path.join(args.out, f), 0o644)
 

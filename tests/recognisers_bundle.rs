@@ -1,7 +1,12 @@
-//! The committed default bundle loads and runs; a corrupt bundle is refused with a clear error.
+//! The committed default bundle loads and runs; a corrupt bundle is refused with a clear error; format
+//! version 1 bundles read and write unchanged; an ONNX model entry needs the `onnx` feature.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
+use diverlink::gesture::Gesture;
+use diverlink::keypoints::Layout;
+use diverlink::recognisers::bundle::{BundleMeta, ModelFormat, OnnxEntry};
 use diverlink::recognisers::weights::Weights;
 use diverlink::recognisers::{Bundle, BundleError, ModelKind, default_bundle_dir};
 
@@ -111,4 +116,142 @@ fn corrupt_bundles_give_clear_errors() {
         Bundle::load(dir.path()).err().unwrap(),
         BundleError::Temperature { .. }
     ));
+
+    copy_default(dir.path());
+    edit_meta(dir.path(), |v| v["mlp"]["format"] = "tflite".into());
+    let err = Bundle::load(dir.path()).err().unwrap();
+    let msg = err.to_string();
+    assert!(matches!(err, BundleError::Meta { .. }), "{err:?}");
+    assert!(
+        msg.contains("bundle.json") && msg.contains("unknown model format \"tflite\""),
+        "{msg}"
+    );
+}
+
+#[test]
+fn version_1_bundles_load_and_write_unchanged() {
+    let b = Bundle::load(&default_bundle_dir()).unwrap();
+    assert_eq!(b.meta.format_version, 1);
+    assert!(b.meta.onnx.is_empty());
+    assert_eq!(b.format(ModelKind::Sttr), Some(ModelFormat::Safetensors));
+    let weights: BTreeMap<ModelKind, Weights> = ModelKind::ALL
+        .into_iter()
+        .filter_map(|k| b.weights(k).map(|w| (k, w.clone())))
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    Bundle::write(dir.path(), &b.meta, &weights).unwrap();
+    let read = |d: &Path| std::fs::read(d.join("bundle.json")).unwrap();
+    let value = |bytes: &[u8]| serde_json::from_slice::<serde_json::Value>(bytes).unwrap();
+    // Same content as the committed file (serde_json's float parsing may move a figure by one ulp, so
+    // the text is compared after a second round trip, which must be a fixed point).
+    assert_eq!(value(&read(dir.path())), value(&read(&default_bundle_dir())));
+    let again = tempfile::tempdir().unwrap();
+    let b1 = Bundle::load(dir.path()).unwrap();
+    Bundle::write(again.path(), &b1.meta, &weights).unwrap();
+    assert!(
+        read(again.path()) == read(dir.path()),
+        "a safetensors-only bundle must be written exactly as format version 1"
+    );
+    assert_eq!(Bundle::load(again.path()).unwrap().hash(), b1.hash());
+
+    // An explicit "format": "safetensors", and a version-2 file without ONNX models, read the same.
+    copy_default(dir.path());
+    edit_meta(dir.path(), |v| {
+        v["format_version"] = 2.into();
+        v["mlp"]["format"] = "safetensors".into();
+    });
+    let b2 = Bundle::load(dir.path()).unwrap();
+    assert_eq!(b2.format(ModelKind::Mlp), Some(ModelFormat::Safetensors));
+    assert_eq!(b2.meta.mlp, b.meta.mlp);
+}
+
+fn onnx_fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/torch/paper.onnx")
+}
+
+/// A bundle whose ST-TR is the fixture's exported paper model.
+fn onnx_meta() -> BundleMeta {
+    let mut meta = BundleMeta::new(Layout::Holistic, 60);
+    meta.onnx.insert(
+        ModelKind::Sttr,
+        OnnxEntry {
+            file: "sttr.onnx".into(),
+            classes: Gesture::ALL[..11].to_vec(),
+            temperature: 1.0,
+            source: "paper.onnx".into(),
+            validation: None,
+            test: None,
+        },
+    );
+    meta
+}
+
+#[test]
+fn an_onnx_entry_is_written_as_version_2_and_needs_the_onnx_feature() {
+    let dir = tempfile::tempdir().unwrap();
+    let meta = onnx_meta();
+    let graphs = BTreeMap::from([(ModelKind::Sttr, onnx_fixture())]);
+    Bundle::write_with_onnx(dir.path(), &meta, &BTreeMap::new(), &graphs).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("bundle.json")).unwrap()).unwrap();
+    assert_eq!(json["format_version"], 2);
+    assert_eq!(json["sttr"]["format"], "onnx");
+    assert_eq!(json["sttr"]["file"], "sttr.onnx");
+    assert!(json["sttr"].get("arch").is_none() && json["mlp"].is_null());
+    // The file is in place now, so a plain write (no graphs given) keeps it.
+    Bundle::write(dir.path(), &meta, &BTreeMap::new()).unwrap();
+
+    let loaded = Bundle::load(dir.path());
+    if cfg!(feature = "onnx") {
+        let b = loaded.unwrap_or_else(|e| panic!("{e} (is ORT_DYLIB_PATH set?)"));
+        assert_eq!(b.format(ModelKind::Sttr), Some(ModelFormat::Onnx));
+        assert_eq!(b.sttr().unwrap().num_classes(), 11);
+        assert_eq!(b.classes().len(), 11);
+    } else {
+        let err = loaded.err().expect("an ONNX bundle without the onnx feature");
+        let msg = err.to_string();
+        assert!(
+            matches!(
+                err,
+                BundleError::OnnxDisabled {
+                    model: ModelKind::Sttr,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(
+            msg.contains("sttr.onnx") && msg.contains("--features onnx"),
+            "{msg}"
+        );
+
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_diverlink"))
+            .args(["import-onnx", "--model"])
+            .arg(onnx_fixture())
+            .args(["--features", "225", "--out"])
+            .arg(dir.path().join("never"))
+            .output()
+            .unwrap();
+        let msg = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && msg.contains("paper.onnx") && msg.contains("--features onnx"),
+            "{msg}"
+        );
+    }
+
+    // A model has one entry; a missing graph is refused at write time.
+    let mut both = onnx_meta();
+    both.sttr = Bundle::load(&default_bundle_dir()).unwrap().meta.sttr;
+    let err = Bundle::write(tempfile::tempdir().unwrap().path(), &both, &BTreeMap::new()).unwrap_err();
+    assert!(
+        err.to_string().contains("both a safetensors and an ONNX entry"),
+        "{err}"
+    );
+    let err = Bundle::write(
+        tempfile::tempdir().unwrap().path(),
+        &onnx_meta(),
+        &BTreeMap::new(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("sttr.onnx"), "{err}");
 }

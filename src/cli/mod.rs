@@ -4,6 +4,7 @@ mod bench;
 mod config;
 mod eval;
 mod extract;
+mod import_onnx;
 mod import_torch;
 mod inspect;
 mod predict;
@@ -35,6 +36,8 @@ enum Command {
     Predict(predict::Args),
     /// Import an ST-TR saved from the authors' PyTorch ActionTransformer
     ImportTorch(import_torch::Args),
+    /// Import an exported ONNX classifier into a bundle (feature `onnx`)
+    ImportOnnx(import_onnx::Args),
     /// Measure batch-1 inference latency of a bundle's models on this machine
     Bench(bench::Args),
     /// Evaluate recognisers and the fused engine on SDG11-layout data
@@ -57,6 +60,7 @@ pub fn main() -> ExitCode {
         Command::Train(args) => train::run(args),
         Command::Predict(args) => predict::run(args),
         Command::ImportTorch(args) => import_torch::run(args),
+        Command::ImportOnnx(args) => import_onnx::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Tune(args) => tune::run(args),

@@ -18,7 +18,8 @@ pub struct Args {
     /// Where to write the raw logits, float32 (N, classes).
     #[arg(long)]
     out: PathBuf,
-    /// Model to run (default: the ST-TR for 3-D input, the MLP for 2-D input).
+    /// Model to run (default: the MLP for 2-D input; for 3-D input the ST-TR, or the LSTM when the bundle
+    /// has no ST-TR). Safetensors and ONNX models run alike.
     #[arg(long, value_enum)]
     model: Option<ModelKind>,
     /// Standardise the input with the bundle's statistics first (otherwise it must be normalised already).
@@ -37,6 +38,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let shape = x.dims().to_vec();
     let model = args.model.unwrap_or(if shape.len() == 2 {
         ModelKind::Mlp
+    } else if !bundle.has(ModelKind::Sttr) && bundle.has(ModelKind::Lstm) {
+        ModelKind::Lstm
     } else {
         ModelKind::Sttr
     });
@@ -52,7 +55,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .write_npy(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!(
-        "predict: {n} x {classes} logits ({model}) -> {}",
+        "predict: {n} x {classes} logits ({model}, {}) -> {}",
+        bundle.format(model).map_or("absent", |f| f.name()),
         args.out.display()
     );
     Ok(ExitCode::SUCCESS)

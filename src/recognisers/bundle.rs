@@ -1,23 +1,31 @@
 //! Model bundles: a directory holding `bundle.json` (format version, architectures, feature layout,
 //! classes and their kinds, normalisation statistics, calibration temperatures, training data summary and
-//! seed, validation figures) and one safetensors file per model. Loading validates all of it.
+//! seed, validation figures) and one file per model: safetensors weights run by the built-in runtime, or
+//! (format version 2) an ONNX graph run by ONNX Runtime (feature `onnx`). Loading validates all of it;
+//! callers get trait objects and never see which backend runs a model.
+//!
+//! The metadata types and their format versions are in `bundle/meta.rs`, re-exported here.
+
+mod meta;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
-use super::config::{ConfigError, LstmConfig, MlpConfig, SttrConfig};
+pub use self::meta::{
+    Architecture, BundleMeta, DataSummary, FORMAT_VERSION, ModelEntry, ModelFormat, ModelRef,
+    ONNX_FORMAT_VERSION, OnnxEntry, Training, Validation,
+};
+use super::config::ConfigError;
 use super::runtime::{LstmRunner, MlpRunner, SttrRunner};
 use super::weights::{Weights, WeightsError};
 use super::{FrameClassifier, ModelKind, SequenceClassifier};
-use crate::gesture::{Gesture, Kind};
+use crate::gesture::Gesture;
 use crate::keypoints::normalise::NormaliseError;
 use crate::keypoints::{Layout, Normaliser};
 
-/// The metadata format this build reads and writes.
-pub const FORMAT_VERSION: u32 = 1;
 /// The metadata file inside a bundle directory.
 pub const META_FILE: &str = "bundle.json";
 
@@ -36,7 +44,7 @@ pub enum BundleError {
         source: serde_json::Error,
     },
     #[error(
-        "{path}: bundle format version {found} is not supported by this build (it reads version {FORMAT_VERSION})"
+        "{path}: bundle format version {found} is not supported by this build (it reads versions 1 to {FORMAT_VERSION})"
     )]
     UnknownVersion { path: PathBuf, found: u32 },
     #[error(
@@ -91,139 +99,31 @@ pub enum BundleError {
     Empty { path: PathBuf },
     #[error(transparent)]
     Weights(#[from] WeightsError),
+    #[error(
+        "{path}: the {model} is an ONNX model, which needs format_version {ONNX_FORMAT_VERSION} or later; the \
+         bundle says {found}"
+    )]
+    OnnxVersion {
+        path: PathBuf,
+        model: ModelKind,
+        found: u32,
+    },
+    #[error("cannot read the {model}'s ONNX model {path}: {source}")]
+    OnnxFile {
+        path: PathBuf,
+        model: ModelKind,
+        source: std::io::Error,
+    },
+    #[error(
+        "{path}: the {model} is an ONNX model, but this build has no ONNX Runtime; rebuild with \
+         `--features onnx` (and set ORT_DYLIB_PATH)"
+    )]
+    OnnxDisabled { path: PathBuf, model: ModelKind },
+    /// The graph does not fit the bundle or cannot run; `reason` names the file.
+    #[error("the {model}: {reason}")]
+    OnnxModel { model: ModelKind, reason: String },
     #[error("cannot write bundle {path}: {reason}")]
     Write { path: PathBuf, reason: String },
-}
-
-/// Architecture of one model, tagged in the metadata by `"type"`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase")]
-pub enum Architecture {
-    Sttr(SttrConfig),
-    Mlp(MlpConfig),
-    Lstm(LstmConfig),
-}
-
-/// Accuracy figures measured on the validation split (carved from training data).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Validation {
-    pub samples: usize,
-    pub accuracy: f64,
-    /// Mean cross-entropy of the calibrated probabilities.
-    pub nll: f64,
-    /// Epoch of the selected weights (best validation accuracy), 1-based.
-    pub best_epoch: usize,
-}
-
-/// How a model was trained.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Training {
-    pub seed: u64,
-    pub epochs_run: usize,
-    pub train_samples: usize,
-    pub optimiser: String,
-    pub lr: f64,
-    pub batch: usize,
-    pub schedule: String,
-    pub label_smoothing: f64,
-    pub augment: String,
-    pub seconds: f64,
-    /// Per-epoch log file inside the bundle (CSV), if kept.
-    pub log: Option<String>,
-}
-
-/// One model of a bundle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelEntry {
-    pub arch: Architecture,
-    /// Safetensors file inside the bundle.
-    pub weights: String,
-    /// Output classes in logit order: the first 11 or all 12 of `Gesture::ALL`.
-    pub classes: Vec<Gesture>,
-    /// Calibration temperature (logits are divided by it before the softmax); 1.0 when not fitted.
-    #[serde(default = "one")]
-    pub temperature: f32,
-    #[serde(default)]
-    pub validation: Option<Validation>,
-    /// Figures on the held-out test split, when training held one out.
-    #[serde(default)]
-    pub test: Option<Validation>,
-    #[serde(default)]
-    pub training: Option<Training>,
-}
-
-fn one() -> f32 {
-    1.0
-}
-
-/// The data a bundle was trained on.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct DataSummary {
-    /// Where the data came from, as given on the command line (relative when possible).
-    pub source: String,
-    pub clips: usize,
-    pub recordings: usize,
-    /// How validation data was carved from the training data.
-    pub split: String,
-    pub seed: u64,
-    pub per_class: BTreeMap<String, usize>,
-}
-
-/// Everything in `bundle.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BundleMeta {
-    pub format_version: u32,
-    pub layout: Layout,
-    pub window: usize,
-    /// Kind of every class of the bundle (static hand shape or dynamic movement).
-    pub kinds: BTreeMap<Gesture, Kind>,
-    #[serde(default)]
-    pub normaliser: Option<Normaliser>,
-    #[serde(default)]
-    pub sttr: Option<ModelEntry>,
-    #[serde(default)]
-    pub mlp: Option<ModelEntry>,
-    #[serde(default)]
-    pub lstm: Option<ModelEntry>,
-    #[serde(default)]
-    pub data: Option<DataSummary>,
-    /// Free text: the command that made the bundle.
-    #[serde(default)]
-    pub created_by: String,
-}
-
-impl BundleMeta {
-    /// Empty metadata for a layout and window, the kinds of all twelve classes filled in.
-    pub fn new(layout: Layout, window: usize) -> BundleMeta {
-        BundleMeta {
-            format_version: FORMAT_VERSION,
-            layout,
-            window,
-            kinds: Gesture::ALL.iter().map(|g| (*g, g.default_kind())).collect(),
-            normaliser: None,
-            sttr: None,
-            mlp: None,
-            lstm: None,
-            data: None,
-            created_by: String::new(),
-        }
-    }
-
-    pub fn entry(&self, kind: ModelKind) -> Option<&ModelEntry> {
-        match kind {
-            ModelKind::Sttr => self.sttr.as_ref(),
-            ModelKind::Mlp => self.mlp.as_ref(),
-            ModelKind::Lstm => self.lstm.as_ref(),
-        }
-    }
-
-    pub fn entry_mut(&mut self, kind: ModelKind) -> &mut Option<ModelEntry> {
-        match kind {
-            ModelKind::Sttr => &mut self.sttr,
-            ModelKind::Mlp => &mut self.mlp,
-            ModelKind::Lstm => &mut self.lstm,
-        }
-    }
 }
 
 /// A loaded, validated bundle. Runnable instances come fresh from [`Bundle::sttr`] and friends.
@@ -234,6 +134,8 @@ pub struct Bundle {
     sttr: Option<SttrRunner>,
     mlp: Option<MlpRunner>,
     lstm: Option<LstmRunner>,
+    #[cfg(feature = "onnx")]
+    onnx: BTreeMap<ModelKind, super::onnx::OnnxModel>,
     classes: Vec<Gesture>,
     hash: String,
 }
@@ -261,6 +163,35 @@ fn outputs_of(arch: &Architecture) -> usize {
     }
 }
 
+/// Open and check an ONNX model against the bundle: input `(N, window, features)` for a sequence model
+/// or `(N, features)` for the MLP, output `(N, classes)`; one intra-op thread (batch-1 latency).
+#[cfg(feature = "onnx")]
+fn open_onnx(
+    kind: ModelKind,
+    meta: &BundleMeta,
+    file: &Path,
+    bytes: Vec<u8>,
+    classes: usize,
+) -> Result<super::onnx::OnnxModel, BundleError> {
+    use super::onnx::{OnnxError, OnnxInput, OnnxModel};
+    let features = meta.layout.len();
+    let input = match kind {
+        ModelKind::Mlp => OnnxInput::Frame { features },
+        ModelKind::Sttr | ModelKind::Lstm => OnnxInput::Window {
+            window: meta.window,
+            features,
+        },
+    };
+    OnnxModel::from_bytes(file, bytes, meta.layout, input, classes, 1).map_err(|e| {
+        let reason = match e {
+            // These do not name the model's file; the others do.
+            OnnxError::NoLibrary | OnnxError::Library { .. } => format!("{}: {e}", file.display()),
+            e => e.to_string(),
+        };
+        BundleError::OnnxModel { model: kind, reason }
+    })
+}
+
 impl Bundle {
     /// Load and validate a bundle directory.
     pub fn load(dir: &Path) -> Result<Bundle, BundleError> {
@@ -279,7 +210,7 @@ impl Bundle {
             path: meta_path.clone(),
             source,
         })?;
-        if version.format_version != FORMAT_VERSION {
+        if !(1..=FORMAT_VERSION).contains(&version.format_version) {
             return Err(BundleError::UnknownVersion {
                 path: meta_path,
                 found: version.format_version,
@@ -292,25 +223,50 @@ impl Bundle {
         let mut hasher = Sha256::new();
         hasher.update(&text);
         let mut weights = BTreeMap::new();
+        let mut graphs = BTreeMap::new();
         for kind in ModelKind::ALL {
-            if let Some(entry) = meta.entry(kind) {
-                let path = dir.join(&entry.weights);
-                let bytes = std::fs::read(&path).map_err(|source| WeightsError::Io {
-                    path: path.clone(),
-                    source,
-                })?;
-                hasher.update(&bytes);
-                weights.insert(kind, Weights::from_bytes(&bytes, &path)?);
+            match meta.model(kind) {
+                None => {}
+                Some(ModelRef::Safetensors(entry)) => {
+                    let path = dir.join(&entry.weights);
+                    let bytes = std::fs::read(&path).map_err(|source| WeightsError::Io {
+                        path: path.clone(),
+                        source,
+                    })?;
+                    hasher.update(&bytes);
+                    weights.insert(kind, Weights::from_bytes(&bytes, &path)?);
+                }
+                Some(ModelRef::Onnx(entry)) => {
+                    if meta.format_version < ONNX_FORMAT_VERSION {
+                        return Err(BundleError::OnnxVersion {
+                            path: meta_path,
+                            model: kind,
+                            found: meta.format_version,
+                        });
+                    }
+                    let path = dir.join(&entry.file);
+                    if !cfg!(feature = "onnx") {
+                        return Err(BundleError::OnnxDisabled { path, model: kind });
+                    }
+                    let bytes = std::fs::read(&path).map_err(|source| BundleError::OnnxFile {
+                        path: path.clone(),
+                        model: kind,
+                        source,
+                    })?;
+                    hasher.update(&bytes);
+                    graphs.insert(kind, (path, bytes));
+                }
             }
         }
         let hash = hasher.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        Self::from_parts(dir, meta, weights, hash, &meta_path)
+        Self::from_parts(dir, meta, weights, graphs, hash, &meta_path)
     }
 
     fn from_parts(
         dir: &Path,
         meta: BundleMeta,
         weights: BTreeMap<ModelKind, Weights>,
+        graphs: BTreeMap<ModelKind, (PathBuf, Vec<u8>)>,
         hash: String,
         meta_path: &Path,
     ) -> Result<Bundle, BundleError> {
@@ -337,11 +293,59 @@ impl Bundle {
             sttr: None,
             mlp: None,
             lstm: None,
+            #[cfg(feature = "onnx")]
+            onnx: BTreeMap::new(),
             classes: Vec::new(),
             hash,
         };
+        #[cfg(not(feature = "onnx"))]
+        let _ = graphs;
         for kind in ModelKind::ALL {
-            let Some(entry) = meta.entry(kind) else { continue };
+            let Some(model) = meta.model(kind) else { continue };
+            let model_classes = model.classes();
+            if model_classes.len() > Gesture::ALL.len()
+                || model_classes[..] != Gesture::ALL[..model_classes.len()]
+            {
+                let names = |g: &[Gesture]| g.iter().map(|g| g.name()).collect::<Vec<_>>().join(",");
+                return Err(BundleError::ClassOrder {
+                    path,
+                    model: kind,
+                    n: model_classes.len(),
+                    order: names(&Gesture::ALL),
+                    found: names(model_classes),
+                });
+            }
+            if !(model.temperature().is_finite() && model.temperature() > 0.0) {
+                return Err(BundleError::Temperature {
+                    path,
+                    model: kind,
+                    value: model.temperature(),
+                });
+            }
+            if model_classes.len() > classes.len() {
+                classes = model_classes.to_vec();
+            }
+            let entry = match model {
+                ModelRef::Safetensors(entry) => entry,
+                #[cfg(feature = "onnx")]
+                ModelRef::Onnx(_) => {
+                    let (file, bytes) = graphs.get(&kind).cloned().ok_or_else(|| BundleError::OnnxModel {
+                        model: kind,
+                        reason: "its ONNX file was not read".into(),
+                    })?;
+                    bundle
+                        .onnx
+                        .insert(kind, open_onnx(kind, &meta, &file, bytes, model_classes.len())?);
+                    continue;
+                }
+                #[cfg(not(feature = "onnx"))]
+                ModelRef::Onnx(entry) => {
+                    return Err(BundleError::OnnxDisabled {
+                        path: dir.join(&entry.file),
+                        model: kind,
+                    });
+                }
+            };
             let features = features_of(&entry.arch);
             if features != expected {
                 return Err(BundleError::FeatureMismatch {
@@ -359,25 +363,6 @@ impl Bundle {
                     model: kind,
                     listed: entry.classes.len(),
                     outputs,
-                });
-            }
-            if entry.classes.len() > Gesture::ALL.len()
-                || entry.classes[..] != Gesture::ALL[..entry.classes.len()]
-            {
-                let names = |g: &[Gesture]| g.iter().map(|g| g.name()).collect::<Vec<_>>().join(",");
-                return Err(BundleError::ClassOrder {
-                    path,
-                    model: kind,
-                    n: entry.classes.len(),
-                    order: names(&Gesture::ALL),
-                    found: names(&entry.classes),
-                });
-            }
-            if !(entry.temperature.is_finite() && entry.temperature > 0.0) {
-                return Err(BundleError::Temperature {
-                    path,
-                    model: kind,
-                    value: entry.temperature,
                 });
             }
             let w = &weights[&kind];
@@ -417,9 +402,6 @@ impl Bundle {
                     }));
                 }
             }
-            if entry.classes.len() > classes.len() {
-                classes = entry.classes.clone();
-            }
         }
         if classes.is_empty() {
             return Err(BundleError::Empty { path });
@@ -429,11 +411,24 @@ impl Bundle {
         Ok(bundle)
     }
 
-    /// Write a bundle: the weights of every model in `meta`, then `bundle.json`. The directory is created.
+    /// Write a bundle: the weights of every safetensors model in `meta`, then `bundle.json` (with the
+    /// lowest format version that expresses it). The directory is created. ONNX models' files must be in
+    /// `dir` already; [`Bundle::write_with_onnx`] copies them there.
     pub fn write(
         dir: &Path,
         meta: &BundleMeta,
         weights: &BTreeMap<ModelKind, Weights>,
+    ) -> Result<(), BundleError> {
+        Self::write_with_onnx(dir, meta, weights, &BTreeMap::new())
+    }
+
+    /// As [`Bundle::write`], first copying each ONNX model's graph from `graphs` (source paths by model)
+    /// to its entry's file in `dir`.
+    pub fn write_with_onnx(
+        dir: &Path,
+        meta: &BundleMeta,
+        weights: &BTreeMap<ModelKind, Weights>,
+        graphs: &BTreeMap<ModelKind, PathBuf>,
     ) -> Result<(), BundleError> {
         let werr = |reason: String| BundleError::Write {
             path: dir.to_path_buf(),
@@ -441,14 +436,44 @@ impl Bundle {
         };
         std::fs::create_dir_all(dir).map_err(|e| werr(e.to_string()))?;
         for kind in ModelKind::ALL {
-            if let Some(entry) = meta.entry(kind) {
-                let w = weights
-                    .get(&kind)
-                    .ok_or_else(|| werr(format!("no weights given for the {kind}")))?;
-                w.write(&dir.join(&entry.weights))?;
+            match (meta.entry(kind), meta.onnx.get(&kind)) {
+                (Some(_), Some(_)) => {
+                    return Err(werr(format!(
+                        "the {kind} has both a safetensors and an ONNX entry; a model has one"
+                    )));
+                }
+                (Some(entry), None) => {
+                    let w = weights
+                        .get(&kind)
+                        .ok_or_else(|| werr(format!("no weights given for the {kind}")))?;
+                    w.write(&dir.join(&entry.weights))?;
+                }
+                (None, Some(entry)) => {
+                    let to = dir.join(&entry.file);
+                    let same = |from: &Path| matches!((from.canonicalize(), to.canonicalize()), (Ok(a), Ok(b)) if a == b);
+                    match graphs.get(&kind) {
+                        // Copying a file onto itself would truncate it.
+                        Some(from) if same(from) => {}
+                        Some(from) => {
+                            std::fs::copy(from, &to).map_err(|e| {
+                                werr(format!("copying {} to {}: {e}", from.display(), to.display()))
+                            })?;
+                        }
+                        None if to.is_file() => {}
+                        None => {
+                            return Err(werr(format!(
+                                "the {kind}'s ONNX file {} is neither in the bundle nor given",
+                                entry.file
+                            )));
+                        }
+                    }
+                }
+                (None, None) => {}
             }
         }
-        let json = serde_json::to_string_pretty(meta).map_err(|e| werr(e.to_string()))?;
+        let mut meta = meta.clone();
+        meta.format_version = meta.required_version();
+        let json = serde_json::to_string_pretty(&meta).map_err(|e| werr(e.to_string()))?;
         std::fs::write(dir.join(META_FILE), json + "\n").map_err(|e| werr(e.to_string()))
     }
 
@@ -467,7 +492,12 @@ impl Bundle {
 
     /// The output classes of one model.
     pub fn model_classes(&self, kind: ModelKind) -> Option<&[Gesture]> {
-        self.meta.entry(kind).map(|e| e.classes.as_slice())
+        self.meta.model(kind).map(ModelRef::classes)
+    }
+
+    /// How a model is stored (and so which backend runs it).
+    pub fn format(&self, kind: ModelKind) -> Option<ModelFormat> {
+        self.meta.model(kind).map(ModelRef::format)
     }
 
     pub fn normaliser(&self) -> Option<&Normaliser> {
@@ -475,24 +505,43 @@ impl Bundle {
     }
 
     pub fn has(&self, kind: ModelKind) -> bool {
-        self.meta.entry(kind).is_some()
+        self.meta.model(kind).is_some()
     }
 
-    /// A fresh runnable ST-TR.
+    /// A fresh runnable ONNX sequence model of this kind, if the bundle stores it as ONNX.
+    fn onnx_sequence(&self, _kind: ModelKind) -> Option<Box<dyn SequenceClassifier>> {
+        #[cfg(feature = "onnx")]
+        if let Some(m) = self.onnx.get(&_kind) {
+            return m.sequence().map(|s| Box::new(s) as Box<dyn SequenceClassifier>);
+        }
+        None
+    }
+
+    /// A fresh runnable ST-TR (whatever its format).
     pub fn sttr(&self) -> Option<Box<dyn SequenceClassifier>> {
-        self.sttr
-            .clone()
-            .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        self.onnx_sequence(ModelKind::Sttr).or_else(|| {
+            self.sttr
+                .clone()
+                .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        })
     }
 
+    /// A fresh runnable MLP (whatever its format).
     pub fn mlp(&self) -> Option<Box<dyn FrameClassifier>> {
+        #[cfg(feature = "onnx")]
+        if let Some(m) = self.onnx.get(&ModelKind::Mlp) {
+            return m.frame().map(|f| Box::new(f) as Box<dyn FrameClassifier>);
+        }
         self.mlp.clone().map(|r| Box::new(r) as Box<dyn FrameClassifier>)
     }
 
+    /// A fresh runnable LSTM (whatever its format).
     pub fn lstm(&self) -> Option<Box<dyn SequenceClassifier>> {
-        self.lstm
-            .clone()
-            .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        self.onnx_sequence(ModelKind::Lstm).or_else(|| {
+            self.lstm
+                .clone()
+                .map(|r| Box::new(r) as Box<dyn SequenceClassifier>)
+        })
     }
 
     /// The sequence model of this kind (ST-TR or LSTM).
@@ -506,10 +555,10 @@ impl Bundle {
 
     /// Calibration temperature of a model; 1.0 when not fitted or absent.
     pub fn temperature(&self, model: ModelKind) -> f32 {
-        self.meta.entry(model).map(|e| e.temperature).unwrap_or(1.0)
+        self.meta.model(model).map(ModelRef::temperature).unwrap_or(1.0)
     }
 
-    /// The weights of a model, for the candle reference implementation.
+    /// The weights of a safetensors model, for the candle reference implementation (`None` for ONNX).
     pub fn weights(&self, kind: ModelKind) -> Option<&Weights> {
         self.weights.get(&kind)
     }
