@@ -7,7 +7,7 @@ use std::hint::black_box;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder};
 use criterion::{Criterion, criterion_group, criterion_main};
-use diverlink::recognisers::runtime::{LstmRunner, MlpRunner, SttrRunner};
+use diverlink::recognisers::runtime::{Isa, LstmRunner, MlpRunner, SttrRunner};
 use diverlink::recognisers::sttr::Sttr;
 use diverlink::recognisers::train::fit::cross_entropy;
 use diverlink::recognisers::train::seeded_varmap;
@@ -31,31 +31,47 @@ fn random(n: usize) -> Vec<f32> {
 
 fn inference(c: &mut Criterion) {
     let window = random(60 * 225);
-    for preset in SttrPreset::ALL {
-        let cfg = preset.config(225, 60, 11);
-        let mut m = SttrRunner::new(&cfg, &weights(&cfg.params())).unwrap();
+    // Every instruction-set path this CPU runs; the last is the one the runtime picks by default.
+    for isa in Isa::available() {
+        let tag = isa.name().replace('+', "_");
+        for preset in SttrPreset::ALL {
+            let cfg = preset.config(225, 60, 11);
+            let mut m = SttrRunner::new(&cfg, &weights(&cfg.params()))
+                .unwrap()
+                .with_isa(isa);
+            let mut out = vec![0f32; 11];
+            c.bench_function(&format!("sttr_{}_batch1/{tag}", preset.name()), |b| {
+                b.iter(|| m.logits_into(black_box(&window), &mut out).unwrap())
+            });
+        }
+        let cfg = MlpConfig::standard(225, 12);
+        let mut m = MlpRunner::new(&cfg, &weights(&cfg.params()))
+            .unwrap()
+            .with_isa(isa);
+        let (frame, mut out) = (random(225), vec![0f32; 12]);
+        c.bench_function(&format!("mlp_frame/{tag}"), |b| {
+            b.iter(|| m.logits_into(black_box(&frame), &mut out).unwrap())
+        });
+        let cfg = LstmConfig::standard(225, 60, 11);
+        let mut m = LstmRunner::new(&cfg, &weights(&cfg.params()))
+            .unwrap()
+            .with_isa(isa);
         let mut out = vec![0f32; 11];
-        c.bench_function(&format!("sttr_{}_batch1", preset.name()), |b| {
+        c.bench_function(&format!("lstm_2x128_batch1/{tag}"), |b| {
             b.iter(|| m.logits_into(black_box(&window), &mut out).unwrap())
         });
     }
-    let cfg = MlpConfig::standard(225, 12);
-    let mut m = MlpRunner::new(&cfg, &weights(&cfg.params())).unwrap();
-    let (frame, mut out) = (random(225), vec![0f32; 12]);
-    c.bench_function("mlp_frame", |b| {
-        b.iter(|| m.logits_into(black_box(&frame), &mut out).unwrap())
-    });
-    let cfg = LstmConfig::standard(225, 60, 11);
-    let mut m = LstmRunner::new(&cfg, &weights(&cfg.params())).unwrap();
-    let mut out = vec![0f32; 11];
-    c.bench_function("lstm_2x128_batch1", |b| {
-        b.iter(|| m.logits_into(black_box(&window), &mut out).unwrap())
-    });
 }
 
 /// One epoch over 128 windows (2 batches of 64) of the paper ST-TR; multiply by clips/128 for a full
 /// epoch (660 clips: x5.2).
 fn training(c: &mut Criterion) {
+    // As `diverlink train` does: candle's spinning elementwise pool off, the fused ops use rayon.
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: criterion runs the groups one after the other on this thread; no other thread of the
+        // process reads the environment meanwhile.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    }
     let dev = Device::Cpu;
     let cfg = SttrPreset::Paper.config(225, 60, 11);
     let varmap = seeded_varmap(&cfg.params(), 3).unwrap();

@@ -1,10 +1,13 @@
 #!/usr/bin/env python3
 """Peer benchmark (developer tool, not CI): the same models with the same weights in PyTorch eager
 (1 thread), TorchScript (1 thread) and ONNX Runtime (1 thread), batch-1 medians and p99 of N calls, to set
-beside `diverlink bench --json` on the same machine.
+beside `diverlink bench --json` (with `--presets`, the same architectures under the same keys) on the same
+machine, in one go.
 
   python scripts/peer_bench.py [--bundle models/default] [--calls 2000] [--json]
   python scripts/peer_bench.py --train [--clips 528] [--threads 1]   # PyTorch CPU seconds per epoch
+      (the optimisation loop only: compare with `step_seconds` of DiverLink's train-log-sttr.csv, and pass
+      --clips equal to its `samples` column, e.g. 548 for the default synthetic split)
 
 Models: every model of the bundle (weights read from its safetensors, PyTorch's names), plus the three
 ST-TR presets and the MLP/LSTM with random weights when --presets is given. Needs torch, safetensors,

@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
-# Rebuild models/default: synthetic divers (seed 42, tank degradation, holistic layout), then the paper's
-# ST-TR and the per-frame MLP trained on them (seed 0). Run from anywhere; takes a while on 2 cores.
+# Rebuild models/default: synthetic divers (seed 42, tank degradation, holistic layout; 200 clips per class
+# from 100 divers, 12 recordings), then the paper's ST-TR and the per-frame MLP trained on them (seed 0)
+# with body-centred normalisation. Run from anywhere; takes about 15 minutes on 2 cores.
 #   bash scripts/train-default.sh [EXTRA TRAIN ARGS...]
+# Environment: EPOCHS, MLP_EPOCHS, OUT (default models/default), DATA (where the synthetic set goes),
+# DIVERLINK_BIN (a prebuilt binary; otherwise the release binary is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA=target/synth-default
+DATA=${DATA:-target/synth-default}
+OUT=${OUT:-models/default}
 BIN=${DIVERLINK_BIN:-target/release/diverlink}
 if [ -z "${DIVERLINK_BIN:-}" ]; then
   cargo build --release --bin diverlink
 fi
-"$BIN" synth --out "$DATA" --seed 42 --degrade tank --force
-"$BIN" train --data "$DATA/holistic" --out models/default \
+"$BIN" synth --out "$DATA" --seed 42 --degrade tank --clips-per-class 200 --divers 100 --streams 12 --force
+"$BIN" train --data "$DATA/holistic" --out "$OUT" --coords body \
   --preset paper --epochs "${EPOCHS:-40}" --mlp-epochs "${MLP_EPOCHS:-15}" --seed 0 "$@"

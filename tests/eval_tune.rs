@@ -94,3 +94,60 @@ fn tune_refuses_an_empty_validation_split_and_writes_nothing() {
     assert!(stderr.contains("validation split is empty"), "{stderr}");
     assert!(!out.exists(), "a config was written although nothing was tuned");
 }
+
+/// Every validation recording is scored from its own clock at 0. Scoring the same recording twice must
+/// give exactly twice the events and detections of scoring it once: a decider carried over from one
+/// recording to the next would keep its refractory clocks and block the second copy's gestures.
+#[test]
+fn tune_scores_each_recording_on_its_own_clock() {
+    use diverlink::eval::tune::{TuneOptions, tune};
+    use diverlink::keypoints::Layout;
+    use diverlink::recognisers::{Bundle, default_bundle_dir};
+
+    let bundle = Bundle::load(&default_bundle_dir()).unwrap();
+    let opts = SynthOptions {
+        seed: 29,
+        clips_per_class: 1,
+        divers: 1,
+        streams: 1,
+        stream_secs: (40.0, 41.0),
+        ..SynthOptions::default()
+    };
+    let clips = synth::clips(&opts, Layout::Holistic);
+    let recs = synth::recordings(&opts, Layout::Holistic);
+    let clip_refs: Vec<_> = clips.iter().collect();
+    let base = Config::default();
+    let mut engine = diverlink::engine::Engine::new(&bundle, base.clone()).unwrap();
+    let once = tune(
+        &mut engine,
+        &base,
+        &clip_refs,
+        &[&recs[0]],
+        &TuneOptions::default(),
+        |_| (),
+    )
+    .unwrap();
+    let twice = tune(
+        &mut engine,
+        &base,
+        &clip_refs,
+        &[&recs[0], &recs[0]],
+        &TuneOptions::default(),
+        |_| (),
+    )
+    .unwrap();
+    assert!(
+        once.streams.detected > 0,
+        "nothing detected once: {:?}",
+        once.streams
+    );
+    assert_eq!(twice.streams.events, 2 * once.streams.events);
+    assert_eq!(
+        twice.streams.detected,
+        2 * once.streams.detected,
+        "once {:?}\ntwice {:?}",
+        once.streams,
+        twice.streams
+    );
+    assert_eq!(twice.config, once.config);
+}

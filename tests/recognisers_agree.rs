@@ -1,14 +1,15 @@
-//! The hand-written batch-1 runtime computes what the candle reference computes, for every preset.
+//! The hand-written batch-1 runtime computes what the candle reference computes, for every preset and
+//! on every instruction-set path this CPU runs (AVX-512, AVX2+FMA, portable).
 
 use candle_core::Device;
 use candle_nn::VarBuilder;
 use diverlink::recognisers::lstm::Lstm;
 use diverlink::recognisers::mlp::Mlp;
-use diverlink::recognisers::runtime::{LstmRunner, MlpRunner, SttrRunner};
+use diverlink::recognisers::runtime::{Isa, LstmRunner, MlpRunner, SttrRunner};
 use diverlink::recognisers::sttr::{self, Sttr};
 use diverlink::recognisers::weights::Weights;
 use diverlink::recognisers::{
-    FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init,
+    FrameClassifier, LstmConfig, MlpConfig, Pooling, SequenceClassifier, SttrConfig, SttrPreset, seeded_init,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -39,24 +40,86 @@ fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
     assert!(worst < tol, "{what}: max abs difference {worst} >= {tol}");
 }
 
+fn sttr_matches(cfg: &SttrConfig, seed: u64, what: &str) {
+    let (f, c) = (cfg.features, cfg.classes);
+    let (w, vb) = weights_for(&cfg.params(), seed);
+    let model = Sttr::new(cfg, vb).unwrap();
+    let x = random_input(3 * 60 * f, 99);
+    let want = sttr::logits(&model, &x, 3, &Device::Cpu).unwrap();
+    let base = SttrRunner::new(cfg, &w).unwrap();
+    assert_eq!(
+        base.isa(),
+        *Isa::available().last().unwrap(),
+        "the best path is the default"
+    );
+    for isa in Isa::available() {
+        let mut runner = base.clone().with_isa(isa);
+        let mut got = vec![0f32; c];
+        for s in 0..3 {
+            runner.logits_into(&x[s * 60 * f..][..60 * f], &mut got).unwrap();
+            assert_close(
+                &got,
+                &want[s * c..][..c],
+                1e-4,
+                &format!("{what} on {}", isa.name()),
+            );
+        }
+    }
+}
+
 #[test]
 fn sttr_runtime_matches_candle_for_every_preset() {
     for (i, preset) in SttrPreset::ALL.into_iter().enumerate() {
         for features in [225, 126] {
-            let cfg = preset.config(features, 60, 12);
-            let (w, vb) = weights_for(&cfg.params(), 10 + i as u64);
-            let model = Sttr::new(&cfg, vb).unwrap();
-            let mut runner = SttrRunner::new(&cfg, &w).unwrap();
-            let x = random_input(3 * 60 * features, 99);
-            let want = sttr::logits(&model, &x, 3, &Device::Cpu).unwrap();
-            let mut got = vec![0f32; 12];
-            for s in 0..3 {
-                runner
-                    .logits_into(&x[s * 60 * features..][..60 * features], &mut got)
-                    .unwrap();
-                assert_close(&got, &want[s * 12..][..12], 1e-4, preset.name());
-            }
+            sttr_matches(&preset.config(features, 60, 12), 10 + i as u64, preset.name());
         }
+    }
+}
+
+#[test]
+fn sttr_runtime_matches_candle_off_the_presets() {
+    // CLS pooling with post-norm (the last layer computes row 0 only), mean pooling with pre-norm and a
+    // final norm, and a head width that is not a whole number of 16-column panels (d 40, 4 heads: the
+    // query/key/value split and the value panels take their general paths).
+    let paper = SttrPreset::Paper.config(225, 60, 12);
+    let enc4 = SttrPreset::Authors4enc.config(126, 60, 11);
+    let cases = [
+        (
+            SttrConfig {
+                pooling: Pooling::Cls,
+                ..paper.clone()
+            },
+            "paper + CLS",
+        ),
+        (
+            SttrConfig {
+                pooling: Pooling::Mean,
+                ..enc4.clone()
+            },
+            "4enc + mean",
+        ),
+        (
+            SttrConfig {
+                d_model: 40,
+                ff: 72,
+                layers: 2,
+                classes: 5,
+                ..enc4
+            },
+            "d 40, CLS, pre-norm",
+        ),
+        (
+            SttrConfig {
+                d_model: 40,
+                ff: 72,
+                layers: 2,
+                ..paper
+            },
+            "d 40, mean, post-norm",
+        ),
+    ];
+    for (i, (cfg, what)) in cases.iter().enumerate() {
+        sttr_matches(cfg, 30 + i as u64, what);
     }
 }
 
@@ -77,11 +140,18 @@ fn mlp_and_lstm_runtime_match_candle() {
         .unwrap()
         .to_vec1()
         .unwrap();
-    let mut runner = MlpRunner::new(&cfg, &w).unwrap();
-    let mut got = vec![0f32; 12];
-    for s in 0..4 {
-        runner.logits_into(&x[s * 225..][..225], &mut got).unwrap();
-        assert_close(&got, &want[s * 12..][..12], 1e-4, "MLP");
+    for isa in Isa::available() {
+        let mut runner = MlpRunner::new(&cfg, &w).unwrap().with_isa(isa);
+        let mut got = vec![0f32; 12];
+        for s in 0..4 {
+            runner.logits_into(&x[s * 225..][..225], &mut got).unwrap();
+            assert_close(
+                &got,
+                &want[s * 12..][..12],
+                1e-4,
+                &format!("MLP on {}", isa.name()),
+            );
+        }
     }
 
     let cfg = LstmConfig::standard(126, 60, 11);
@@ -98,13 +168,21 @@ fn mlp_and_lstm_runtime_match_candle() {
         .unwrap()
         .to_vec1()
         .unwrap();
-    let mut runner = LstmRunner::new(&cfg, &w).unwrap();
     let mut got = vec![0f32; 11];
-    for s in 0..2 {
-        runner
-            .logits_into(&x[s * 60 * 126..][..60 * 126], &mut got)
-            .unwrap();
-        assert_close(&got, &want[s * 11..][..11], 1e-4, "LSTM");
+    let mut runner = LstmRunner::new(&cfg, &w).unwrap();
+    for isa in Isa::available() {
+        runner = runner.with_isa(isa);
+        for s in 0..2 {
+            runner
+                .logits_into(&x[s * 60 * 126..][..60 * 126], &mut got)
+                .unwrap();
+            assert_close(
+                &got,
+                &want[s * 11..][..11],
+                1e-4,
+                &format!("LSTM on {}", isa.name()),
+            );
+        }
     }
     assert!(
         runner.logits_into(&x[..10], &mut got).is_err(),

@@ -3,7 +3,7 @@
 use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use diverlink::recognisers::runtime::{LstmRunner, MlpRunner, SttrRunner};
+use diverlink::recognisers::runtime::{Isa, LstmRunner, MlpRunner, SttrRunner};
 use diverlink::recognisers::weights::Weights;
 use diverlink::recognisers::{
     FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init,
@@ -48,23 +48,33 @@ fn allocations(mut f: impl FnMut()) -> usize {
 #[test]
 fn no_allocation_per_call() {
     // One test function: the counter is global, so parallel tests would see each other's allocations.
-    for preset in SttrPreset::ALL {
-        let cfg = preset.config(225, 60, 12);
-        let mut m = SttrRunner::new(&cfg, &weights(&cfg.params())).unwrap();
+    // Every instruction-set path this CPU runs.
+    for isa in Isa::available() {
+        for preset in SttrPreset::ALL {
+            let cfg = preset.config(225, 60, 12);
+            let mut m = SttrRunner::new(&cfg, &weights(&cfg.params()))
+                .unwrap()
+                .with_isa(isa);
+            let (x, mut out) = (vec![0.1f32; 60 * 225], vec![0f32; 12]);
+            assert_eq!(
+                allocations(|| m.logits_into(&x, &mut out).unwrap()),
+                0,
+                "{} on {}",
+                preset.name(),
+                isa.name()
+            );
+        }
+        let cfg = MlpConfig::standard(225, 12);
+        let mut m = MlpRunner::new(&cfg, &weights(&cfg.params()))
+            .unwrap()
+            .with_isa(isa);
+        let (x, mut out) = (vec![0.1f32; 225], vec![0f32; 12]);
+        assert_eq!(allocations(|| m.logits_into(&x, &mut out).unwrap()), 0, "MLP");
+        let cfg = LstmConfig::standard(225, 60, 12);
+        let mut m = LstmRunner::new(&cfg, &weights(&cfg.params()))
+            .unwrap()
+            .with_isa(isa);
         let (x, mut out) = (vec![0.1f32; 60 * 225], vec![0f32; 12]);
-        assert_eq!(
-            allocations(|| m.logits_into(&x, &mut out).unwrap()),
-            0,
-            "{}",
-            preset.name()
-        );
+        assert_eq!(allocations(|| m.logits_into(&x, &mut out).unwrap()), 0, "LSTM");
     }
-    let cfg = MlpConfig::standard(225, 12);
-    let mut m = MlpRunner::new(&cfg, &weights(&cfg.params())).unwrap();
-    let (x, mut out) = (vec![0.1f32; 225], vec![0f32; 12]);
-    assert_eq!(allocations(|| m.logits_into(&x, &mut out).unwrap()), 0, "MLP");
-    let cfg = LstmConfig::standard(225, 60, 12);
-    let mut m = LstmRunner::new(&cfg, &weights(&cfg.params())).unwrap();
-    let (x, mut out) = (vec![0.1f32; 60 * 225], vec![0f32; 12]);
-    assert_eq!(allocations(|| m.logits_into(&x, &mut out).unwrap()), 0, "LSTM");
 }

@@ -25,6 +25,10 @@ pub struct Args {
     /// the whole engine per frame at stride 1 (ST-TR + MLP + arbiter), on one thread.
     #[arg(long)]
     json: bool,
+    /// Also time the reference architectures with random weights (the three ST-TR presets, the
+    /// 225-128-64-12 MLP and the 2x128 LSTM) under the keys `scripts/peer_bench.py --presets` uses.
+    #[arg(long)]
+    presets: bool,
 }
 
 /// Extra per-call measurements beyond the bundle's models, each under its own key. The engine adds
@@ -54,8 +58,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         calls: args.calls,
         threads: args.threads,
     };
-    let mut results: BTreeMap<String, Latency> = bench::bench_bundle(&bundle, &opts);
+    let mut results: BTreeMap<String, Latency> = bench::bench_bundle(&bundle, &opts)?;
     results.extend(extra_entries(&bundle, &opts)?);
+    if args.presets {
+        results.extend(bench::bench_presets(&opts)?);
+    }
     if args.json {
         println!("{}", serde_json::to_string(&results)?);
     } else {
@@ -67,7 +74,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
         for (k, v) in &results {
             println!(
-                "{k:<7} median {:>9.1} us   p99 {:>9.1} us   ({} calls)",
+                "{k:<18} median {:>9.1} us   p99 {:>9.1} us   ({} calls)",
                 v.median_us, v.p99_us, v.calls
             );
         }

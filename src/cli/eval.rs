@@ -6,7 +6,14 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::eval::protocol::{self, EvalOptions};
+use diverlink::keypoints::Coords;
 use diverlink::recognisers::SttrPreset;
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CoordsArg {
+    Image,
+    Body,
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -37,6 +44,9 @@ pub struct Args {
     /// ST-TR variant trained per run.
     #[arg(long, value_enum, default_value = "paper")]
     preset: SttrPreset,
+    /// Coordinate frame of the normalisation trained per run: image (the paper's) or body.
+    #[arg(long, value_enum, default_value = "image")]
+    coords: CoordsArg,
     /// Report directory (report.md, report.json, PNG figures, per-run bundles).
     #[arg(long, default_value = "eval-report")]
     out: PathBuf,
@@ -84,6 +94,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     opts.epochs = args.epochs;
     opts.mlp_epochs = args.mlp_epochs;
     opts.preset = args.preset;
+    opts.coords = match args.coords {
+        CoordsArg::Image => Coords::Image,
+        CoordsArg::Body => Coords::Body,
+    };
     opts.sweep = args.sweep;
     opts.lenient = args.lenient;
     if let Some(n) = args.synth_clips_per_class {

@@ -53,6 +53,15 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
+    // The fused training ops parallelise through rayon. candle's own pool for its remaining elementwise
+    // ops spins while it waits for its workers, which on a small or shared machine costs more than it
+    // saves (twice the epoch time measured on 2 cores), so every command that trains (train, eval,
+    // tune) keeps it on the calling thread unless the user asks otherwise.
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: this runs first thing in the process, before it starts any other thread, so nothing
+        // reads the environment concurrently.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Synth(args) => synth::run(args),

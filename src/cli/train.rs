@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use diverlink::keypoints::Layout;
+use diverlink::keypoints::{Coords, Layout};
 use diverlink::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
 use diverlink::recognisers::{ModelKind, SttrPreset};
 use diverlink::sdg11::augment::Augment;
@@ -17,6 +17,12 @@ enum AugmentArg {
     /// The paper's recipe plus bursty hand drop-out and 15 FPS duplication.
     Underwater,
     None,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CoordsArg {
+    Image,
+    Body,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -78,6 +84,10 @@ pub struct Args {
     val_frac: f64,
     #[arg(long, value_enum, default_value = "paper")]
     augment: AugmentArg,
+    /// Coordinate frame of the normalisation: image (the paper's) or body (shoulder-centred pose, hand
+    /// shapes relative to their wrist; see docs/arbiter.md).
+    #[arg(long, value_enum, default_value = "image")]
+    coords: CoordsArg,
     /// Keep the sequence models at the 11 SDG11 classes even when recordings offer idle windows.
     #[arg(long)]
     no_sequence_none: bool,
@@ -87,6 +97,10 @@ pub struct Args {
     /// Hide the progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Worker threads of the training ops (0: one per core, or RAYON_NUM_THREADS). The results do not
+    /// depend on it: every parallel step splits its work the same way whatever the thread count.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -153,6 +167,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         holdout: args.holdout,
         val_frac: args.val_frac,
         augment,
+        coords: match args.coords {
+            CoordsArg::Image => Coords::Image,
+            CoordsArg::Body => Coords::Body,
+        },
         sequence_none: !args.no_sequence_none,
         mlp_idle_share: 0.25,
         source: args.data.display().to_string(),
@@ -165,7 +183,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ds.layout.name(),
         args.seed
     );
-    let reports = train::train(&ds, &opts, &args.out)?;
+    let reports = if args.threads > 0 {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(args.threads)
+            .build()
+            .context("starting the training threads")?
+            .install(|| train::train(&ds, &opts, &args.out).map_err(anyhow::Error::from))?
+    } else {
+        train::train(&ds, &opts, &args.out)?
+    };
     for r in &reports {
         let test = r
             .test

@@ -14,9 +14,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// SDG11-layout data root (with streams/ for the false-command cap)
-    #[arg(long)]
-    data: PathBuf,
+    /// SDG11-layout data root (with streams/ for the false-command cap); repeat it to tune on several
+    /// sets at once (e.g. tank and murky divers), each split the same way
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
     /// Bundle to tune for (default: the committed default bundle)
     #[arg(long)]
     bundle: Option<PathBuf>,
@@ -38,6 +39,9 @@ pub struct Args {
     /// Most false idle commands per 10 minutes of idle time allowed on the validation recordings
     #[arg(long, default_value_t = 1.0)]
     max_false_per_10min: f64,
+    /// Longest median latency from gesture onset to command allowed on the validation recordings (s)
+    #[arg(long, default_value_t = 1.0)]
+    max_median_latency_s: f64,
 }
 
 /// Paths inside the crate are written relative to it, so that the shipped file does not name the
@@ -62,11 +66,33 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         layout: Some(bundle.layout()),
         ..LoadOptions::default()
     };
-    let ds = sdg11::load(&args.data, &lo)?;
-    anyhow::ensure!(!ds.clips.is_empty(), "{} holds no clips", args.data.display());
-    let part = partition(&ds, args.holdout, args.val_frac, args.seed);
-    let clips: Vec<_> = part.val.iter().map(|&i| &ds.clips[i]).collect();
-    let recordings: Vec<_> = part.rec_val.iter().map(|&i| &ds.recordings[i]).collect();
+    let mut sets = Vec::new();
+    for path in &args.data {
+        let ds = sdg11::load(path, &lo).with_context(|| format!("loading {}", path.display()))?;
+        anyhow::ensure!(!ds.clips.is_empty(), "{} holds no clips", path.display());
+        let part = partition(&ds, args.holdout, args.val_frac, args.seed);
+        sets.push((ds, part));
+    }
+    let clips: Vec<_> = sets
+        .iter()
+        .flat_map(|(ds, part)| part.val.iter().map(|&i| &ds.clips[i]))
+        .collect();
+    let recordings: Vec<_> = sets
+        .iter()
+        .flat_map(|(ds, part)| part.rec_val.iter().map(|&i| &ds.recordings[i]))
+        .collect();
+    let data_desc = sets
+        .iter()
+        .map(|(ds, _)| {
+            format!(
+                "{} ({} clips, {} recordings)",
+                ds.root.display(),
+                ds.clips.len(),
+                ds.recordings.len()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(" + ");
 
     let pb = ProgressBar::new_spinner();
     pb.set_style(ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("static template"));
@@ -74,6 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut engine = Engine::new(&bundle, base.clone())?;
     let opts = TuneOptions {
         max_false_per_10min: args.max_false_per_10min,
+        max_median_latency_s: args.max_median_latency_s,
         ..TuneOptions::default()
     };
     let outcome = tune(&mut engine, &base, &clips, &recordings, &opts, |m| {
@@ -86,17 +113,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut header = format!(
         "# Engine config tuned by `diverlink tune`.\n\
          # bundle: {} (sha256 {})\n\
-         # data: {} ({} clips, {} recordings)\n\
+         # data: {}\n\
          # split: stratified, test {:.0}% held out and unused (seed {}), validation {:.0}% of the rest (seed {});\n\
          #        recordings shuffled (seed {}) and cut in the same shares (as `diverlink train`)\n\
          # tuned on: {} validation clips, {} validation recordings ({:.1} min idle)\n\
-         # temperatures fitted by NLL; weights by clip macro F1; thresholds by events detected with at most\n\
-         # {} false idle commands per 10 min (cap {}); {} candidates\n",
+         # temperatures fitted by NLL; weights by clip macro F1 (within one clip of the best counts as a tie,\n\
+         # and the most even split between the models wins); thresholds by events detected with at most\n\
+         # {} false idle commands per 10 min (cap {}) and a median latency under {} s ({}); {} candidates\n",
         shown(&dir),
         &bundle.hash()[..16],
-        args.data.display(),
-        ds.clips.len(),
-        ds.recordings.len(),
+        data_desc,
         args.holdout * 100.0,
         args.seed,
         args.val_frac * 100.0,
@@ -111,6 +137,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         } else {
             "NOT met: the safest thresholds tried are kept"
         },
+        args.max_median_latency_s,
+        if outcome.latency_met { "met" } else { "NOT met" },
         outcome.candidates_tried,
     );
     header.push_str("# validation clips (accuracy / macro F1 / static acc / dynamic acc):\n");

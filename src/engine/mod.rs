@@ -291,6 +291,7 @@ impl Engine {
     ) -> Presence {
         out.fill(0.0);
         let mut present = [false; 3];
+        let mut usable = [None; 3];
         for (slot, part) in Part::ALL.iter().enumerate() {
             let (Some(dst), Some(src)) = (layout.range(*part), frame.part(*part)) else {
                 continue;
@@ -299,15 +300,16 @@ impl Engine {
                 *non_finite += 1;
                 continue;
             }
-            match normaliser {
-                Some(n) => {
-                    for ((o, v), i) in out[dst.clone()].iter_mut().zip(src).zip(dst.clone()) {
-                        *o = (v - n.mean[i]) / n.std[i];
-                    }
-                }
-                None => out[dst].copy_from_slice(src),
+            if normaliser.is_none() {
+                out[dst].copy_from_slice(src);
             }
+            usable[slot] = Some(src);
             present[slot] = true;
+        }
+        // The normaliser sees all usable parts at once: in the body frame a hand's wrist is placed
+        // relative to the pose's shoulders.
+        if let Some(n) = normaliser {
+            n.apply_parts_into(usable, out);
         }
         present
     }

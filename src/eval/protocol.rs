@@ -31,7 +31,7 @@ use super::streams::{self, StreamMetrics, StreamOptions};
 use super::sweep::{self, Corruption, HAND_DROPOUT_LEVELS, JITTER_LEVELS};
 use crate::config::Config;
 use crate::engine::Engine;
-use crate::keypoints::Layout;
+use crate::keypoints::{Coords, Layout};
 use crate::recognisers::{Bundle, SttrPreset, default_bundle_dir};
 use crate::sdg11::{self, Clip, LoadOptions, Recording};
 use crate::synth::{self, Degrade, SynthOptions};
@@ -69,6 +69,8 @@ pub struct EvalOptions {
     pub epochs: usize,
     pub mlp_epochs: usize,
     pub preset: SttrPreset,
+    /// Coordinate frame of the normaliser trained per run (training protocol).
+    pub coords: Coords,
     pub sweep: bool,
     /// Skip defective clips instead of failing.
     pub lenient: bool,
@@ -93,6 +95,7 @@ impl EvalOptions {
             epochs: 20,
             mlp_epochs: 10,
             preset: SttrPreset::Paper,
+            coords: Coords::Image,
             sweep: false,
             lenient: false,
             synthetic: synthetic_test_options(),

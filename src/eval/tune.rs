@@ -34,6 +34,8 @@ pub enum TuneError {
 pub struct TuneOptions {
     /// Most false idle commands allowed per 10 minutes of idle time in the validation recordings.
     pub max_false_per_10min: f64,
+    /// Longest median onset-to-command latency allowed on the validation recordings, seconds.
+    pub max_median_latency_s: f64,
     pub stream: StreamOptions,
 }
 
@@ -41,9 +43,18 @@ impl Default for TuneOptions {
     fn default() -> Self {
         TuneOptions {
             max_false_per_10min: 1.0,
+            max_median_latency_s: 1.0,
             stream: StreamOptions::default(),
         }
     }
+}
+
+/// How far a fusion setting is from an even split of the say between the models: among settings whose
+/// validation macro F1 is within one clip of the best, the most even wins. Weights at the ends of the
+/// grid (all of the say to one model) are what a small validation set rewards by chance and what
+/// failed to carry over to new divers (docs/arbiter.md), so the search leans towards the middle.
+fn imbalance(a_static: f32, a_dynamic: f32, gamma: f32) -> f32 {
+    (a_static - 0.5).abs() + (a_dynamic - 0.5).abs() + 0.01 * gamma
 }
 
 /// Clip-level figures of one fusion method on the validation clips.
@@ -66,8 +77,13 @@ pub struct TuneOutcome {
     pub streams: StreamMetrics,
     /// Whether the false-command cap was met (if not, the safest thresholds tried were kept).
     pub cap_met: bool,
+    /// Whether the median latency stayed under [`TuneOptions::max_median_latency_s`].
+    pub latency_met: bool,
     pub candidates_tried: usize,
 }
+
+/// How a threshold candidate ranks: (false-command cap met, latency cap met, detected - wrong, -false).
+type ThresholdKey = (bool, bool, i64, i64);
 
 fn grid4(a: &[usize], b: &[f32], c: &[f32], d: &[u32]) -> Vec<(usize, f32, f32, u32)> {
     let mut out = Vec::new();
@@ -117,22 +133,27 @@ fn false_per_10min(m: &StreamMetrics) -> f64 {
     }
 }
 
+/// Replays every recording through a fresh decider for `config`: each recording starts its clock at 0,
+/// and a decider carried over would still hold the previous recording's refractory clocks (a
+/// `Decider::reset` keeps them on purpose, for drop-outs within one stream), blocking gestures.
 fn score_traces(
-    decider: &mut Decider,
+    engine: &Engine,
+    config: &Config,
     traces: &[(&Recording, Trace)],
     mlp_classes: usize,
     opts: &StreamOptions,
-) -> StreamMetrics {
+) -> Result<StreamMetrics, TuneError> {
     let mut total = StreamMetrics::default();
     for (rec, trace) in traces {
+        let mut decider = engine.decider_for(config)?;
         let steps: Vec<Step> = trace
-            .replay(decider, mlp_classes)
+            .replay(&mut decider, mlp_classes)
             .iter()
             .map(Step::from)
             .collect();
         total.merge(&score_steps(rec, &steps, opts));
     }
-    total
+    Ok(total)
 }
 
 /// Tune `base` for `engine`'s bundle on validation clips and recordings (never the test split: the
@@ -186,9 +207,9 @@ pub fn tune(
 
     progress("searching fusion weights");
     let mut tried = 0;
-    let mut best = (f64::NEG_INFINITY, cfg.clone());
-    for a_static in [0.0f32, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6] {
-        for a_dynamic in [0.0f32, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {
+    let mut scored: Vec<(f64, f32, Config)> = Vec::new();
+    for a_static in [0.0f32, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8] {
+        for a_dynamic in [0.2f32, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0] {
             for gamma in [0.0f32, 1.0, 2.0] {
                 for beta in [0.0f32, 1.0] {
                     let mut c = cfg.clone();
@@ -200,16 +221,25 @@ pub fn tune(
                     let mut d = engine.decider_for(&c)?;
                     let pred = clip_predictions(&mut d, &logits);
                     tried += 1;
-                    // Ties go to the first (smaller weights, simpler settings) candidate.
                     let f1 = macro_f1(&truth, &pred) + 1e-3 * accuracy(&truth, &pred);
-                    if f1 > best.0 + 1e-12 {
-                        best = (f1, c);
-                    }
+                    scored.push((f1, imbalance(a_static, a_dynamic, gamma), c));
                 }
             }
         }
     }
-    cfg = best.1;
+    let top = scored.iter().map(|s| s.0).fold(f64::NEG_INFINITY, f64::max);
+    // One clip's worth of macro F1 (roughly 1 / clips): differences below it are noise.
+    let tolerance = 1.0 / truth.len() as f64;
+    // Ties (same evenness) go to the first: smaller weights, simpler settings.
+    let mut chosen: Option<&(f64, f32, Config)> = None;
+    for s in scored.iter().filter(|s| s.0 >= top - tolerance) {
+        if chosen.is_none_or(|c| s.1 < c.1 - 1e-6) {
+            chosen = Some(s);
+        }
+    }
+    if let Some(c) = chosen {
+        cfg = c.2.clone();
+    }
 
     let mut clip_figs = Vec::new();
     for method in FusionMethod::ALL {
@@ -235,13 +265,13 @@ pub fn tune(
 
     progress("searching decision thresholds");
     let stop = Gesture::Stop.name().to_string();
-    // (cap met, detected - wrong, -false, candidate): lexicographic, so the cap comes first.
-    let mut best: Option<((bool, i64, i64), Config, StreamMetrics)> = None;
+    // (cap met, latency met, detected - wrong, -false): lexicographic, so the caps come first.
+    let mut best: Option<(ThresholdKey, Config, StreamMetrics)> = None;
     for (span, enter, margin, hold) in grid4(
         &[5, 10, 20, 30],
-        &[0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+        &[0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
         &[0.05, 0.15, 0.3],
-        &[1, 2, 4, 8],
+        &[1, 2, 4, 8, 12],
     ) {
         let mut c = cfg.clone();
         c.fusion.mlp_span = span;
@@ -261,11 +291,12 @@ pub fn tune(
         if c.validate().is_err() {
             continue;
         }
-        let mut d = engine.decider_for(&c)?;
-        let m = score_traces(&mut d, &traces, mlp_k, &opts.stream);
+        let m = score_traces(engine, &c, &traces, mlp_k, &opts.stream)?;
         tried += 1;
         let key = (
             false_per_10min(&m) <= opts.max_false_per_10min,
+            m.median_latency_s()
+                .is_some_and(|l| l < opts.max_median_latency_s),
             m.detected as i64 - m.wrong_commands as i64,
             -(m.false_idle_commands as i64),
         );
@@ -273,9 +304,9 @@ pub fn tune(
             best = Some((key, c, m));
         }
     }
-    let (cap_met, cfg, streams) = match best {
-        Some((k, c, m)) => (k.0, c, m),
-        None => (true, cfg, StreamMetrics::default()),
+    let (cap_met, latency_met, cfg, streams) = match best {
+        Some((k, c, m)) => (k.0, k.1, c, m),
+        None => (true, false, cfg, StreamMetrics::default()),
     };
     engine.set_config(base.clone())?;
     Ok(TuneOutcome {
@@ -284,6 +315,7 @@ pub fn tune(
         clips: clip_figs,
         streams,
         cap_met,
+        latency_met,
         candidates_tried: tried,
     })
 }

@@ -7,4 +7,4 @@ pub mod normalise;
 
 pub use frame::{BBox, Coverage, Frame, FrameError};
 pub use layout::{HANDS_LEN, HOLISTIC_LEN, Layout, Part};
-pub use normalise::Normaliser;
+pub use normalise::{Coords, Normaliser};

@@ -5,12 +5,13 @@ use candle_core::{D, Module, Result, Tensor};
 use candle_nn::{Linear, VarBuilder};
 
 use super::config::LstmConfig;
-use super::nn::{TrainRng, dropout};
+use super::nn::{Dense, TrainRng, dropout};
 
 struct Layer {
     w_ih: Tensor,
     w_hh_t: Tensor,
-    bias: Tensor,
+    b_ih: Tensor,
+    b_hh: Tensor,
 }
 
 pub struct Lstm {
@@ -39,7 +40,8 @@ impl Lstm {
             layers.push(Layer {
                 w_ih,
                 w_hh_t: w_hh.t()?,
-                bias: (b_ih + b_hh)?,
+                b_ih,
+                b_hh,
             });
         }
         let fc = candle_nn::linear(h, cfg.classes, vb.pp("fc"))?;
@@ -61,16 +63,21 @@ impl Lstm {
             candle_core::bail!("LSTM expects frames of {} values, got {f}", self.cfg.features);
         }
         let hd = self.cfg.hidden;
-        let mut input = x.clone();
+        // One (B, F) input per step. Each step's slice is taken once, here, and the layers hand each other
+        // per-step tensors: narrowing a tracked (B, T, 4h) tensor inside the loop would make the backward
+        // pass pad every step's gradient back to the full size (quadratic in T).
+        let mut inputs = (0..t)
+            .map(|s| x.narrow(1, s, 1)?.squeeze(1))
+            .collect::<Result<Vec<_>>>()?;
         let mut last = None;
         for (l, layer) in self.layers.iter().enumerate() {
-            // The input projection of every step at once; only the recurrent part is sequential.
-            let proj = Linear::new(layer.w_ih.clone(), Some(layer.bias.clone())).forward(&input)?;
+            // The summed bias is formed on every call: the variables change in place as training runs.
+            let input_proj = Dense::from_parts(layer.w_ih.clone(), (&layer.b_ih + &layer.b_hh)?);
             let mut h = Tensor::zeros((b, hd), x.dtype(), x.device())?;
             let mut c = h.clone();
             let mut outs = Vec::with_capacity(t);
-            for step in 0..t {
-                let g = (proj.narrow(1, step, 1)?.squeeze(1)? + h.matmul(&layer.w_hh_t)?)?;
+            for input in &inputs {
+                let g = (input_proj.forward(input)? + h.matmul(&layer.w_hh_t)?)?;
                 let i = candle_nn::ops::sigmoid(&g.narrow(D::Minus1, 0, hd)?)?;
                 let fg = candle_nn::ops::sigmoid(&g.narrow(D::Minus1, hd, hd)?)?;
                 let gg = g.narrow(D::Minus1, 2 * hd, hd)?.tanh()?;
@@ -81,7 +88,10 @@ impl Lstm {
             }
             last = Some(h);
             if l + 1 < self.layers.len() {
-                input = dropout(&Tensor::stack(&outs, 1)?, self.cfg.dropout, rng)?;
+                inputs = outs
+                    .iter()
+                    .map(|o| dropout(o, self.cfg.dropout, rng))
+                    .collect::<Result<Vec<_>>>()?;
             }
         }
         let last = last.expect("at least one layer (validated)");

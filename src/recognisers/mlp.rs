@@ -1,15 +1,15 @@
 //! Per-frame MLP in candle: one normalised frame in, one logit per class out (None last). It sees only the
 //! frame it classifies, never the frames after it.
 
-use candle_core::{Module, Result, Tensor};
-use candle_nn::{Linear, VarBuilder};
+use candle_core::{Result, Tensor};
+use candle_nn::VarBuilder;
 
 use super::config::MlpConfig;
-use super::nn::{TrainRng, dropout};
+use super::nn::{Dense, DenseExtras, TrainRng, dropout_mask};
 
 pub struct Mlp {
     cfg: MlpConfig,
-    layers: Vec<Linear>,
+    layers: Vec<Dense>,
 }
 
 impl Mlp {
@@ -19,7 +19,7 @@ impl Mlp {
         let layers = w
             .windows(2)
             .enumerate()
-            .map(|(i, p)| candle_nn::linear(p[0], p[1], vb.pp("layers").pp(i.to_string())))
+            .map(|(i, p)| Dense::new(p[0], p[1], vb.pp("layers").pp(i.to_string())))
             .collect::<Result<Vec<_>>>()?;
         Ok(Mlp {
             cfg: cfg.clone(),
@@ -37,12 +37,19 @@ impl Mlp {
         if f != self.cfg.features {
             candle_core::bail!("MLP expects frames of {} values, got {f}", self.cfg.features);
         }
+        // ReLU runs inside each hidden layer's op, the dropout after it inside the next layer's.
         let mut h = x.clone();
+        let mut input_mask = None;
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(&h)?;
+            let extras = DenseExtras {
+                relu: i < last,
+                input_mask: input_mask.take(),
+                row_table: None,
+            };
+            h = layer.forward_with(&h, extras)?;
             if i < last {
-                h = dropout(&h.relu()?, self.cfg.dropout, rng)?;
+                input_mask = dropout_mask(h.dims(), self.cfg.dropout, rng);
             }
         }
         Ok(h)

@@ -1,17 +1,31 @@
 //! Differentiable building blocks shared by the candle models.
 //!
-//! candle-nn's fused `layer_norm` and `softmax_last_dim` have no backward pass, so training would silently
-//! stop gradients there; these are composed from differentiable ops instead.
+//! Training speed on the CPU comes from doing each layer's work in few passes: the linear layers, the
+//! LayerNorms (with the residual and dropout of a post-norm layer) and multi-head attention are fused ops
+//! with hand-written backward passes (candle-nn's fused `layer_norm` and `softmax_last_dim` have none),
+//! tested against the composed candle ops in `nn/tests.rs`.
+
+mod attention;
+mod cpu;
+mod dense;
+mod norm;
+#[cfg(test)]
+mod tests;
 
 use std::cell::RefCell;
 use std::collections::HashMap;
+use std::sync::Arc;
 
-use candle_core::{D, Device, Module, Result, Tensor};
+use candle_core::{CpuStorage, CustomOp1, Device, Layout, Module, Result, Shape, Tensor};
 use candle_nn::{Init, VarBuilder};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::ParamSpec;
+pub use attention::attention;
+pub use cpu::Mask;
+pub use dense::{Dense, DenseExtras};
+pub use norm::{add_layer_norm, layer_norm};
 
 /// The training-time random source (dropout masks). candle's CPU generator cannot be seeded, so every
 /// random draw of training goes through this one.
@@ -21,51 +35,78 @@ pub type TrainRng = RefCell<ChaCha8Rng>;
 pub struct LayerNorm {
     weight: Tensor,
     bias: Tensor,
-    eps: f64,
+    eps: f32,
 }
 
 impl LayerNorm {
     pub fn new(d: usize, eps: f32, vb: VarBuilder) -> Result<LayerNorm> {
         let weight = vb.get_with_hints(d, "weight", Init::Const(1.0))?;
         let bias = vb.get_with_hints(d, "bias", Init::Const(0.0))?;
-        Ok(LayerNorm {
-            weight,
-            bias,
-            eps: eps as f64,
-        })
+        Ok(LayerNorm { weight, bias, eps })
+    }
+
+    /// `LayerNorm(x + dropout(s))` in one pass (PyTorch's post-norm residual).
+    pub fn forward_residual(&self, x: &Tensor, s: &Tensor, mask: Option<Arc<Mask>>) -> Result<Tensor> {
+        add_layer_norm(x, s, mask, &self.weight, &self.bias, self.eps)
     }
 }
 
 impl Module for LayerNorm {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let mean = x.mean_keepdim(D::Minus1)?;
-        let xc = x.broadcast_sub(&mean)?;
-        let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
-        let xn = xc.broadcast_div(&(var + self.eps)?.sqrt()?)?;
-        xn.broadcast_mul(&self.weight)?.broadcast_add(&self.bias)
+        layer_norm(x, &self.weight, &self.bias, self.eps)
     }
 }
 
-/// Softmax over the last dimension. The max is detached: it only guards against overflow and does not
-/// change the value, so it needs no gradient.
-pub fn softmax_last_dim(x: &Tensor) -> Result<Tensor> {
-    let max = x.max_keepdim(D::Minus1)?.detach();
-    let e = x.broadcast_sub(&max)?.exp()?;
-    e.broadcast_div(&e.sum_keepdim(D::Minus1)?)
+/// A dropout mask of `shape` with drop probability `p` when training (`rng` given and `p > 0`).
+pub fn dropout_mask(shape: &[usize], p: f32, rng: Option<&TrainRng>) -> Option<Arc<Mask>> {
+    match rng {
+        Some(rng) if p > 0.0 => Some(Arc::new(Mask::draw(rng, shape.iter().product(), p))),
+        _ => None,
+    }
+}
+
+struct DropoutOp(Arc<Mask>);
+
+impl CustomOp1 for DropoutOp {
+    fn name(&self) -> &'static str {
+        "dropout"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = cpu::slice(s, l, "dropout input")?;
+        if self.0.bits.len() != x.len() {
+            candle_core::bail!(
+                "dropout: mask of {} values for {} inputs",
+                self.0.bits.len(),
+                x.len()
+            );
+        }
+        let mut out = vec![0f32; x.len()];
+        self.0.apply(x, &mut out);
+        Ok((CpuStorage::F32(out), l.shape().clone()))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let g = cpu::with_values(grad, |g| {
+            let mut out = vec![0f32; g.len()];
+            self.0.apply(g, &mut out);
+            Ok(out)
+        })?;
+        Ok(Some(cpu::tensor(g, grad.dims())?))
+    }
+}
+
+/// `x` through a drawn dropout mask (the identity for `None`).
+pub fn apply_dropout(x: &Tensor, mask: Option<Arc<Mask>>) -> Result<Tensor> {
+    match mask {
+        Some(m) => x.contiguous()?.apply_op1(DropoutOp(m)),
+        None => Ok(x.clone()),
+    }
 }
 
 /// Inverted dropout when training (`rng` given), the identity otherwise.
 pub fn dropout(x: &Tensor, p: f32, rng: Option<&TrainRng>) -> Result<Tensor> {
-    let Some(rng) = rng else { return Ok(x.clone()) };
-    if p <= 0.0 {
-        return Ok(x.clone());
-    }
-    let keep = 1.0 / (1.0 - p);
-    let mut rng = rng.borrow_mut();
-    let mask: Vec<f32> = (0..x.elem_count())
-        .map(|_| if rng.random::<f32>() < p { 0.0 } else { keep })
-        .collect();
-    x * Tensor::from_vec(mask, x.shape(), x.device())?
+    apply_dropout(x, dropout_mask(x.dims(), p, rng))
 }
 
 /// Seeded initial values for every parameter, following PyTorch's defaults by name: linear weights and

@@ -5,16 +5,18 @@
 //! dropout), mean or CLS pooling and `fc_out`. Parameter names are PyTorch's, so a state dict saved as
 //! safetensors loads through [`candle_nn::VarBuilder`] unchanged.
 
-use candle_core::{D, DType, Device, Module, Result, Tensor};
-use candle_nn::{Init, Linear, VarBuilder};
+use std::sync::Arc;
+
+use candle_core::{DType, Device, Module, Result, Tensor};
+use candle_nn::{Init, VarBuilder};
 
 use super::config::{Pooling, SttrConfig, positional_encoding};
-use super::nn::{LayerNorm, TrainRng, dropout, softmax_last_dim};
+use super::nn::{Dense, DenseExtras, LayerNorm, TrainRng, apply_dropout, attention, dropout, dropout_mask};
 
 /// PyTorch's `nn.MultiheadAttention` with a packed input projection, self-attention only.
 struct SelfAttention {
-    in_proj: Linear,
-    out_proj: Linear,
+    in_proj: Dense,
+    out_proj: Dense,
     heads: usize,
 }
 
@@ -30,9 +32,9 @@ impl SelfAttention {
             },
         )?;
         let b = vb.get_with_hints(3 * d, "in_proj_bias", Init::Const(0.0))?;
-        let out_proj = candle_nn::linear(d, d, vb.pp("out_proj"))?;
+        let out_proj = Dense::new(d, d, vb.pp("out_proj"))?;
         Ok(Self {
-            in_proj: Linear::new(w, Some(b)),
+            in_proj: Dense::from_parts(w, b),
             out_proj,
             heads,
         })
@@ -40,29 +42,18 @@ impl SelfAttention {
 
     /// `x`: (B, T, d).
     fn forward(&self, x: &Tensor, drop: f32, rng: Option<&TrainRng>) -> Result<Tensor> {
-        let (b, t, d) = x.dims3()?;
-        let dk = d / self.heads;
+        let (b, t, _) = x.dims3()?;
         let qkv = self.in_proj.forward(x)?;
-        let split = |i: usize| -> Result<Tensor> {
-            qkv.narrow(D::Minus1, i * d, d)?
-                .reshape((b, t, self.heads, dk))?
-                .transpose(1, 2)?
-                .contiguous()
-        };
-        let (q, k, v) = (split(0)?, split(1)?, split(2)?);
-        let q = (q * (1.0 / (dk as f64).sqrt()))?;
-        let att = q.matmul(&k.t()?.contiguous()?)?;
-        let att = dropout(&softmax_last_dim(&att)?, drop, rng)?;
-        let y = att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))?;
-        self.out_proj.forward(&y)
+        let mask = dropout_mask(&[b, self.heads, t, t], drop, rng);
+        self.out_proj.forward(&attention(&qkv, self.heads, mask)?)
     }
 }
 
 /// PyTorch's `nn.TransformerEncoderLayer` (ReLU activation, batch first).
 struct EncoderLayer {
     self_attn: SelfAttention,
-    linear1: Linear,
-    linear2: Linear,
+    linear1: Dense,
+    linear2: Dense,
     norm1: LayerNorm,
     norm2: LayerNorm,
     norm_first: bool,
@@ -74,8 +65,8 @@ impl EncoderLayer {
         let d = cfg.d_model;
         Ok(Self {
             self_attn: SelfAttention::new(d, cfg.heads, vb.pp("self_attn"))?,
-            linear1: candle_nn::linear(d, cfg.ff, vb.pp("linear1"))?,
-            linear2: candle_nn::linear(cfg.ff, d, vb.pp("linear2"))?,
+            linear1: Dense::new(d, cfg.ff, vb.pp("linear1"))?,
+            linear2: Dense::new(cfg.ff, d, vb.pp("linear2"))?,
             norm1: LayerNorm::new(d, cfg.layer_norm_eps, vb.pp("norm1"))?,
             norm2: LayerNorm::new(d, cfg.layer_norm_eps, vb.pp("norm2"))?,
             norm_first: cfg.norm_first,
@@ -83,9 +74,21 @@ impl EncoderLayer {
         })
     }
 
+    /// `linear2(dropout(relu(linear1(x))))`, before the block's own output dropout.
     fn feed_forward(&self, x: &Tensor, rng: Option<&TrainRng>) -> Result<Tensor> {
-        let h = dropout(&self.linear1.forward(x)?.relu()?, self.dropout, rng)?;
-        self.linear2.forward(&h)
+        let relu = DenseExtras {
+            relu: true,
+            ..DenseExtras::default()
+        };
+        let h = self.linear1.forward_with(x, relu)?;
+        let input_mask = dropout_mask(h.dims(), self.dropout, rng);
+        self.linear2.forward_with(
+            &h,
+            DenseExtras {
+                input_mask,
+                ..DenseExtras::default()
+            },
+        )
     }
 
     fn forward(&self, x: &Tensor, rng: Option<&TrainRng>) -> Result<Tensor> {
@@ -95,11 +98,12 @@ impl EncoderLayer {
             let y = dropout(&self.feed_forward(&self.norm2.forward(&x)?, rng)?, p, rng)?;
             x + y
         } else {
-            let x = self
-                .norm1
-                .forward(&(x + dropout(&self.self_attn.forward(x, p, rng)?, p, rng)?)?)?;
-            let y = dropout(&self.feed_forward(&x, rng)?, p, rng)?;
-            self.norm2.forward(&(x + y)?)
+            let sa = self.self_attn.forward(x, p, rng)?;
+            let mask = dropout_mask(sa.dims(), p, rng);
+            let x = self.norm1.forward_residual(x, &sa, mask)?;
+            let y = self.feed_forward(&x, rng)?;
+            let mask = dropout_mask(y.dims(), p, rng);
+            self.norm2.forward_residual(&x, &y, mask)
         }
     }
 }
@@ -107,13 +111,15 @@ impl EncoderLayer {
 /// The ST-TR classifier.
 pub struct Sttr {
     cfg: SttrConfig,
-    input_proj: Linear,
+    input_proj: Dense,
     cls_token: Option<Tensor>,
     layers: Vec<EncoderLayer>,
     final_norm: Option<LayerNorm>,
-    fc_out: Linear,
+    fc_out: Dense,
     /// (1, tokens, d)
     pe: Tensor,
+    /// The same table as `pe`, row-major, for the fused input projection.
+    pe_rows: Arc<Vec<f32>>,
 }
 
 impl Sttr {
@@ -121,7 +127,7 @@ impl Sttr {
     pub fn new(cfg: &SttrConfig, vb: VarBuilder) -> Result<Sttr> {
         cfg.validate().map_err(candle_core::Error::wrap)?;
         let d = cfg.d_model;
-        let input_proj = candle_nn::linear(cfg.features, d, vb.pp("input_proj"))?;
+        let input_proj = Dense::new(cfg.features, d, vb.pp("input_proj"))?;
         let cls_token = match cfg.pooling {
             Pooling::Cls => Some(vb.get_with_hints(
                 (1, 1, d),
@@ -142,9 +148,10 @@ impl Sttr {
         } else {
             None
         };
-        let fc_out = candle_nn::linear(d, cfg.classes, vb.pp("fc_out"))?;
+        let fc_out = Dense::new(d, cfg.classes, vb.pp("fc_out"))?;
         let tokens = cfg.tokens();
-        let pe = Tensor::from_vec(positional_encoding(tokens, d), (1, tokens, d), vb.device())?;
+        let pe_rows = positional_encoding(tokens, d);
+        let pe = Tensor::from_slice(&pe_rows, (1, tokens, d), vb.device())?;
         Ok(Sttr {
             cfg: cfg.clone(),
             input_proj,
@@ -153,6 +160,7 @@ impl Sttr {
             final_norm,
             fc_out,
             pe,
+            pe_rows: Arc::new(pe_rows),
         })
     }
 
@@ -170,12 +178,22 @@ impl Sttr {
                 self.cfg.features
             );
         }
-        let mut h = self.input_proj.forward(x)?;
-        if let Some(cls) = &self.cls_token {
-            h = Tensor::cat(&[&cls.broadcast_as((b, 1, self.cfg.d_model))?, &h], 1)?;
-        }
-        h = h.broadcast_add(&self.pe)?;
-        h = dropout(&h, self.cfg.dropout, rng)?;
+        let mut h = match &self.cls_token {
+            Some(cls) => {
+                let h = self.input_proj.forward(x)?;
+                let h = Tensor::cat(&[&cls.broadcast_as((b, 1, self.cfg.d_model))?, &h], 1)?;
+                h.broadcast_add(&self.pe)?
+            }
+            // Without a CLS token every row is a frame: the positional encoding joins the bias.
+            None => self.input_proj.forward_with(
+                x,
+                DenseExtras {
+                    row_table: Some(self.pe_rows.clone()),
+                    ..DenseExtras::default()
+                },
+            )?,
+        };
+        h = apply_dropout(&h, dropout_mask(h.dims(), self.cfg.dropout, rng))?;
         for layer in &self.layers {
             h = layer.forward(&h, rng)?;
         }

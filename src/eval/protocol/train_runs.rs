@@ -55,6 +55,7 @@ fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
         holdout: 0.0,
         val_frac: 0.15,
         augment: Augment::paper(),
+        coords: opts.coords,
         sequence_none: true,
         mlp_idle_share: 0.25,
         source: source.to_string(),

@@ -43,6 +43,7 @@ pub struct Validation {
 pub struct Training {
     pub seed: u64,
     pub epochs_run: usize,
+    /// Samples of the last epoch: clips and idle windows (sequence models) or frames (the MLP).
     pub train_samples: usize,
     pub optimiser: String,
     pub lr: f64,

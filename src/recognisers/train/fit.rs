@@ -59,12 +59,19 @@ pub struct FitOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {
     pub epoch: usize,
+    /// Training samples of the epoch (clips and idle windows, or frames).
+    pub samples: usize,
     pub lr: f64,
     pub train_loss: f64,
     pub train_accuracy: f64,
     pub val_loss: f64,
     pub val_accuracy: f64,
+    /// Wall time of the whole epoch, and of its three parts: the epoch's (augmented) samples, the
+    /// optimisation steps (forward, backward, optimiser; what a PyTorch epoch loop times) and validation.
     pub seconds: f64,
+    pub data_seconds: f64,
+    pub step_seconds: f64,
+    pub val_seconds: f64,
 }
 
 /// What a run produced. The model's variables hold the selected (best-validation) weights afterwards.
@@ -251,6 +258,8 @@ pub fn fit(
     for epoch in 1..=opts.epochs {
         let t0 = Instant::now();
         let samples = train(epoch);
+        let data_seconds = t0.elapsed().as_secs_f64();
+        let t_steps = Instant::now();
         let mut idx: Vec<usize> = (0..samples.n()).collect();
         idx.shuffle(&mut shuffle_rng);
         let steps = samples.n().div_ceil(opts.batch.max(1));
@@ -290,6 +299,8 @@ pub fn fit(
             seen += chunk.len();
             step += 1;
         }
+        let step_seconds = t_steps.elapsed().as_secs_f64();
+        let t_val = Instant::now();
         let (val_acc, val_loss) = if val.n() > 0 {
             let logits = predict_all(model, val, 256, &dev)?;
             score(&logits, &val.y, 1.0)
@@ -298,12 +309,16 @@ pub fn fit(
         };
         let entry = EpochLog {
             epoch,
+            samples: seen,
             lr,
             train_loss: loss_sum / seen.max(1) as f64,
             train_accuracy: correct as f64 / seen.max(1) as f64,
             val_loss,
             val_accuracy: val_acc,
             seconds: t0.elapsed().as_secs_f64(),
+            data_seconds,
+            step_seconds,
+            val_seconds: t_val.elapsed().as_secs_f64(),
         };
         if val_acc > best_acc || (val_acc == best_acc && val_loss < best_loss) {
             best_acc = val_acc;

@@ -6,6 +6,8 @@
 
 pub mod data;
 pub mod fit;
+#[cfg(test)]
+mod tests;
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -27,7 +29,7 @@ use super::nn::{TrainRng, seeded_init};
 use super::sttr::Sttr;
 use super::weights::Weights;
 use crate::gesture::Gesture;
-use crate::keypoints::{Frame, Normaliser};
+use crate::keypoints::{Coords, Frame, Normaliser};
 use crate::sdg11::augment::Augment;
 use crate::sdg11::{Clip, Dataset, Recording};
 use data::{Samples, idle_windows};
@@ -71,6 +73,8 @@ pub struct TrainOptions {
     /// Share of the remaining clips used for validation.
     pub val_frac: f64,
     pub augment: Augment,
+    /// Coordinate frame the normaliser standardises in (image: the paper's; body: diver-centred).
+    pub coords: Coords,
     /// Give the sequence models a None class trained on idle windows of the recordings (when any).
     pub sequence_none: bool,
     /// Cap on recording None frames for the MLP, relative to its gesture frames.
@@ -154,14 +158,24 @@ fn write_log(dir: &Path, kind: ModelKind, log: &[EpochLog]) -> Result<String, Tr
     let mut f = std::fs::File::create(&path).map_err(err)?;
     writeln!(
         f,
-        "epoch,lr,train_loss,train_accuracy,val_loss,val_accuracy,seconds"
+        "epoch,lr,train_loss,train_accuracy,val_loss,val_accuracy,seconds,data_seconds,step_seconds,val_seconds,samples"
     )
     .map_err(err)?;
     for e in log {
         writeln!(
             f,
-            "{},{:.6e},{:.5},{:.4},{:.5},{:.4},{:.2}",
-            e.epoch, e.lr, e.train_loss, e.train_accuracy, e.val_loss, e.val_accuracy, e.seconds
+            "{},{:.6e},{:.5},{:.4},{:.5},{:.4},{:.3},{:.3},{:.3},{:.3},{}",
+            e.epoch,
+            e.lr,
+            e.train_loss,
+            e.train_accuracy,
+            e.val_loss,
+            e.val_accuracy,
+            e.seconds,
+            e.data_seconds,
+            e.step_seconds,
+            e.val_seconds,
+            e.samples
         )
         .map_err(err)?;
     }
@@ -220,7 +234,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
         .iter()
         .flat_map(|c| c.frames.iter())
         .chain(train_r.iter().flat_map(|r| r.frames.iter()));
-    let norm = Normaliser::fit(layout, norm_frames)?;
+    let norm = Normaliser::fit_in(layout, opts.coords, norm_frames)?;
 
     let mut meta = BundleMeta::new(layout, window);
     meta.normaliser = Some(norm.clone());
@@ -355,10 +369,8 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
         };
         let log = write_log(out, kind, &result.log)?;
         let epochs_run = result.log.len();
-        let train_samples = match kind {
-            ModelKind::Mlp => None,
-            _ => Some(train_c.len()),
-        };
+        // What one epoch trained on: clips and idle windows for a sequence model, hand frames for the MLP.
+        let train_samples = result.log.last().map_or(0, |e| e.samples);
         weights.insert(kind, weights_of(&varmap, &file)?);
         *meta.entry_mut(kind) = Some(ModelEntry {
             arch: entry_arch,
@@ -370,7 +382,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
             training: Some(Training {
                 seed,
                 epochs_run,
-                train_samples: train_samples.unwrap_or(0),
+                train_samples,
                 optimiser: format!("{:?}", fit_opts.optimiser).to_lowercase(),
                 lr: fit_opts.lr,
                 batch: fit_opts.batch,

@@ -1,0 +1,229 @@
+//! A linear layer as one op with a hand-written backward: `y = act(dropout(x) W^T + b [+ table])`.
+//!
+//! candle's `Linear` is a matmul, a broadcast bias add (whose backward reduces over the batch with a
+//! generic strided sum) and separate activation and dropout ops, each allocating and each adding a
+//! gradient buffer in the backward pass. Here the bias seeds the product's destination, the activation and
+//! the input dropout are applied in the same pass, and the backward pass is three matrix products and one
+//! fixed-order column sum.
+
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Module, Result, Shape, Tensor};
+use candle_nn::VarBuilder;
+
+use super::cpu::{Mask, Mat, column_sums, gemm, slice, tensor, with_values};
+
+/// What the dense op does besides the product.
+#[derive(Debug, Clone, Default)]
+pub struct DenseExtras {
+    /// ReLU on the output.
+    pub relu: bool,
+    /// Dropout on the input (the mask of the input's shape).
+    pub input_mask: Option<Arc<Mask>>,
+    /// Added to output row `r`: row `r % period` of a `(period, out)` table (the positional encoding).
+    pub row_table: Option<Arc<Vec<f32>>>,
+}
+
+struct DenseOp {
+    extras: DenseExtras,
+}
+
+impl DenseOp {
+    /// The input the product sees (after dropout).
+    fn input<'a>(&self, x: &'a [f32], scratch: &'a mut Vec<f32>) -> &'a [f32] {
+        match &self.extras.input_mask {
+            Some(m) => {
+                scratch.resize(x.len(), 0.0);
+                m.apply(x, scratch);
+                scratch
+            }
+            None => x,
+        }
+    }
+}
+
+fn dims(x: &Layout, w: &Layout) -> Result<(usize, usize, usize)> {
+    let (n, k) = w.shape().dims2()?;
+    let xk = x.shape().dims().last().copied().unwrap_or(0);
+    if xk != k {
+        candle_core::bail!("dense: input width {xk} does not match the weight's {k}");
+    }
+    Ok((x.shape().elem_count() / k.max(1), n, k))
+}
+
+impl CustomOp3 for DenseOp {
+    fn name(&self) -> &'static str {
+        "dense"
+    }
+
+    fn cpu_fwd(
+        &self,
+        xs: &CpuStorage,
+        xl: &Layout,
+        ws: &CpuStorage,
+        wl: &Layout,
+        bs: &CpuStorage,
+        bl: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (m, n, k) = dims(xl, wl)?;
+        let x = slice(xs, xl, "dense input")?;
+        let w = slice(ws, wl, "dense weight")?;
+        let b = slice(bs, bl, "dense bias")?;
+        if b.len() != n {
+            candle_core::bail!("dense: bias of {} values for {n} outputs", b.len());
+        }
+        if let Some(mask) = &self.extras.input_mask
+            && mask.bits.len() != x.len()
+        {
+            candle_core::bail!(
+                "dense: dropout mask of {} values for {} inputs",
+                mask.bits.len(),
+                x.len()
+            );
+        }
+        let mut out = vec![0f32; m * n];
+        match &self.extras.row_table {
+            Some(table) => {
+                let period = table.len() / n.max(1);
+                if period == 0 || table.len() != period * n {
+                    candle_core::bail!("dense: row table of {} values for {n} outputs", table.len());
+                }
+                for (r, row) in out.chunks_exact_mut(n).enumerate() {
+                    let t = &table[(r % period) * n..(r % period + 1) * n];
+                    for ((o, &bv), &tv) in row.iter_mut().zip(b).zip(t) {
+                        *o = bv + tv;
+                    }
+                }
+            }
+            None => {
+                for row in out.chunks_exact_mut(n) {
+                    row.copy_from_slice(b);
+                }
+            }
+        }
+        let mut scratch = Vec::new();
+        let xin = self.input(x, &mut scratch);
+        gemm(
+            m,
+            n,
+            k,
+            &mut out,
+            n,
+            true,
+            Mat::rows(xin, k),
+            Mat::cols(w, k),
+            1.0,
+        );
+        if self.extras.relu {
+            for v in &mut out {
+                *v = v.max(0.0);
+            }
+        }
+        let mut shape = xl.shape().dims().to_vec();
+        if let Some(last) = shape.last_mut() {
+            *last = n;
+        }
+        Ok((CpuStorage::F32(out), Shape::from(shape)))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _b: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (n, k) = w.dims2()?;
+        let m = x.elem_count() / k.max(1);
+        let (dx, dw, db) = with_values(grad, |gv| {
+            // Through the ReLU: no gradient where the output was clamped.
+            let masked = if self.extras.relu {
+                Some(with_values(res, |r| {
+                    Ok(gv
+                        .iter()
+                        .zip(r)
+                        .map(|(&g, &y)| if y > 0.0 { g } else { 0.0 })
+                        .collect::<Vec<f32>>())
+                })?)
+            } else {
+                None
+            };
+            let g: &[f32] = masked.as_deref().unwrap_or(gv);
+            let db = column_sums(m, n, |r, acc| {
+                for (a, &v) in acc.iter_mut().zip(&g[r * n..(r + 1) * n]) {
+                    *a += v;
+                }
+            });
+            let dw = with_values(x, |xv| {
+                let mut scratch = Vec::new();
+                let xin = self.input(xv, &mut scratch);
+                let mut dw = vec![0f32; n * k];
+                gemm(
+                    n,
+                    k,
+                    m,
+                    &mut dw,
+                    k,
+                    false,
+                    Mat::cols(g, n),
+                    Mat::rows(xin, k),
+                    1.0,
+                );
+                Ok(dw)
+            })?;
+            let dx = if x.track_op() {
+                Some(with_values(w, |wv| {
+                    let mut dx = vec![0f32; m * k];
+                    gemm(m, k, n, &mut dx, k, false, Mat::rows(g, n), Mat::rows(wv, k), 1.0);
+                    if let Some(mask) = &self.extras.input_mask {
+                        mask.apply_in_place(&mut dx);
+                    }
+                    Ok(dx)
+                })?)
+            } else {
+                None
+            };
+            Ok((dx, dw, db))
+        })?;
+        let dx = dx.map(|v| tensor(v, x.dims())).transpose()?;
+        Ok((dx, Some(tensor(dw, &[n, k])?), Some(tensor(db, &[n])?)))
+    }
+}
+
+/// A linear layer with PyTorch's parameter names (`weight` (out, in), `bias` (out)), run as one fused op.
+pub struct Dense {
+    weight: Tensor,
+    bias: Tensor,
+}
+
+impl Dense {
+    /// Weights from (or, with a `VarMap`, initialised into) `vb`, as `candle_nn::linear`.
+    pub fn new(in_dim: usize, out_dim: usize, vb: VarBuilder) -> Result<Dense> {
+        let l = candle_nn::linear(in_dim, out_dim, vb)?;
+        let bias = match l.bias() {
+            Some(b) => b.clone(),
+            None => candle_core::bail!("dense layer without a bias"),
+        };
+        Ok(Dense {
+            weight: l.weight().clone(),
+            bias,
+        })
+    }
+
+    pub fn from_parts(weight: Tensor, bias: Tensor) -> Dense {
+        Dense { weight, bias }
+    }
+
+    /// `act(dropout(x) W^T + b [+ table])` over the last dimension of `x`.
+    pub fn forward_with(&self, x: &Tensor, extras: DenseExtras) -> Result<Tensor> {
+        x.contiguous()?
+            .apply_op3(&self.weight, &self.bias, DenseOp { extras })
+    }
+}
+
+impl Module for Dense {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_with(x, DenseExtras::default())
+    }
+}

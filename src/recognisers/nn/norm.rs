@@ -1,0 +1,186 @@
+//! LayerNorm as one op with a hand-written backward, optionally fused with the residual connection and
+//! the dropout before it (`LayerNorm(x + dropout(s))`, PyTorch's post-norm encoder layer).
+//!
+//! Composed from candle ops, a LayerNorm is nine elementwise and reduction ops each way; candle-nn's fused
+//! `layer_norm` has no backward pass.
+
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
+
+use super::cpu::{Mask, rows_with_sums, slice, tensor, with_values};
+
+/// Mean and 1/std of one row (biased variance, PyTorch's).
+fn moments(z: &[f32], eps: f32) -> (f32, f32) {
+    let d = z.len() as f32;
+    let mean = z.iter().sum::<f32>() / d;
+    let var = z.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d;
+    (mean, 1.0 / (var + eps).sqrt())
+}
+
+fn normalise_row(z: &[f32], w: &[f32], b: &[f32], eps: f32, out: &mut [f32]) {
+    let (mean, rstd) = moments(z, eps);
+    for (((o, &v), &wv), &bv) in out.iter_mut().zip(z).zip(w).zip(b) {
+        *o = (v - mean) * rstd * wv + bv;
+    }
+}
+
+/// The gradient of one row: `dz` from `dy`, and the row's share of (dw, db) added into `acc` (2d).
+fn backward_row(z: &[f32], w: &[f32], dy: &[f32], eps: f32, dz: &mut [f32], acc: &mut [f32]) {
+    let d = z.len();
+    let (mean, rstd) = moments(z, eps);
+    let (mut a, mut bsum) = (0f32, 0f32);
+    for i in 0..d {
+        let xhat = (z[i] - mean) * rstd;
+        let g = dy[i] * w[i];
+        a += g;
+        bsum += g * xhat;
+        acc[i] += dy[i] * xhat;
+        acc[d + i] += dy[i];
+    }
+    let (a, bsum) = (a / d as f32, bsum / d as f32);
+    for i in 0..d {
+        let xhat = (z[i] - mean) * rstd;
+        dz[i] = rstd * (dy[i] * w[i] - a - xhat * bsum);
+    }
+}
+
+/// `LayerNorm(x [+ dropout(s)])` with weight and bias packed as one (2d) tensor `wb`.
+struct NormOp {
+    eps: f32,
+    /// With a residual: the dropout mask on `s` (none when not training).
+    residual: Option<Option<Arc<Mask>>>,
+}
+
+impl NormOp {
+    /// The row that is normalised: `x` or `x + dropout(s)`.
+    fn input(&self, x: &[f32], s: &[f32], r: usize, d: usize, buf: &mut [f32]) {
+        let xr = &x[r * d..(r + 1) * d];
+        match &self.residual {
+            None => buf.copy_from_slice(xr),
+            Some(mask) => {
+                let sr = &s[r * d..(r + 1) * d];
+                match mask {
+                    Some(m) => {
+                        let bits = &m.bits[r * d..(r + 1) * d];
+                        for (((o, &xv), &sv), &bit) in buf.iter_mut().zip(xr).zip(sr).zip(bits) {
+                            *o = xv + sv * (f32::from(bit) * m.keep);
+                        }
+                    }
+                    None => {
+                        for ((o, &xv), &sv) in buf.iter_mut().zip(xr).zip(sr) {
+                            *o = xv + sv;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl CustomOp3 for NormOp {
+    fn name(&self) -> &'static str {
+        "layer-norm"
+    }
+
+    fn cpu_fwd(
+        &self,
+        xs: &CpuStorage,
+        xl: &Layout,
+        ss: &CpuStorage,
+        sl: &Layout,
+        ws: &CpuStorage,
+        wl: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        use rayon::prelude::*;
+        let x = slice(xs, xl, "layer norm input")?;
+        let s = slice(ss, sl, "layer norm residual")?;
+        let wb = slice(ws, wl, "layer norm parameters")?;
+        let d = wb.len() / 2;
+        if d == 0 || !x.len().is_multiple_of(d) || (self.residual.is_some() && s.len() != x.len()) {
+            candle_core::bail!("layer norm: {} inputs do not fit rows of {d}", x.len());
+        }
+        if let Some(Some(m)) = &self.residual
+            && m.bits.len() != x.len()
+        {
+            candle_core::bail!("layer norm: dropout mask does not match the input");
+        }
+        let (w, b) = wb.split_at(d);
+        let mut out = vec![0f32; x.len()];
+        out.par_chunks_mut(d).with_min_len(64).enumerate().for_each_init(
+            || vec![0f32; d],
+            |buf, (r, o)| {
+                self.input(x, s, r, d, buf);
+                normalise_row(buf, w, b, self.eps, o);
+            },
+        );
+        Ok((CpuStorage::F32(out), xl.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        s: &Tensor,
+        wb: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let d = wb.elem_count() / 2;
+        let rows = x.elem_count() / d;
+        let mut dz = vec![0f32; x.elem_count()];
+        let mut run = |xv: &[f32], sv: &[f32]| {
+            with_values(wb, |wbv| {
+                with_values(grad, |gv| {
+                    let w = &wbv[..d];
+                    Ok(rows_with_sums(rows, d, &mut dz, 2 * d, |r, dzr, acc, buf| {
+                        self.input(xv, sv, r, d, buf);
+                        backward_row(buf, w, &gv[r * d..(r + 1) * d], self.eps, dzr, acc);
+                    }))
+                })
+            })
+        };
+        let dwb = with_values(x, |xv| match self.residual {
+            Some(_) => with_values(s, |sv| run(xv, sv)),
+            None => run(xv, &[]),
+        })?;
+        let ds = match &self.residual {
+            None => None,
+            Some(mask) => {
+                let mut ds = dz.clone();
+                if let Some(m) = mask {
+                    m.apply_in_place(&mut ds);
+                }
+                Some(tensor(ds, s.dims())?)
+            }
+        };
+        Ok((Some(tensor(dz, x.dims())?), ds, Some(tensor(dwb, &[2 * d])?)))
+    }
+}
+
+/// LayerNorm over the last dimension with PyTorch's `weight` and `bias` (biased variance).
+pub fn layer_norm(x: &Tensor, w: &Tensor, b: &Tensor, eps: f32) -> Result<Tensor> {
+    let wb = Tensor::cat(&[w, b], 0)?;
+    let x = x.contiguous()?;
+    // The second operand is unused without a residual; `x` stands in for it.
+    x.apply_op3(&x, &wb, NormOp { eps, residual: None })
+}
+
+/// `LayerNorm(x + dropout(s))`, `mask` the dropout on `s` (none in inference).
+pub fn add_layer_norm(
+    x: &Tensor,
+    s: &Tensor,
+    mask: Option<Arc<Mask>>,
+    w: &Tensor,
+    b: &Tensor,
+    eps: f32,
+) -> Result<Tensor> {
+    let wb = Tensor::cat(&[w, b], 0)?;
+    x.contiguous()?.apply_op3(
+        &s.contiguous()?,
+        &wb,
+        NormOp {
+            eps,
+            residual: Some(mask),
+        },
+    )
+}

@@ -1,0 +1,239 @@
+//! The fused ops against the same computation composed from candle ops: values and gradients.
+
+use std::cell::RefCell;
+use std::sync::Arc;
+
+use candle_core::{D, Device, Result, Tensor, Var};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+
+const TOL: f32 = 1e-4;
+
+fn random(shape: &[usize], seed: u64) -> Tensor {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+}
+
+fn var(shape: &[usize], seed: u64) -> Var {
+    Var::from_tensor(&random(shape, seed)).unwrap()
+}
+
+fn mask_tensor(m: &Mask, shape: &[usize]) -> Tensor {
+    let v: Vec<f32> = m.bits.iter().map(|&b| f32::from(b) * m.keep).collect();
+    Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+}
+
+fn rng(seed: u64) -> TrainRng {
+    RefCell::new(ChaCha8Rng::seed_from_u64(seed))
+}
+
+fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+    assert_eq!(a.dims(), b.dims());
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// `sum(out * r)` for a fixed random `r`, so that every output element gets a distinct gradient.
+fn probe(out: &Tensor) -> Tensor {
+    (out * random(out.dims(), 99)).unwrap().sum_all().unwrap()
+}
+
+/// Values and the gradients of `vars` of `fused` and `composed` agree to `TOL`.
+fn check(vars: &[&Var], fused: impl Fn() -> Result<Tensor>, composed: impl Fn() -> Result<Tensor>) {
+    let (a, b) = (fused().unwrap(), composed().unwrap());
+    assert!(max_diff(&a, &b) < TOL, "values differ by {}", max_diff(&a, &b));
+    let (ga, gb) = (probe(&a).backward().unwrap(), probe(&b).backward().unwrap());
+    for (i, v) in vars.iter().enumerate() {
+        let (x, y) = (ga.get(v.as_tensor()).unwrap(), gb.get(v.as_tensor()).unwrap());
+        let d = max_diff(x, y);
+        assert!(d < TOL, "gradient {i} differs by {d}");
+    }
+}
+
+fn composed_layer_norm(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let mean = x.mean_keepdim(D::Minus1)?;
+    let xc = x.broadcast_sub(&mean)?;
+    let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
+    let xn = xc.broadcast_div(&(var + 1e-5)?.sqrt()?)?;
+    xn.broadcast_mul(w)?.broadcast_add(b)
+}
+
+fn composed_softmax(x: &Tensor) -> Result<Tensor> {
+    let max = x.max_keepdim(D::Minus1)?.detach();
+    let e = x.broadcast_sub(&max)?.exp()?;
+    e.broadcast_div(&e.sum_keepdim(D::Minus1)?)
+}
+
+#[test]
+fn dense_matches_matmul_bias_relu_and_dropout() {
+    let (x, w, b) = (var(&[3, 5, 7], 1), var(&[4, 7], 2), var(&[4], 3));
+    let table = random(&[5, 4], 4);
+    let rows: Vec<f32> = table.flatten_all().unwrap().to_vec1().unwrap();
+    let mask = Arc::new(Mask::draw(&rng(5), 3 * 5 * 7, 0.3));
+    let m = mask_tensor(&mask, &[3, 5, 7]);
+    let fused = || {
+        Dense::from_parts(w.as_tensor().clone(), b.as_tensor().clone()).forward_with(
+            x.as_tensor(),
+            DenseExtras {
+                relu: true,
+                input_mask: Some(mask.clone()),
+                row_table: Some(Arc::new(rows.clone())),
+            },
+        )
+    };
+    let composed = || {
+        let xd = (x.as_tensor() * &m)?;
+        xd.broadcast_matmul(&w.as_tensor().t()?)?
+            .broadcast_add(b.as_tensor())?
+            .broadcast_add(&table)?
+            .relu()
+    };
+    check(&[&x, &w, &b], fused, composed);
+    // Plain, 2-D.
+    let x2 = var(&[6, 7], 6);
+    check(
+        &[&x2, &w, &b],
+        || Dense::from_parts(w.as_tensor().clone(), b.as_tensor().clone()).forward(x2.as_tensor()),
+        || {
+            x2.as_tensor()
+                .matmul(&w.as_tensor().t()?)?
+                .broadcast_add(b.as_tensor())
+        },
+    );
+}
+
+#[test]
+fn layer_norms_match_the_composed_ones() {
+    let (x, s, w, b) = (
+        var(&[2, 5, 8], 7),
+        var(&[2, 5, 8], 8),
+        var(&[8], 9),
+        var(&[8], 10),
+    );
+    check(
+        &[&x, &w, &b],
+        || layer_norm(x.as_tensor(), w.as_tensor(), b.as_tensor(), 1e-5),
+        || composed_layer_norm(x.as_tensor(), w.as_tensor(), b.as_tensor()),
+    );
+    let mask = Arc::new(Mask::draw(&rng(11), 80, 0.25));
+    let m = mask_tensor(&mask, &[2, 5, 8]);
+    check(
+        &[&x, &s, &w, &b],
+        || {
+            add_layer_norm(
+                x.as_tensor(),
+                s.as_tensor(),
+                Some(mask.clone()),
+                w.as_tensor(),
+                b.as_tensor(),
+                1e-5,
+            )
+        },
+        || {
+            let z = (x.as_tensor() + (s.as_tensor() * &m)?)?;
+            composed_layer_norm(&z, w.as_tensor(), b.as_tensor())
+        },
+    );
+    check(
+        &[&x, &s, &w, &b],
+        || {
+            add_layer_norm(
+                x.as_tensor(),
+                s.as_tensor(),
+                None,
+                w.as_tensor(),
+                b.as_tensor(),
+                1e-5,
+            )
+        },
+        || composed_layer_norm(&(x.as_tensor() + s.as_tensor())?, w.as_tensor(), b.as_tensor()),
+    );
+}
+
+/// The attention core as it was composed from candle ops before the fused op.
+fn composed_attention(qkv: &Tensor, heads: usize, mask: Option<&Tensor>) -> Result<Tensor> {
+    let (b, t, d3) = qkv.dims3()?;
+    let d = d3 / 3;
+    let dk = d / heads;
+    let split = |i: usize| -> Result<Tensor> {
+        qkv.narrow(D::Minus1, i * d, d)?
+            .reshape((b, t, heads, dk))?
+            .transpose(1, 2)?
+            .contiguous()
+    };
+    let (q, k, v) = (split(0)?, split(1)?, split(2)?);
+    let q = (q * (1.0 / (dk as f64).sqrt()))?;
+    let att = composed_softmax(&q.matmul(&k.t()?.contiguous()?)?)?;
+    let att = match mask {
+        Some(m) => (att * m)?,
+        None => att,
+    };
+    att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))
+}
+
+#[test]
+fn attention_matches_the_composed_one() {
+    let (b, t, d, heads) = (3, 7, 8, 2);
+    let qkv = var(&[b, t, 3 * d], 12);
+    let mask = Arc::new(Mask::draw(&rng(13), b * heads * t * t, 0.2));
+    let m = mask_tensor(&mask, &[b, heads, t, t]);
+    check(
+        &[&qkv],
+        || attention(qkv.as_tensor(), heads, Some(mask.clone())),
+        || composed_attention(qkv.as_tensor(), heads, Some(&m)),
+    );
+    check(
+        &[&qkv],
+        || attention(qkv.as_tensor(), heads, None),
+        || composed_attention(qkv.as_tensor(), heads, None),
+    );
+    // Without kept probabilities the backward pass recomputes them.
+    check(
+        &[&qkv],
+        || attention::attention_keeping(qkv.as_tensor(), heads, Some(mask.clone()), false),
+        || composed_attention(qkv.as_tensor(), heads, Some(&m)),
+    );
+}
+
+#[test]
+fn dropout_masks_are_seeded_scaled_and_near_p() {
+    let a = Mask::draw(&rng(1), 100_000, 0.1);
+    let b = Mask::draw(&rng(1), 100_000, 0.1);
+    assert_eq!(a.bits, b.bits);
+    let dropped = a.bits.iter().filter(|&&v| v == 0).count() as f64 / 1e5;
+    assert!((dropped - 0.1).abs() < 0.005, "dropped share {dropped}");
+    assert!((a.keep - 1.0 / 0.9).abs() < 1e-6);
+    let x = var(&[4, 25], 15);
+    let mask = Arc::new(Mask::draw(&rng(2), 100, 0.5));
+    let m = mask_tensor(&mask, &[4, 25]);
+    check(
+        &[&x],
+        || apply_dropout(x.as_tensor(), Some(mask.clone())),
+        || x.as_tensor() * &m,
+    );
+}
+
+#[test]
+fn the_softmax_exponential_is_within_a_few_ulp() {
+    let mut worst = 0f32;
+    for i in 0..=200_000 {
+        let x = -87.0 * i as f32 / 200_000.0;
+        let (a, b) = (cpu::exp_nonpositive(x), x.exp());
+        worst = worst.max((a - b).abs() / b);
+    }
+    assert!(worst < 5e-7, "relative error {worst}");
+    assert_eq!(cpu::exp_nonpositive(0.0), 1.0);
+    assert!(cpu::exp_nonpositive(-1000.0) < 1e-37);
+}
