@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use diverlink::keypoints::Layout;
 use diverlink::recognisers::torch_import::{self, OnnxImportOptions};
 use diverlink::recognisers::{Bundle, ModelKind};
 
@@ -50,17 +49,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let layout = Layout::from_len(args.features).ok_or_else(|| {
-        anyhow::anyhow!(
-            "--features must be 225 (holistic) or 126 (hands), got {}",
-            args.features
-        )
-    })?;
-    let norm = args
-        .norm
-        .as_deref()
-        .map(|p| torch_import::read_norm_npz(p, layout))
-        .transpose()?;
+    let (layout, norm) = super::import_torch::layout_and_norm(args.features, args.norm.as_deref())?;
     let opts = OnnxImportOptions {
         kind: args.kind,
         features: args.features,

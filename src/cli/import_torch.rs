@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use diverlink::keypoints::Layout;
+use diverlink::keypoints::{Layout, Normaliser};
 use diverlink::recognisers::torch_import::{self, ImportOptions};
 use diverlink::recognisers::{Bundle, SttrPreset};
 
@@ -30,17 +30,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let layout = Layout::from_len(args.features).ok_or_else(|| {
-        anyhow::anyhow!(
-            "--features must be 225 (holistic) or 126 (hands), got {}",
-            args.features
-        )
-    })?;
-    let norm = args
-        .norm
-        .as_deref()
-        .map(|p| torch_import::read_norm_npz(p, layout))
-        .transpose()?;
+    let (layout, norm) = layout_and_norm(args.features, args.norm.as_deref())?;
     let opts = ImportOptions {
         preset: args.preset,
         features: args.features,
@@ -64,4 +54,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &bundle.hash()[..16]
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The layout `--features` names and the normalisation statistics of `--norm`, shared by the import
+/// commands.
+pub(super) fn layout_and_norm(
+    features: usize,
+    norm: Option<&std::path::Path>,
+) -> anyhow::Result<(Layout, Option<Normaliser>)> {
+    let layout = Layout::from_len(features)
+        .ok_or_else(|| anyhow::anyhow!("--features must be 225 (holistic) or 126 (hands), got {features}"))?;
+    let norm = norm.map(|p| torch_import::read_norm_npz(p, layout)).transpose()?;
+    Ok((layout, norm))
 }
