@@ -26,20 +26,7 @@ import torch
 import torch.nn as nn
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from make_torch_fixture import ActionTransformer  # noqa: E402
-
-
-class Mlp(nn.Module):
-    def __init__(self, widths):
-        super().__init__()
-        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
-
-    def forward(self, x):
-        for i, layer in enumerate(self.layers):
-            x = layer(x)
-            if i + 1 < len(self.layers):
-                x = torch.relu(x)
-        return x
+from make_torch_fixture import ActionTransformer, FrameMlp as Mlp  # noqa: E402
 
 
 class Lstm(nn.Module):
