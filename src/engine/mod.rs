@@ -289,29 +289,31 @@ impl Engine {
         out: &mut [f32],
         non_finite: &mut u64,
     ) -> Presence {
-        out.fill(0.0);
-        let mut present = [false; 3];
         let mut usable = [None; 3];
         for (slot, part) in Part::ALL.iter().enumerate() {
-            let (Some(dst), Some(src)) = (layout.range(*part), frame.part(*part)) else {
+            let (Some(_), Some(src)) = (layout.range(*part), frame.part(*part)) else {
                 continue;
             };
             if src.iter().any(|v| !v.is_finite()) {
                 *non_finite += 1;
                 continue;
             }
-            if normaliser.is_none() {
-                out[dst].copy_from_slice(src);
-            }
             usable[slot] = Some(src);
-            present[slot] = true;
         }
-        // The normaliser sees all usable parts at once: in the body frame a hand's wrist is placed
-        // relative to the pose's shoulders.
-        if let Some(n) = normaliser {
-            n.apply_parts_into(usable, out);
+        match normaliser {
+            // The normaliser sees all usable parts at once: in the body frame a hand's wrist is placed
+            // relative to the pose's shoulders.
+            Some(n) => n.apply_parts_into(usable, out),
+            None => {
+                out.fill(0.0);
+                for (part, src) in Part::ALL.iter().zip(usable) {
+                    if let (Some(dst), Some(src)) = (layout.range(*part), src) {
+                        out[dst].copy_from_slice(src);
+                    }
+                }
+            }
         }
-        present
+        usable.map(|u| u.is_some())
     }
 
     fn frame_span(&self) -> Range<u64> {
