@@ -179,25 +179,10 @@ impl Normaliser {
     /// hand, right hand; `None` when missing or not to be used), which may come from a frame of another
     /// layout (holistic data for a hands model). Allocation-free, for the engine's hot path.
     pub fn apply_parts_into(&self, parts: [Option<&[f32]>; 3], out: &mut [f32]) {
-        match self.coords {
-            Coords::Image => {
-                out.fill(0.0);
-                for (part, src) in Part::ALL.iter().zip(parts) {
-                    let (Some(range), Some(src)) = (self.layout.range(*part), src) else {
-                        continue;
-                    };
-                    for ((o, v), i) in out[range.clone()].iter_mut().zip(src).zip(range) {
-                        *o = (v - self.mean[i]) / self.std[i];
-                    }
-                }
-            }
-            Coords::Body => {
-                out.fill(0.0);
-                body_features(self.layout, parts, |i, v| {
-                    out[i] = (v - self.mean[i]) / self.std[i]
-                });
-            }
-        }
+        out.fill(0.0);
+        features(self.layout, self.coords, parts, |i, v| {
+            out[i] = (v - self.mean[i]) / self.std[i]
+        });
     }
 
     /// The normalised values of a frame.
@@ -222,10 +207,15 @@ fn transform_into(
 ) {
     out.fill(0.0);
     defined.fill(false);
-    let mut emit = |i: usize, v: f32| {
+    features(layout, coords, parts, |i, v| {
         out[i] = v;
         defined[i] = true;
-    };
+    });
+}
+
+/// Calls `emit(index, value)` for every feature of `parts` defined in `coords` (layout indices, before
+/// standardising).
+fn features(layout: Layout, coords: Coords, parts: [Option<&[f32]>; 3], mut emit: impl FnMut(usize, f32)) {
     match coords {
         Coords::Image => {
             for (part, src) in Part::ALL.iter().zip(parts) {
