@@ -13,7 +13,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   echo "setup: creating $VENV with $($PY --version)"
   "$PY" -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-cache-dir \
   "onnxruntime==1.31.1" "pymavlink==2.4.50" "numpy>=1.26"
 
 ORT_LIB=$("$VENV/bin/python" - <<'PY'

@@ -10,7 +10,8 @@ ai-edge-litert). Steps per model:
      compare every output (max abs diff against a tolerance relative to the output's magnitude);
   5. record size, sha256 and the source version in manifest.json.
 A model whose ONNX file exists, matches the manifest's sha256 and was checked is skipped (idempotent).
-Exit status 1 names every model that failed and why.
+Exit status 1 names every model that failed and why. `--check-only --out DIR` converts nothing: it exits 0
+when every model in DIR is up to date, so set-up can skip installing the converter (it needs only numpy).
 """
 
 import argparse
@@ -150,28 +151,53 @@ def check(tflite_path, onnx_path, value_range):
     }
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--mediapipe-modules", required=True, help="site-packages/mediapipe/modules of 0.10.18")
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--work", required=True, help="scratch folder for .tflite copies")
-    args = ap.parse_args()
-    os.makedirs(args.out, exist_ok=True)
-    os.makedirs(args.work, exist_ok=True)
-    manifest_path = os.path.join(args.out, "manifest.json")
-    manifest = {}
+def up_to_date(entries, out, name):
+    old = entries.get(name)
+    onnx_path = os.path.join(out, name + ".onnx")
+    return bool(old and os.path.exists(onnx_path) and old.get("sha256") == sha256(onnx_path) and old.get("checked"))
+
+
+def read_manifest(out):
+    manifest_path = os.path.join(out, "manifest.json")
     if os.path.exists(manifest_path):
         try:
             manifest = json.load(open(manifest_path))
         except ValueError:
-            manifest = {}
-    entries = manifest.get("models", {})
+            return {}
+        if manifest.get("mediapipe_version") == MEDIAPIPE_VERSION and manifest.get("opset") == OPSET:
+            return manifest.get("models", {})
+    return {}
+
+
+def check_only(out):
+    entries = read_manifest(out)
+    stale = [name for name in MODELS if not up_to_date(entries, out, name)]
+    if stale:
+        print("convert_models: not up to date: " + ", ".join(stale))
+        return 1
+    return 0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--mediapipe-modules", help="site-packages/mediapipe/modules of 0.10.18")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--work", help="scratch folder for .tflite copies")
+    ap.add_argument("--check-only", action="store_true", help="exit 0 when every model is up to date")
+    args = ap.parse_args()
+    if args.check_only:
+        return check_only(args.out)
+    if not args.mediapipe_modules or not args.work:
+        ap.error("--mediapipe-modules and --work are required unless --check-only")
+    os.makedirs(args.out, exist_ok=True)
+    os.makedirs(args.work, exist_ok=True)
+    manifest_path = os.path.join(args.out, "manifest.json")
+    entries = read_manifest(args.out)
     failed = []
     for name, (rel, value_range) in MODELS.items():
         onnx_path = os.path.join(args.out, name + ".onnx")
-        old = entries.get(name)
-        if old and os.path.exists(onnx_path) and old.get("sha256") == sha256(onnx_path) and old.get("checked"):
-            print(f"  {name}: up to date ({old['bytes']} bytes)")
+        if up_to_date(entries, args.out, name):
+            print(f"  {name}: up to date ({entries[name]['bytes']} bytes)")
             continue
         t0 = time.time()
         try:
