@@ -75,19 +75,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &torch_import::onnx_graphs(args.kind, &args.model),
     )?;
     let bundle = Bundle::load(&args.out)?;
-    println!(
-        "imported {} (ONNX, as the {}, {} classes, {} layout{}) into {}  sha256 {}",
-        args.model.display(),
-        args.kind.name(),
-        bundle.model_classes(args.kind).map_or(0, <[_]>::len),
-        layout.name(),
-        if bundle.normaliser().is_some() {
-            ", with normalisation"
-        } else {
-            ""
-        },
-        args.out.display(),
-        &bundle.hash()[..16]
-    );
+    let what = format!("ONNX, as the {}", args.kind.name());
+    let classes = bundle.model_classes(args.kind).map_or(0, <[_]>::len);
+    super::import_torch::report_import(&args.model, &what, classes, layout, &bundle);
     Ok(ExitCode::SUCCESS)
 }

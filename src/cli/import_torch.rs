@@ -1,6 +1,6 @@
 //! `diverlink import-torch`: an ST-TR state dict saved from PyTorch (safetensors) into a bundle.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use diverlink::keypoints::{Layout, Normaliser};
@@ -39,28 +39,32 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (meta, weights) = torch_import::import_sttr(&args.weights, &opts, norm)?;
     Bundle::write(&args.out, &meta, &torch_import::weights_map(weights))?;
     let bundle = Bundle::load(&args.out)?;
+    let what = format!("{} preset", args.preset.name());
+    report_import(&args.weights, &what, bundle.classes().len(), layout, &bundle);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The line both import commands end with: what was imported, as what, and the written bundle's hash.
+pub(super) fn report_import(source: &Path, what: &str, classes: usize, layout: Layout, bundle: &Bundle) {
     println!(
-        "imported {} ({} preset, {} classes, {} layout{}) into {}  sha256 {}",
-        args.weights.display(),
-        args.preset.name(),
-        bundle.classes().len(),
+        "imported {} ({what}, {classes} classes, {} layout{}) into {}  sha256 {}",
+        source.display(),
         layout.name(),
         if bundle.normaliser().is_some() {
             ", with normalisation"
         } else {
             ""
         },
-        args.out.display(),
+        bundle.dir.display(),
         &bundle.hash()[..16]
     );
-    Ok(ExitCode::SUCCESS)
 }
 
 /// The layout `--features` names and the normalisation statistics of `--norm`, shared by the import
 /// commands.
 pub(super) fn layout_and_norm(
     features: usize,
-    norm: Option<&std::path::Path>,
+    norm: Option<&Path>,
 ) -> anyhow::Result<(Layout, Option<Normaliser>)> {
     let layout = Layout::from_len(features)
         .ok_or_else(|| anyhow::anyhow!("--features must be 225 (holistic) or 126 (hands), got {features}"))?;

@@ -79,19 +79,8 @@ pub fn time_parallel<F: FnMut() + Send>(opts: &BenchOptions, make: impl Fn() -> 
     let all: Vec<Latency> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..opts.threads)
             .map(|_| {
-                let mut f = make();
-                s.spawn(move || {
-                    for _ in 0..opts.warmup {
-                        f();
-                    }
-                    let mut us = Vec::with_capacity(opts.calls);
-                    for _ in 0..opts.calls {
-                        let t = Instant::now();
-                        f();
-                        us.push(t.elapsed().as_secs_f64() * 1e6);
-                    }
-                    summarise(us)
-                })
+                let f = make();
+                s.spawn(move || time_calls(opts.warmup, opts.calls, f))
             })
             .collect();
         handles

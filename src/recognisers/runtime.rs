@@ -78,3 +78,23 @@ macro_rules! sequence_classifier {
     };
 }
 use sequence_classifier;
+
+/// `with_isa` / `isa` for a runner with an `isa: Isa` field (every runner: the kernels take the path on
+/// each call).
+macro_rules! isa_choice {
+    ($ty:ty) => {
+        impl $ty {
+            /// Run on instruction-set path `isa` (lowered to what the CPU has) instead of the best one.
+            pub fn with_isa(mut self, isa: $crate::recognisers::kernels::Isa) -> Self {
+                self.isa = isa.clamp();
+                self
+            }
+
+            /// The instruction-set path the runner uses.
+            pub fn isa(&self) -> $crate::recognisers::kernels::Isa {
+                self.isa
+            }
+        }
+    };
+}
+use isa_choice;

@@ -1,6 +1,6 @@
 //! The LSTM baseline for one window at a time.
 
-use super::{SeqShape, sequence_classifier};
+use super::{SeqShape, isa_choice, sequence_classifier};
 use crate::recognisers::config::LstmConfig;
 use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, RowBlocks, gemm, gemm_ordered, lstm_cell};
 use crate::recognisers::weights::{Weights, WeightsError};
@@ -71,16 +71,6 @@ impl LstmRunner {
         })
     }
 
-    /// Run on instruction-set path `isa` (lowered to what the CPU has) instead of the best one.
-    pub fn with_isa(mut self, isa: Isa) -> LstmRunner {
-        self.isa = isa.clamp();
-        self
-    }
-
-    pub fn isa(&self) -> Isa {
-        self.isa
-    }
-
     fn forward(&mut self, window: &[f32], out: &mut [f32]) {
         let isa = self.isa;
         let (t, f, hd) = (self.cfg.window, self.cfg.features, self.cfg.hidden);
@@ -138,3 +128,4 @@ impl LstmRunner {
 }
 
 sequence_classifier!(LstmRunner);
+isa_choice!(LstmRunner);

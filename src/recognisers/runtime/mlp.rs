@@ -1,6 +1,6 @@
 //! The per-frame MLP for one frame at a time.
 
-use super::{check_len, layout_of};
+use super::{check_len, isa_choice, layout_of};
 use crate::keypoints::Layout;
 use crate::recognisers::config::MlpConfig;
 use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, gemm};
@@ -39,13 +39,9 @@ impl MlpRunner {
             b: vec![0.0; widest],
         })
     }
-
-    /// Run on instruction-set path `isa` (lowered to what the CPU has) instead of the best one.
-    pub fn with_isa(mut self, isa: Isa) -> MlpRunner {
-        self.isa = isa.clamp();
-        self
-    }
 }
+
+isa_choice!(MlpRunner);
 
 impl FrameClassifier for MlpRunner {
     fn layout(&self) -> Layout {

@@ -1,7 +1,7 @@
 //! The ST-TR for one window at a time.
 
 use super::attention::Attention;
-use super::{SeqShape, sequence_classifier};
+use super::{SeqShape, isa_choice, sequence_classifier};
 use crate::recognisers::config::{Pooling, SttrConfig, positional_encoding};
 use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, add_rows, gemm, layer_norm, layer_norm_into};
 use crate::recognisers::weights::{Weights, WeightsError};
@@ -119,16 +119,6 @@ impl SttrRunner {
         &self.cfg
     }
 
-    /// Run on instruction-set path `isa` (lowered to what the CPU has) instead of the best one.
-    pub fn with_isa(mut self, isa: Isa) -> SttrRunner {
-        self.isa = isa.clamp();
-        self
-    }
-
-    pub fn isa(&self) -> Isa {
-        self.isa
-    }
-
     fn forward(&mut self, window: &[f32], out: &mut [f32]) {
         let isa = self.isa;
         let (d, ffw, eps) = (self.cfg.d_model, self.cfg.ff, self.cfg.layer_norm_eps);
@@ -215,3 +205,4 @@ impl SttrRunner {
 }
 
 sequence_classifier!(SttrRunner);
+isa_choice!(SttrRunner);
