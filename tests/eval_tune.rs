@@ -35,16 +35,7 @@ fn tune_writes_a_valid_config_with_its_provenance() {
     synth::generate(&data, &opts).unwrap();
     let out = tmp.path().join("tuned.toml");
     let holistic = data.join("holistic");
-    let run = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-        .args([
-            "tune",
-            "--data",
-            holistic.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .expect("run diverlink tune");
+    let run = tune(&holistic, &out);
     assert!(
         run.status.success(),
         "tune failed:\n{}\n{}",

@@ -10,14 +10,10 @@ use std::time::{Duration, Instant};
 
 use diverlink::ardusub::{Link, LinkError, Mode, Options, signing::SigningKey};
 use diverlink::fsm::{Command, Event, Gesture, Mission, MissionConfig, Operator};
-use peer::{Peer, Record, Transcript, free_udp_port, median_gap, unix_now};
+use peer::{Peer, Transcript, free_udp_port, median_gap, unix_now};
 
 fn udpout(peer: &Peer) -> String {
     format!("udpout:127.0.0.1:{}", peer.port)
-}
-
-fn is_neutral(r: &Record) -> bool {
-    r.int("x") == 0 && r.int("y") == 0 && r.int("z") == 500 && r.int("r") == 0
 }
 
 /// Every MANUAL_CONTROL in range, addressed to vehicle 1 with no buttons pressed.
@@ -114,7 +110,7 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     );
 
     // The motion itself: x forward, y left, z up outside the dead zone, r anticlockwise.
-    let moving: Vec<_> = mcs.iter().filter(|r| !is_neutral(r)).collect();
+    let moving: Vec<_> = mcs.iter().filter(|r| !r.is_neutral()).collect();
     assert!(
         moving.len() >= 18,
         "only {} motion messages in 1.2 s at 20 Hz",
@@ -131,11 +127,11 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     assert!(
         mcs.iter()
             .take_while(|r| r.t < moving[0].t)
-            .all(|r| is_neutral(r))
+            .all(|r| r.is_neutral())
     );
     let first_neutral = mcs
         .iter()
-        .find(|r| r.t > stop_at && is_neutral(r))
+        .find(|r| r.t > stop_at && r.is_neutral())
         .expect("neutral after STOP");
     let last_motion = moving.last().unwrap();
     assert!(
@@ -150,24 +146,11 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     assert!(
         mcs.iter()
             .filter(|r| r.t > first_neutral.t)
-            .all(|r| is_neutral(r))
+            .all(|r| r.is_neutral())
     );
 
     // The commands, in order: arm, ALT_HOLD, disarm.
-    let cmds: Vec<(i64, i64, i64)> = t
-        .gcs("COMMAND_LONG")
-        .iter()
-        .map(|r| {
-            (
-                r.int("command"),
-                r.float("param1") as i64,
-                r.float("param2") as i64,
-            )
-        })
-        .collect();
-    let mut dedup = cmds.clone();
-    dedup.dedup();
-    assert_eq!(dedup, vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)], "{cmds:?}");
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
 }
 
 #[test]
@@ -239,7 +222,7 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
         "the link stopped sending after link loss ({} messages)",
         after.len()
     );
-    assert!(after.iter().all(|r| is_neutral(r)), "motion after link loss");
+    assert!(after.iter().all(|r| r.is_neutral()), "motion after link loss");
     // The stream kept its rate through the loss (10 Hz).
     let gap = median_gap(&mcs.iter().map(|r| r.t).collect::<Vec<_>>());
     assert!((0.09..=0.11).contains(&gap), "{gap}");
@@ -272,7 +255,7 @@ fn the_link_fails_safe_on_its_own_when_the_caller_stops() {
         last <= 0.3 + 0.06,
         "still turning {last:.3} s after the last update"
     );
-    assert!(mcs.iter().filter(|r| r.t > set_at + 0.4).all(|r| is_neutral(r)));
+    assert!(mcs.iter().filter(|r| r.t > set_at + 0.4).all(|r| r.is_neutral()));
     assert!(stats.failsafe_neutral_sent >= 10, "{stats:?}");
 }
 
@@ -368,7 +351,7 @@ fn a_listener_that_is_not_a_vehicle_gets_neutral_and_no_vehicle_is_an_error() {
     let mcs = t.gcs("MANUAL_CONTROL");
     assert!(mcs.len() >= 8, "{}", mcs.len());
     assert!(
-        mcs.iter().all(|r| is_neutral(r)),
+        mcs.iter().all(|r| r.is_neutral()),
         "motion sent to a vehicle never seen"
     );
     assert!(t.gcs("HEARTBEAT").len() >= 2);
@@ -413,7 +396,7 @@ fn tcpout_reaches_a_tcp_vehicle() {
     link.close();
     let t = peer.finish();
     assert!(t.gcs("MANUAL_CONTROL").len() >= 4);
-    assert!(t.gcs("MANUAL_CONTROL").iter().all(|r| is_neutral(r)));
+    assert!(t.gcs("MANUAL_CONTROL").iter().all(|r| r.is_neutral()));
 }
 
 fn key_file(dir: &tempfile::TempDir, key: &SigningKey) -> std::path::PathBuf {

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::sdg11::write_array_npy;
 use peer::{Peer, Record, Transcript, median_gap};
-use run_common::{FPS, assert_in_range, bin, commands, is_neutral, read_log, run, text};
+use run_common::{FPS, assert_in_range, bin, logged_sticks, read_log, run, text};
 
 /// A diver whose pose fills the box [0.35, 0.65]²: centred, size 0.30 (the mission's follow target), so
 /// the box controller asks for no motion and Approach hands over to Engaged at once.
@@ -123,7 +123,7 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     assert_in_range(&t);
 
     // Arm, ALT_HOLD, then disarm at the end.
-    assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
     // Search turns right in place, Approach/Engaged hold (diver centred at the target size), ASCEND
     // confirmed by OKAY rises outside the ALT_HOLD dead zone, STOP holds.
     assert_eq!(
@@ -183,7 +183,7 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     assert_eq!(stop["sticks"]["z"], 500);
     let first_neutral = mcs
         .iter()
-        .find(|r| r.t >= stop_wall && is_neutral(r))
+        .find(|r| r.t >= stop_wall && r.is_neutral())
         .expect("neutral after STOP");
     assert!(
         first_neutral.t - stop_wall <= 0.070,
@@ -193,23 +193,15 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     assert!(
         mcs.iter()
             .filter(|r| r.t > stop_wall + 0.01)
-            .all(|r| is_neutral(r)),
+            .all(|r| r.is_neutral()),
         "motion after STOP"
     );
     // Every stick value pymavlink decoded is one the log says was commanded.
-    let logged: Vec<(i64, i64, i64, i64)> = entries
-        .iter()
-        .filter(|e| e["kind"] == "command")
-        .map(|e| {
-            let s = &e["sticks"];
-            let g = |k: &str| s[k].as_i64().unwrap();
-            (g("x"), g("y"), g("z"), g("r"))
-        })
-        .collect();
+    let logged = logged_sticks(&entries);
     for r in &mcs {
-        let v = (r.int("x"), r.int("y"), r.int("z"), r.int("r"));
+        let v = r.sticks();
         assert!(
-            v == (0, 0, 500, 0) || logged.contains(&v),
+            r.is_neutral() || logged.contains(&v),
             "{v:?} sent but never logged"
         );
     }
@@ -282,7 +274,7 @@ fn a_vehicle_that_falls_silent_sends_the_mission_to_failsafe_and_the_link_to_neu
         "the link must keep sending after link loss: {}",
         after.len()
     );
-    assert!(after.iter().all(|r| is_neutral(r)), "motion after link loss");
+    assert!(after.iter().all(|r| r.is_neutral()), "motion after link loss");
 }
 
 #[test]
@@ -360,7 +352,7 @@ fn ctrl_c_stops_neutral_and_disarms() {
     let t = peer.finish();
     assert_eq!(out.status.code(), Some(130), "{}", text(&out));
     assert_eq!(
-        commands(&t),
+        t.commands(),
         vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)],
         "disarmed on Ctrl-C"
     );
@@ -376,7 +368,9 @@ fn ctrl_c_stops_neutral_and_disarms() {
         .map(|r| r.t)
         .unwrap();
     assert!(
-        mcs.iter().filter(|r| r.t >= disarm - 0.05).all(|r| is_neutral(r)),
+        mcs.iter()
+            .filter(|r| r.t >= disarm - 0.05)
+            .all(|r| r.is_neutral()),
         "neutral before disarm"
     );
     assert!(

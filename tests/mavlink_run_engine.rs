@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use diverlink::keypoints::Layout;
 use peer::Peer;
-use run_common::{FPS, assert_in_range, commands, is_neutral, read_log, run, text};
+use run_common::{FPS, assert_in_range, logged_sticks, read_log, run, text};
 use serde_json::Value;
 
 /// Seed of the synthetic recording. The generator is a pure function of the seed, the class and the
@@ -98,7 +98,7 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     let t = peer.finish();
     assert!(out.status.success(), "{}", text(&out));
     assert_in_range(&t);
-    assert_eq!(commands(&t), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
 
     let entries = read_log(&log);
     let start = entries
@@ -133,20 +133,12 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     );
 
     // What pymavlink decoded is what the log says was commanded, in the same order.
-    let logged: Vec<(i64, i64, i64, i64)> = entries
-        .iter()
-        .filter(|e| e["kind"] == "command")
-        .map(|e| {
-            let s = &e["sticks"];
-            let g = |k: &str| s[k].as_i64().unwrap();
-            (g("x"), g("y"), g("z"), g("r"))
-        })
-        .collect();
+    let logged = logged_sticks(&entries);
     let mcs = t.gcs("MANUAL_CONTROL");
     let mut at = 0;
     for r in &mcs {
-        let v = (r.int("x"), r.int("y"), r.int("z"), r.int("r"));
-        if v == (0, 0, 500, 0) {
+        let v = r.sticks();
+        if r.is_neutral() {
             // Neutral may also be the link's own: before the run, or its fail-safe when a slow engine
             // step (debug build, busy machine) leaves the command older than command_timeout.
             continue;
@@ -183,11 +175,11 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
         .find(|r| r.t >= wall)
         .expect("no MANUAL_CONTROL after STOP");
     assert!(
-        is_neutral(after) && after.t - wall <= 0.050 + 0.020,
+        after.is_neutral() && after.t - wall <= 0.050 + 0.020,
         "{after:?} {:.3} s after STOP",
         after.t - wall
     );
-    let moving: Vec<_> = mcs.iter().filter(|r| r.t >= wall && !is_neutral(r)).collect();
+    let moving: Vec<_> = mcs.iter().filter(|r| r.t >= wall && !r.is_neutral()).collect();
     assert!(moving.is_empty(), "motion after STOP: {moving:?}");
     let t_stop = first["t"].as_f64().unwrap();
     let logged_motion: Vec<&Value> = entries
@@ -203,5 +195,5 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     let end = entries.last().unwrap();
     assert_eq!(end["reason"], "finished");
     let last = mcs.last().unwrap();
-    assert!(is_neutral(last), "{last:?}");
+    assert!(last.is_neutral(), "{last:?}");
 }

@@ -194,53 +194,23 @@ fn bad_onnx_models_and_bundles_are_refused_naming_the_file() {
 
     // import-onnx checks the graph before writing anything.
     let out_dir = tmp.path().join("never");
-    let msg = failed(diverlink(&[
-        "import-onnx",
-        "--model",
-        s(&fixture("authors-demo.onnx")),
-        "--features",
-        "225",
-        "--out",
-        s(&out_dir),
-    ]));
+    let refused = |model: &Path, extra: &[&str]| {
+        let mut args = vec!["import-onnx", "--model", s(model), "--features", "225"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", s(&out_dir)]);
+        failed(diverlink(&args))
+    };
+    let msg = refused(&fixture("authors-demo.onnx"), &[]);
     assert!(
         msg.contains("authors-demo.onnx") && msg.contains("(?, 60, 126)") && msg.contains("(N, 60, 225)"),
         "{msg}"
     );
     assert!(!out_dir.exists());
-    let msg = failed(diverlink(&[
-        "import-onnx",
-        "--model",
-        s(&fixture("paper.onnx")),
-        "--features",
-        "225",
-        "--classes",
-        "12",
-        "--out",
-        s(&out_dir),
-    ]));
+    let msg = refused(&fixture("paper.onnx"), &["--classes", "12"]);
     assert!(msg.contains("paper.onnx") && msg.contains("12 classes"), "{msg}");
-    let msg = failed(diverlink(&[
-        "import-onnx",
-        "--model",
-        s(&fixture("paper.onnx")),
-        "--kind",
-        "mlp",
-        "--features",
-        "225",
-        "--out",
-        s(&out_dir),
-    ]));
+    let msg = refused(&fixture("paper.onnx"), &["--kind", "mlp"]);
     assert!(msg.contains("paper.onnx") && msg.contains("(N, 225)"), "{msg}");
-    let msg = failed(diverlink(&[
-        "import-onnx",
-        "--model",
-        s(&tmp.path().join("absent.onnx")),
-        "--features",
-        "225",
-        "--out",
-        s(&out_dir),
-    ]));
+    let msg = refused(&tmp.path().join("absent.onnx"), &[]);
     assert!(msg.contains("absent.onnx"), "{msg}");
 
     // Wrong class count in the metadata.

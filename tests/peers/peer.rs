@@ -56,6 +56,16 @@ impl Record {
     pub fn float(&self, field: &str) -> f64 {
         self.fields.get(field).and_then(Value::as_f64).unwrap_or(f64::NAN)
     }
+
+    /// A MANUAL_CONTROL's sticks (x, y, z, r).
+    pub fn sticks(&self) -> (i64, i64, i64, i64) {
+        (self.int("x"), self.int("y"), self.int("z"), self.int("r"))
+    }
+
+    /// A MANUAL_CONTROL with centred sticks and neutral heave (z = 500).
+    pub fn is_neutral(&self) -> bool {
+        self.sticks() == (0, 0, 500, 0)
+    }
 }
 
 /// What the peer wrote when it finished.
@@ -74,6 +84,23 @@ impl Transcript {
             .iter()
             .filter(|r| r.kind == kind && r.src_system == 255)
             .collect()
+    }
+
+    /// Our COMMAND_LONGs as (command, param1, param2), in order, repeats (retries) merged.
+    pub fn commands(&self) -> Vec<(i64, i64, i64)> {
+        let mut c: Vec<_> = self
+            .gcs("COMMAND_LONG")
+            .iter()
+            .map(|r| {
+                (
+                    r.int("command"),
+                    r.float("param1") as i64,
+                    r.float("param2") as i64,
+                )
+            })
+            .collect();
+        c.dedup();
+        c
     }
 }
 

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::peer::{Record, Transcript};
+use crate::peer::Transcript;
 
 pub const FPS: f64 = 30.0;
 
@@ -51,24 +51,17 @@ pub fn text(o: &Output) -> String {
     )
 }
 
-pub fn is_neutral(r: &Record) -> bool {
-    r.int("x") == 0 && r.int("y") == 0 && r.int("z") == 500 && r.int("r") == 0
-}
-
-pub fn commands(t: &Transcript) -> Vec<(i64, i64, i64)> {
-    let mut c: Vec<_> = t
-        .gcs("COMMAND_LONG")
+/// The stick values the run log says were commanded, in order.
+pub fn logged_sticks(entries: &[Value]) -> Vec<(i64, i64, i64, i64)> {
+    entries
         .iter()
-        .map(|r| {
-            (
-                r.int("command"),
-                r.float("param1") as i64,
-                r.float("param2") as i64,
-            )
+        .filter(|e| e["kind"] == "command")
+        .map(|e| {
+            let s = &e["sticks"];
+            let g = |k: &str| s[k].as_i64().unwrap();
+            (g("x"), g("y"), g("z"), g("r"))
         })
-        .collect();
-    c.dedup();
-    c
+        .collect()
 }
 
 pub fn assert_in_range(t: &Transcript) {
