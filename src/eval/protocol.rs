@@ -163,11 +163,7 @@ pub fn score_recordings(
         .par_iter()
         .map(|rec| -> Result<StreamMetrics, EvalError> {
             let mut engine = Engine::new(bundle, config.clone())?;
-            let fps = if rec.fps > 0.0 && rec.fps.is_finite() {
-                rec.fps
-            } else {
-                sdg11::STREAM_FPS
-            };
+            let fps = rec.frame_rate();
             let mut steps = Vec::with_capacity(rec.frames.len());
             for (i, frame) in rec.frames.iter().enumerate() {
                 if let Some(d) = engine.push(frame, i as f64 / fps)? {

@@ -157,11 +157,7 @@ pub fn score(rec: &Recording, decisions: &[crate::engine::Decision]) -> StreamMe
 
 /// Score decision steps on one recording.
 pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> StreamMetrics {
-    let fps = if rec.fps.is_finite() && rec.fps > 0.0 {
-        rec.fps
-    } else {
-        30.0
-    };
+    let fps = rec.frame_rate();
     let n = rec.frames.len();
     let late = (opts.late_s.max(0.0) * fps).round() as usize;
     let events: Vec<_> = rec

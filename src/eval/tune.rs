@@ -250,17 +250,9 @@ pub fn tune(
     }
 
     progress("recording the validation streams");
-    let fps = crate::sdg11::STREAM_FPS;
     let traces: Vec<(&Recording, Trace)> = recordings
         .iter()
-        .map(|r| {
-            let f = if r.fps.is_finite() && r.fps > 0.0 {
-                r.fps
-            } else {
-                fps
-            };
-            engine.trace(&r.frames, f).map(|t| (*r, t))
-        })
+        .map(|r| engine.trace(&r.frames, r.frame_rate()).map(|t| (*r, t)))
         .collect::<Result<_, _>>()?;
 
     progress("searching decision thresholds");

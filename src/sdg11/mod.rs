@@ -101,6 +101,17 @@ pub struct Recording {
     pub segments: Vec<Segment>,
 }
 
+impl Recording {
+    /// The frame rate to time the frames by: `fps`, or [`STREAM_FPS`] when it is not a positive number.
+    pub fn frame_rate(&self) -> f64 {
+        if self.fps.is_finite() && self.fps > 0.0 {
+            self.fps
+        } else {
+            STREAM_FPS
+        }
+    }
+}
+
 /// A clip or file that was not loaded (lenient mode) and why.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Rejected {
