@@ -115,18 +115,14 @@ impl Normaliser {
     ) -> Result<Normaliser, NormaliseError> {
         let n = layout.len();
         let (mut sum, mut sq, mut count) = (vec![0f64; n], vec![0f64; n], vec![0u64; n]);
-        let mut buf = vec![0f32; n];
-        let mut defined = vec![false; n];
         for f in frames {
-            transform_into(layout, coords, parts_of(f), &mut buf, &mut defined);
-            for i in 0..n {
-                if defined[i] {
-                    let v = buf[i] as f64;
-                    sum[i] += v;
-                    sq[i] += v * v;
-                    count[i] += 1;
-                }
-            }
+            // `features` emits each defined feature once per frame, so summing as it emits is exact.
+            features(layout, coords, parts_of(f), |i, v| {
+                let v = v as f64;
+                sum[i] += v;
+                sq[i] += v * v;
+                count[i] += 1;
+            });
         }
         if count.iter().all(|c| *c == 0) {
             return Err(NormaliseError::NoData("any part"));
@@ -195,22 +191,6 @@ impl Normaliser {
 
 fn parts_of(frame: &Frame) -> [Option<&[f32]>; 3] {
     Part::ALL.map(|p| frame.part(p))
-}
-
-/// The un-standardised features of one frame in `coords`, with which of them are defined.
-fn transform_into(
-    layout: Layout,
-    coords: Coords,
-    parts: [Option<&[f32]>; 3],
-    out: &mut [f32],
-    defined: &mut [bool],
-) {
-    out.fill(0.0);
-    defined.fill(false);
-    features(layout, coords, parts, |i, v| {
-        out[i] = v;
-        defined[i] = true;
-    });
 }
 
 /// Calls `emit(index, value)` for every feature of `parts` defined in `coords` (layout indices, before
