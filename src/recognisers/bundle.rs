@@ -300,6 +300,8 @@ impl Bundle {
         };
         #[cfg(not(feature = "onnx"))]
         let _ = graphs;
+        #[cfg(feature = "onnx")]
+        let mut graphs = graphs;
         for kind in ModelKind::ALL {
             let Some(model) = meta.model(kind) else { continue };
             let model_classes = model.classes();
@@ -329,7 +331,7 @@ impl Bundle {
                 ModelRef::Safetensors(entry) => entry,
                 #[cfg(feature = "onnx")]
                 ModelRef::Onnx(_) => {
-                    let (file, bytes) = graphs.get(&kind).cloned().ok_or_else(|| BundleError::OnnxModel {
+                    let (file, bytes) = graphs.remove(&kind).ok_or_else(|| BundleError::OnnxModel {
                         model: kind,
                         reason: "its ONNX file was not read".into(),
                     })?;

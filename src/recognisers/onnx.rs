@@ -58,7 +58,11 @@ impl OnnxInput {
 
     /// Values per sample.
     pub fn len(self) -> usize {
-        self.dims().iter().product()
+        // Checked on every call, so without building `dims`.
+        match self {
+            OnnxInput::Window { window, features } => window * features,
+            OnnxInput::Frame { features } => features,
+        }
     }
 
     pub fn is_empty(self) -> bool {
