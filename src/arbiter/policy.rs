@@ -2,8 +2,12 @@
 //!
 //! A class becomes a *candidate* when it leads with at least its `enter` probability and its `margin` over
 //! the runner-up; it *fires* after `hold` consecutive candidate steps and then stays *active* until its
-//! probability drops below `exit` (hysteresis) or another gesture fires. A gesture may fire again only
-//! after it has been quiet (below `exit`, not active) for `refractory_s`: one command per gesture shown.
+//! probability drops below `exit` (hysteresis) or another gesture fires.
+//!
+//! STOP is level-triggered: a STOP candidate for its hold always fires, however recently it fired before,
+//! and is reported on every step while held. Every other gesture fires once per *showing*: after it fires,
+//! it may fire again only once it has been quiet (below `exit`, not active) for `refractory_s` since it
+//! was last engaged, and then as soon as it holds, however its probability ramps up.
 
 use crate::config::{ClassPolicy, Resolved};
 use crate::gesture::Gesture;
@@ -11,6 +15,7 @@ use crate::gesture::Gesture;
 use super::{CLASSES, top2};
 
 const NONE: usize = Gesture::None as usize;
+const STOP: usize = Gesture::Stop as usize;
 
 /// The policy's verdict for one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,10 +32,11 @@ pub struct Step {
 pub struct Policy {
     table: [ClassPolicy; CLASSES],
     active: Option<usize>,
-    /// (class, consecutive candidate steps, whether the class was quiet long enough when the run began).
-    streak: Option<(usize, u32, bool)>,
-    /// Last time each class was engaged (active, or at/above its exit level after having fired).
-    last_engaged: [Option<f64>; CLASSES],
+    /// (class, consecutive candidate steps).
+    streak: Option<(usize, u32)>,
+    /// Per class, while the showing it fired in goes on: the last step time it was engaged (active, or at
+    /// or above its exit level). `None`: it may fire. Never set for STOP.
+    showing: [Option<f64>; CLASSES],
 }
 
 impl Policy {
@@ -39,7 +45,7 @@ impl Policy {
             table: resolved.policy,
             active: None,
             streak: None,
-            last_engaged: [None; CLASSES],
+            showing: [None; CLASSES],
         }
     }
 
@@ -67,6 +73,17 @@ impl Policy {
         {
             self.active = None;
         }
+        // A showing ends once the class has gone `refractory_s` without an engaged step. This step's own
+        // level is looked at only below, so that a class rising through [exit, enter) starts a new
+        // showing rather than prolonging the old one.
+        for (c, (showing, rule)) in self.showing.iter_mut().zip(&self.table).enumerate() {
+            if let Some(last) = *showing
+                && self.active != Some(c)
+                && t - last >= rule.refractory_s
+            {
+                *showing = None;
+            }
+        }
         let candidate = (best != NONE && p1 >= self.table[best].enter && p1 - p2 >= self.table[best].margin)
             .then_some(best)
             .filter(|&c| Some(c) != self.active);
@@ -74,31 +91,29 @@ impl Policy {
         match candidate {
             None => self.streak = None,
             Some(c) => {
-                let (count, quiet) = match self.streak {
-                    Some((s, n, q)) if s == c => (n + 1, q),
-                    _ => (1, self.quiet_enough(c, t)),
+                let count = match self.streak {
+                    Some((s, n)) if s == c => n.saturating_add(1),
+                    _ => 1,
                 };
-                self.streak = Some((c, count, quiet));
-                if count >= self.table[c].hold && quiet {
+                self.streak = Some((c, count));
+                // Checked on every step of the run: a run may fire as soon as the old showing ends.
+                if count >= self.table[c].hold && self.showing[c].is_none() {
                     self.active = Some(c);
                     self.streak = None;
                     fired = true;
                 }
             }
         }
-        // Refractory clocks see this step only after the candidate check above, so a run's own first
-        // step does not count as the class being busy.
+        // The showing a gesture fires in starts with the fire; STOP's never holds it back.
+        if let Some(a) = self.active.filter(|&a| fired && a != STOP) {
+            self.showing[a] = Some(t);
+        }
         let active = self.active;
-        for (c, ((last, rule), &pc)) in self
-            .last_engaged
-            .iter_mut()
-            .zip(&self.table)
-            .zip(p)
-            .enumerate()
-            .take(NONE)
-        {
-            if active == Some(c) || (last.is_some() && pc >= rule.exit) {
-                *last = Some(t);
+        for (c, ((showing, rule), &pc)) in self.showing.iter_mut().zip(&self.table).zip(p).enumerate() {
+            if let Some(last) = showing
+                && (active == Some(c) || pc >= rule.exit)
+            {
+                *last = t;
             }
         }
         match self.active {
@@ -117,87 +132,7 @@ impl Policy {
             }
         }
     }
-
-    fn quiet_enough(&self, c: usize, t: f64) -> bool {
-        self.last_engaged[c].is_none_or(|last| t - last >= self.table[c].refractory_s)
-    }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::Config;
-
-    fn peaked(c: Gesture, p: f32) -> [f32; CLASSES] {
-        let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
-        v[c.index()] = p;
-        v
-    }
-
-    fn policy() -> Policy {
-        Policy::new(&Config::default().resolve().unwrap())
-    }
-
-    /// Feed `steps` of `p` at 30 steps a second from `t0`; return the times it fired.
-    fn feed(pol: &mut Policy, p: &[f32; CLASSES], t0: f64, steps: usize) -> Vec<(f64, Gesture)> {
-        (0..steps)
-            .filter_map(|i| {
-                let t = t0 + i as f64 / 30.0;
-                let s = pol.step(p, t);
-                s.fired.then_some((t, s.gesture))
-            })
-            .collect()
-    }
-
-    #[test]
-    fn fires_once_after_hold_and_stays_active() {
-        let mut pol = policy();
-        let hold = Config::default().policy.default.hold as usize;
-        let fired = feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 60);
-        assert_eq!(fired.len(), 1);
-        assert!((fired[0].0 - (hold - 1) as f64 / 30.0).abs() < 1e-9);
-        assert_eq!(pol.active(), Some(Gesture::Okay));
-    }
-
-    #[test]
-    fn weak_or_close_evidence_is_none() {
-        let mut pol = policy();
-        assert!(feed(&mut pol, &peaked(Gesture::Okay, 0.5), 0.0, 60).is_empty());
-        let mut close = peaked(Gesture::Okay, 0.62);
-        close[Gesture::Level.index()] = 0.45;
-        assert!(feed(&mut pol, &close, 2.0, 60).is_empty());
-        assert!(feed(&mut pol, &peaked(Gesture::None, 0.95), 4.0, 60).is_empty());
-        let s = pol.step(&peaked(Gesture::None, 0.95), 6.0);
-        assert_eq!(s.gesture, Gesture::None);
-        assert!(s.confidence > 0.9);
-    }
-
-    #[test]
-    fn hysteresis_and_refractory() {
-        let mut pol = policy();
-        assert_eq!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30).len(), 1);
-        // A dip between exit and enter keeps it active.
-        feed(&mut pol, &peaked(Gesture::Okay, 0.45), 1.0, 10);
-        assert_eq!(pol.active(), Some(Gesture::Okay));
-        // Dropping below exit releases; coming straight back does not fire twice.
-        feed(&mut pol, &peaked(Gesture::None, 0.9), 1.5, 5);
-        assert_eq!(pol.active(), None);
-        assert!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 1.7, 30).is_empty());
-        // After a quiet refractory period, it fires again.
-        feed(&mut pol, &peaked(Gesture::None, 0.9), 2.7, 90);
-        assert_eq!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 5.8, 30).len(), 1);
-    }
-
-    #[test]
-    fn stop_is_faster_and_switching_fires_the_new_gesture() {
-        let mut pol = policy();
-        let stop_hold = Config::default().resolve().unwrap().policy[Gesture::Stop.index()].hold;
-        assert!(stop_hold < Config::default().policy.default.hold);
-        feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30);
-        let fired = feed(&mut pol, &peaked(Gesture::Stop, 0.55), 1.0, 30);
-        assert_eq!(fired.len(), 1);
-        assert_eq!(fired[0].1, Gesture::Stop);
-        assert!((fired[0].0 - (1.0 + (stop_hold - 1) as f64 / 30.0)).abs() < 1e-9);
-        assert_eq!(pol.active(), Some(Gesture::Stop));
-    }
-}
+mod tests;

@@ -208,7 +208,8 @@ pub struct ClassPolicy {
     pub margin: f32,
     /// Consecutive candidate steps before the gesture fires.
     pub hold: u32,
-    /// Seconds after a gesture is released before it may fire again.
+    /// Seconds a gesture must have been quiet (below `exit`, not active) since it was last engaged before
+    /// it may fire again: one fire per showing. Not used for STOP, which fires whenever it is held.
     pub refractory_s: f64,
 }
 
@@ -297,11 +298,10 @@ impl Default for ClassPolicy {
 
 impl Default for PolicyConfig {
     fn default() -> Self {
-        // STOP is the safety gesture: it fires sooner and may repeat sooner.
+        // STOP is the safety gesture: it fires sooner (and, level-triggered, whenever it is held).
         let stop = ClassPolicyPatch {
             enter: Some(0.5),
             hold: Some(2),
-            refractory_s: Some(1.0),
             ..ClassPolicyPatch::default()
         };
         PolicyConfig {
