@@ -1,11 +1,14 @@
 //! Config loading: defaults round-trip, every kind of bad value is an error naming its key, the shipped
-//! bundle config is valid, the CLI checks files, and the file watcher sees changes.
+//! bundle config is valid, the CLI checks files (and an engine / mission pair), `run` refuses a pair
+//! that disagrees on STOP, and the file watcher sees changes.
 
 use std::process::Command;
 
 use diverlink::config::{Config, ConfigError, ConfigWatcher};
 use diverlink::gesture::{Gesture, Kind};
+use diverlink::keypoints::{Frame, Layout};
 use diverlink::recognisers::default_bundle_dir;
+use diverlink::sdg11::write_array_npy;
 
 fn err(toml: &str) -> ConfigError {
     Config::from_toml_str(toml).expect_err(toml)
@@ -160,4 +163,79 @@ fn watcher_reports_changes_once() {
         .set_modified(later2)
         .unwrap();
     assert_eq!(w.poll().unwrap().unwrap_err().key(), Some("window.stride"));
+}
+
+#[test]
+fn run_refuses_an_engine_stop_the_mission_would_drop_naming_both_fields() {
+    let exe = env!("CARGO_BIN_EXE_diverlink");
+    let dir = tempfile::tempdir().unwrap();
+    let source = dir.path().join("still.npy");
+    let frames = vec![Frame::empty(Layout::Holistic); 30];
+    write_array_npy(&source, &frames).unwrap();
+    // Valid on its own, as `tune` used to write it: STOP enter 0.3 under the mission's 0.5.
+    let engine = dir.path().join("engine.toml");
+    std::fs::write(
+        &engine,
+        "[policy.class.STOP]\nenter = 0.3\nexit = 0.18\nhold = 2\n",
+    )
+    .unwrap();
+    Config::from_file(&engine).unwrap();
+    let lowered = dir.path().join("mission.toml");
+    std::fs::write(&lowered, "[stop]\nmin_confidence = 0.3\n").unwrap();
+    let run = |mission: Option<&std::path::Path>| {
+        let mut cmd = Command::new(exe);
+        cmd.arg("run")
+            .arg("--source")
+            .arg(&source)
+            .arg("--config")
+            .arg(&engine)
+            .args(["--dry-run", "--no-arm", "--speed", "1000", "--linger", "0"])
+            .stdin(std::process::Stdio::null());
+        if let Some(m) = mission {
+            cmd.arg("--mission-config").arg(m);
+        }
+        cmd.output().unwrap()
+    };
+    let out = run(None);
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "started:\n{msg}");
+    assert!(
+        msg.contains("policy.class.STOP.enter") && msg.contains("0.3") && msg.contains("stop.min_confidence"),
+        "{msg}"
+    );
+    assert!(
+        !String::from_utf8_lossy(&out.stdout).contains("MANUAL_CONTROL"),
+        "it ran"
+    );
+    // The same engine with a mission that accepts its STOPs runs.
+    let out = run(Some(&lowered));
+    assert!(
+        out.status.success() && String::from_utf8_lossy(&out.stdout).contains("MANUAL_CONTROL"),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // `config --check` checks the pair when given the mission, and the engine file alone otherwise.
+    let check = |mission: Option<&std::path::Path>| {
+        let mut cmd = Command::new(exe);
+        cmd.args(["config", "--check"]).arg(&engine);
+        if let Some(m) = mission {
+            cmd.arg("--mission-config").arg(m);
+        }
+        cmd.output().unwrap()
+    };
+    assert!(check(None).status.success());
+    assert!(check(Some(&lowered)).status.success());
+    let default_mission = dir.path().join("default-mission.toml");
+    std::fs::write(&default_mission, "").unwrap();
+    let out = check(Some(&default_mission));
+    assert_eq!(out.status.code(), Some(1));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("policy.class.STOP.enter")
+            && msg.contains("stop.min_confidence")
+            && msg.contains("engine.toml"),
+        "{msg}"
+    );
 }

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use diverlink::config::Config;
+use diverlink::config::{Config, check_chain};
+use diverlink::fsm::MissionConfig;
 use diverlink::recognisers::bundle::default_bundle_dir;
 
 #[derive(clap::Args)]
@@ -18,6 +19,10 @@ pub struct Args {
     /// Validate config files; exit status 1 if any is invalid
     #[arg(long, value_name = "FILE", num_args = 1..)]
     check: Vec<PathBuf>,
+    /// With --check: also check that each engine config agrees with this mission config on STOP, as
+    /// `diverlink run` does before it starts
+    #[arg(long, value_name = "FILE", requires = "check")]
+    mission_config: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -42,12 +47,24 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.check.is_empty() {
         anyhow::bail!("nothing to do: pass --print-default or --check FILE");
     }
+    let mission = args
+        .mission_config
+        .as_deref()
+        .map(|p| MissionConfig::from_file(p).map(|m| (p, m)))
+        .transpose()?;
     let mut bad = 0;
     for path in &args.check {
-        match Config::from_file(path) {
-            Ok(_) => println!("{}: ok", path.display()),
+        let checked = Config::from_file(path)
+            .map_err(anyhow::Error::from)
+            .and_then(|c| match &mission {
+                Some((mp, m)) => check_chain(&c, m)
+                    .with_context(|| format!("{} with mission config {}", path.display(), mp.display())),
+                None => Ok(()),
+            });
+        match checked {
+            Ok(()) => println!("{}: ok", path.display()),
             Err(e) => {
-                eprintln!("{e}");
+                eprintln!("{e:#}");
                 bad += 1;
             }
         }

@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use diverlink::ardusub::{ControlMap, Link, Mode, Options};
+use diverlink::config::{Config, check_chain};
 use diverlink::fsm::{Command, DiverBox, Event, Mission, MissionConfig, Operator};
 use serde_json::json;
 
@@ -290,6 +291,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => MissionConfig::default(),
     };
     let mission = Mission::new(mission_cfg)?;
+    if args.decisions.is_none() {
+        // Refuse a pair whose mission would drop a STOP the engine fires (docs/config.md).
+        let engine_cfg = Config::for_engine(args.config.as_deref(), args.bundle.as_deref())?;
+        check_chain(&engine_cfg, mission.config())?;
+    }
     let decider: Box<dyn Decider> = match &args.decisions {
         Some(p) => Box::new(FileDecider::open(p)?),
         None => Box::new(EngineDecider::open(

@@ -7,6 +7,7 @@ use anyhow::Context;
 use diverlink::config::Config;
 use diverlink::engine::Engine;
 use diverlink::eval::tune::{TuneOptions, tune};
+use diverlink::fsm::MissionConfig;
 use diverlink::recognisers::train::data::partition;
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 use diverlink::sdg11::{self, LoadOptions};
@@ -42,6 +43,10 @@ pub struct Args {
     /// Longest median latency from gesture onset to command allowed on the validation recordings (s)
     #[arg(long, default_value_t = 1.0)]
     max_median_latency_s: f64,
+    /// The mission config the tuned engine will run with: STOP's `enter` is kept at or above its
+    /// `stop.min_confidence`, so that `diverlink run` accepts the pair [default: the built-in mission]
+    #[arg(long)]
+    mission_config: Option<PathBuf>,
 }
 
 /// Paths inside the crate are written relative to it, so that the shipped file does not name the
@@ -98,9 +103,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     pb.set_style(ProgressStyle::with_template("{spinner} {elapsed} {msg}").expect("static template"));
     pb.enable_steady_tick(std::time::Duration::from_millis(200));
     let mut engine = Engine::new(&bundle, base.clone())?;
+    let mission = match &args.mission_config {
+        Some(p) => MissionConfig::from_file(p)?,
+        None => MissionConfig::default(),
+    };
     let opts = TuneOptions {
         max_false_per_10min: args.max_false_per_10min,
         max_median_latency_s: args.max_median_latency_s,
+        mission,
         ..TuneOptions::default()
     };
     let outcome = tune(&mut engine, &base, &clips, &recordings, &opts, |m| {
@@ -119,7 +129,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
          # tuned on: {} validation clips, {} validation recordings ({:.1} min idle)\n\
          # temperatures fitted by NLL; weights by clip macro F1 (within one clip of the best counts as a tie,\n\
          # and the most even split between the models wins); thresholds by events detected with at most\n\
-         # {} false idle commands per 10 min (cap {}) and a median latency under {} s ({}); {} candidates\n",
+         # {} false idle commands per 10 min (cap {}) and a median latency under {} s ({}); {} candidates\n\
+         # STOP's enter kept at or above stop.min_confidence = {} of the mission config {}\n",
         shown(&dir),
         &bundle.hash()[..16],
         data_desc,
@@ -140,6 +151,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.max_median_latency_s,
         if outcome.latency_met { "met" } else { "NOT met" },
         outcome.candidates_tried,
+        opts.mission.stop.min_confidence,
+        args.mission_config
+            .as_deref()
+            .map_or("(built-in)".to_string(), shown),
     );
     header.push_str("# validation clips (accuracy / macro F1 / static acc / dynamic acc):\n");
     for f in &outcome.clips {

@@ -4,6 +4,7 @@
 //! Every section and field may be omitted (it takes its default), but unknown keys, wrong types,
 //! out-of-range values and thresholds that can never fire are errors naming the key.
 
+mod chain;
 mod validate;
 
 use std::collections::BTreeMap;
@@ -14,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::gesture::{Gesture, Kind};
 
+pub use chain::{ChainError, check_chain};
 pub use validate::Resolved;
 
 /// Name of the tuned config inside a model bundle.
@@ -355,6 +357,16 @@ impl Config {
             Self::from_file(&p)
         } else {
             Ok(Config::default())
+        }
+    }
+
+    /// The config an engine runs with: the file `config` when given, else the tuned config of the bundle
+    /// directory `bundle` (default: the default bundle), else the built-in default.
+    pub fn for_engine(config: Option<&Path>, bundle: Option<&Path>) -> Result<Config, ConfigError> {
+        match (config, bundle) {
+            (Some(p), _) => Self::from_file(p),
+            (None, Some(dir)) => Self::for_bundle_dir(dir),
+            (None, None) => Self::for_bundle_dir(&crate::recognisers::default_bundle_dir()),
         }
     }
 

@@ -8,7 +8,8 @@ use super::clips::decide;
 use super::metrics::{accuracy, macro_f1};
 use super::streams::{Step, StreamMetrics, StreamOptions, score_steps};
 use crate::arbiter::fit_temperature;
-use crate::config::{ClassPolicy, Config, FusionMethod};
+use crate::config::{ChainError, ClassPolicy, Config, FusionMethod, check_chain};
+use crate::fsm::MissionConfig;
 use crate::gesture::{Gesture, Kind};
 use crate::sdg11::{Clip, Recording};
 
@@ -22,6 +23,8 @@ pub enum TuneError {
     Engine(#[from] EngineError),
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    #[error("no tuned config can agree with the mission config: {0}")]
+    Chain(#[from] ChainError),
     #[error(
         "the validation split is empty: too few clips per class for the held-out and validation shares; \
          give more clips (e.g. `diverlink synth --clips-per-class 8`) or a larger --val-frac"
@@ -37,6 +40,9 @@ pub struct TuneOptions {
     /// Longest median onset-to-command latency allowed on the validation recordings, seconds.
     pub max_median_latency_s: f64,
     pub stream: StreamOptions,
+    /// The mission the tuned engine will run with: every candidate must agree with it on STOP
+    /// (`check_chain`), so STOP's `enter` never goes below its `stop.min_confidence`.
+    pub mission: MissionConfig,
 }
 
 impl Default for TuneOptions {
@@ -45,6 +51,7 @@ impl Default for TuneOptions {
             max_false_per_10min: 1.0,
             max_median_latency_s: 1.0,
             stream: StreamOptions::default(),
+            mission: MissionConfig::default(),
         }
     }
 }
@@ -131,6 +138,44 @@ fn false_per_10min(m: &StreamMetrics) -> f64 {
     } else {
         m.false_idle_commands as f64 / m.idle_s * 600.0
     }
+}
+
+/// The decision-threshold grid over `cfg`: `mlp_span`, `enter` (exit at 0.6 of it), `margin`, `hold`.
+/// STOP keeps its faster settings relative to the rest: `enter` 0.1 lower and half the hold, but never
+/// below `stop_floor`, the mission's `stop.min_confidence`, so that every STOP the tuned engine fires is one
+/// the mission acts on (`check_chain`).
+fn threshold_candidates(cfg: &Config, stop_floor: f32) -> Vec<Config> {
+    // The base's own spelling of STOP (an alias such as `stop`), else its name: a second key for the
+    // class would be rejected.
+    let stop = (cfg.policy.class.keys())
+        .find(|name| Gesture::parse_name(name) == Some(Gesture::Stop))
+        .cloned()
+        .unwrap_or_else(|| Gesture::Stop.name().to_string());
+    let mut out = Vec::new();
+    for (span, enter, margin, hold) in grid4(
+        &[5, 10, 20, 30],
+        &[0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
+        &[0.05, 0.15, 0.3],
+        &[1, 2, 4, 8, 12],
+    ) {
+        let mut c = cfg.clone();
+        c.fusion.mlp_span = span;
+        c.fusion.mlp_min_usable = c.fusion.mlp_min_usable.min(span);
+        c.policy.default = ClassPolicy {
+            enter,
+            exit: enter * 0.6,
+            margin,
+            hold,
+            ..c.policy.default
+        };
+        let stop_enter = (enter - 0.1).max(0.3).max(stop_floor);
+        let patch = c.policy.class.entry(stop.clone()).or_default();
+        patch.enter = Some(stop_enter);
+        patch.exit = Some(stop_enter * 0.6);
+        patch.hold = Some((hold / 2).max(1));
+        out.push(c);
+    }
+    out
 }
 
 /// Replays every recording through a fresh decider for `config`: each recording starts its clock at 0,
@@ -256,31 +301,10 @@ pub fn tune(
         .collect::<Result<_, _>>()?;
 
     progress("searching decision thresholds");
-    let stop = Gesture::Stop.name().to_string();
     // (cap met, latency met, detected - wrong, -false): lexicographic, so the caps come first.
     let mut best: Option<(ThresholdKey, Config, StreamMetrics)> = None;
-    for (span, enter, margin, hold) in grid4(
-        &[5, 10, 20, 30],
-        &[0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9],
-        &[0.05, 0.15, 0.3],
-        &[1, 2, 4, 8, 12],
-    ) {
-        let mut c = cfg.clone();
-        c.fusion.mlp_span = span;
-        c.fusion.mlp_min_usable = c.fusion.mlp_min_usable.min(span);
-        c.policy.default = ClassPolicy {
-            enter,
-            exit: enter * 0.6,
-            margin,
-            hold,
-            ..c.policy.default
-        };
-        // STOP keeps its faster settings relative to the rest.
-        let patch = c.policy.class.entry(stop.clone()).or_default();
-        patch.enter = Some((enter - 0.1).max(0.3));
-        patch.exit = Some(((enter - 0.1).max(0.3)) * 0.6);
-        patch.hold = Some((hold / 2).max(1));
-        if c.validate().is_err() {
+    for c in threshold_candidates(&cfg, opts.mission.stop.min_confidence) {
+        if c.validate().is_err() || check_chain(&c, &opts.mission).is_err() {
             continue;
         }
         let m = score_traces(engine, &c, &traces, mlp_k, &opts.stream)?;
@@ -301,6 +325,8 @@ pub fn tune(
         None => (true, false, cfg, StreamMetrics::default()),
     };
     engine.set_config(base.clone())?;
+    // Every candidate agrees; this catches a mission no candidate can agree with (the base is kept then).
+    check_chain(&cfg, &opts.mission)?;
     Ok(TuneOutcome {
         config: cfg,
         temperatures: temps,
@@ -310,4 +336,41 @@ pub fn tune(
         latency_met,
         candidates_tried: tried,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STOP: usize = Gesture::Stop as usize;
+
+    #[test]
+    fn threshold_candidates_keep_stop_at_or_above_the_missions_threshold() {
+        for floor in [MissionConfig::default().stop.min_confidence, 0.65] {
+            let mut mission = MissionConfig::default();
+            mission.stop.min_confidence = floor;
+            let all = threshold_candidates(&Config::default(), floor);
+            assert_eq!(all.len(), 4 * 7 * 3 * 5);
+            for c in &all {
+                let stop = c.resolve().unwrap().policy[STOP];
+                assert!(stop.enter >= floor, "STOP enter {} below {floor}", stop.enter);
+                check_chain(c, &mission).unwrap();
+            }
+        }
+        // Where the mission allows it, STOP stays 0.1 under the rest.
+        let c = threshold_candidates(&Config::default(), 0.5)
+            .into_iter()
+            .find(|c| c.policy.default.enter == 0.7)
+            .unwrap();
+        assert!((c.resolve().unwrap().policy[STOP].enter - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn threshold_candidates_keep_the_bases_spelling_of_stop() {
+        let base = Config::from_toml_str("[policy.class.stop]\nhold = 3\n").unwrap();
+        for c in threshold_candidates(&base, 0.5) {
+            c.validate().unwrap();
+            assert_eq!(c.policy.class.len(), 1);
+        }
+    }
 }
