@@ -215,12 +215,15 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
                 confidence: c,
             }),
             Op::Hold(g, n) => {
+                // The events are only applied (and `sh.now` moved) after this op: count time here.
+                let mut now = sh.now;
                 for _ in 0..n {
+                    now += 0.05;
                     events.push(Event::Decision {
                         gesture: g,
                         confidence: 0.95,
                     });
-                    events.push(Event::Tick { now: sh.now + 0.05 });
+                    events.push(Event::Tick { now });
                 }
             }
             Op::NoDecision => events.push(Event::NoDecision),
