@@ -45,6 +45,7 @@ fn main() {
             cy: 0.5,
             w: size,
             h: size,
+            scale: Some(size),
         });
         for ev in [
             Event::Vehicle(link),

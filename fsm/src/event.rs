@@ -25,19 +25,32 @@ pub enum Event {
     Tick { now: f64 },
 }
 
-/// A diver's bounding box in normalised image coordinates: centre `(cx, cy)` and size `(w, h)`, all in
-/// [0, 1], with y growing downwards as in image rows.
+/// A diver as the camera sees her: the box around everything detected of her, in normalised image
+/// coordinates (centre `(cx, cy)` and size `(w, h)`, all in [0, 1], y growing downwards as in image rows),
+/// and, when the observation holds one, a trustworthy distance cue (`scale`).
+///
+/// The box says where the diver is (the controller centres it); only `scale` says how far. The two differ
+/// because a box spans whatever happens to be detected: with only the hands in view it is a fraction of
+/// the diver, and read as a distance it would put her far away while she is within reach.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DiverBox {
     pub cx: f64,
     pub cy: f64,
     pub w: f64,
     pub h: f64,
+    /// The diver's apparent size, in the units of the mission's box sizes (`follow.target_size`,
+    /// `follow.standoff_size`, `approach.engage_size`, `motion.me_size`), estimated from body proportions
+    /// that are actually in view; `None` when the observation holds no trustworthy distance cue. Every
+    /// distance rule reads this, never the box's extent, and without it the vehicle does not surge
+    /// towards the diver. Missing in serialised input = `None` (no distance), the safe side.
+    #[serde(default)]
+    pub scale: Option<f64>,
 }
 
 impl DiverBox {
-    /// The box from its corners (e.g. a keypoint frame's extent), clipped to the image; `None` when
-    /// nothing of it lies inside the image or a corner is not finite.
+    /// The box from its corners (e.g. a keypoint frame's extent), clipped to the image, with no distance
+    /// cue (see [`DiverBox::with_scale`]); `None` when nothing of it lies inside the image or a corner is
+    /// not finite.
     pub fn from_corners(x_min: f64, y_min: f64, x_max: f64, y_max: f64) -> Option<DiverBox> {
         if ![x_min, y_min, x_max, y_max].iter().all(|v| v.is_finite()) {
             return None;
@@ -49,20 +62,33 @@ impl DiverBox {
             cy: (y0 + y1) / 2.0,
             w: x1 - x0,
             h: y1 - y0,
+            scale: None,
         })
     }
 
-    /// The box's linear size, `sqrt(w * h)`: proportional to 1 / distance for a diver of fixed size, so a
-    /// proportional controller on it behaves the same near and far (the box area would not).
+    /// The same box with this distance cue.
+    pub fn with_scale(self, scale: Option<f64>) -> DiverBox {
+        DiverBox { scale, ..self }
+    }
+
+    /// The box's linear extent, `sqrt(w * h)`. Not a distance cue (see [`DiverBox::scale`]).
     pub fn size(&self) -> f64 {
         (self.w * self.h).sqrt()
     }
 
-    /// True when every field is finite, the centre lies in the image and the size is positive and at most
-    /// the whole image. A box failing this is treated as "no diver" (and noted in the log).
+    /// True when every field is finite, the centre lies in the image, the size is positive and at most
+    /// the whole image, and a scale, if any, is positive. A box failing this is treated as "no diver" (and
+    /// noted in the log).
     pub fn is_valid(&self) -> bool {
         let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
-        unit(self.cx) && unit(self.cy) && unit(self.w) && unit(self.h) && self.w > 0.0 && self.h > 0.0
+        let scale_ok = self.scale.is_none_or(|s| s.is_finite() && s > 0.0);
+        unit(self.cx)
+            && unit(self.cy)
+            && unit(self.w)
+            && unit(self.h)
+            && self.w > 0.0
+            && self.h > 0.0
+            && scale_ok
     }
 }
 
@@ -105,9 +131,27 @@ mod tests {
                 cx: 0.5,
                 cy: 0.5,
                 w: 0.0,
-                h: 0.2
+                h: 0.2,
+                scale: None,
             }
             .is_valid()
         );
+    }
+
+    #[test]
+    fn a_scale_must_be_positive_and_finite_and_may_be_missing() {
+        let b = DiverBox::from_corners(0.4, 0.4, 0.6, 0.6).unwrap();
+        assert_eq!(b.scale, None);
+        assert!(b.is_valid());
+        assert!(b.with_scale(Some(0.3)).is_valid());
+        for bad in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            assert!(!b.with_scale(Some(bad)).is_valid(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_serialised_box_without_a_scale_has_no_distance_cue() {
+        let b: DiverBox = toml::from_str("cx = 0.5\ncy = 0.5\nw = 0.1\nh = 0.1\n").unwrap();
+        assert_eq!(b.scale, None);
     }
 }

@@ -269,9 +269,10 @@ impl Machine {
     fn approach(context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
             Signal::Tick { .. } => {
+                let engage = context.cfg.approach.engage_size;
                 if context
                     .diver()
-                    .is_some_and(|b| b.size() >= context.cfg.approach.engage_size)
+                    .is_some_and(|b| b.scale.is_some_and(|s| s >= engage))
                 {
                     return go(context, "diver in range", State::awaiting());
                 }
@@ -373,7 +374,10 @@ impl Machine {
                 let me_size = context.cfg.motion.me_size;
                 // Done where the controller's surge enters its dead zone.
                 let close = me_size * (1.0 - context.cfg.follow.deadzone_surge);
-                let done = b == Behaviour::Approach && context.diver().is_some_and(|d| d.size() >= close);
+                let done = b == Behaviour::Approach
+                    && context
+                        .diver()
+                        .is_some_and(|d| d.scale.is_some_and(|s| s >= close));
                 if done {
                     return go(context, "reached the diver", State::awaiting());
                 }
@@ -389,7 +393,7 @@ impl Machine {
                             .map(|(w, _)| w)
                             .unwrap_or_default();
                         if let Some(d) = context.diver() {
-                            w[axis::SURGE] = follow::standoff(&context.cfg.follow, d.size(), w[axis::SURGE]);
+                            w[axis::SURGE] = follow::standoff(&context.cfg.follow, d.scale, w[axis::SURGE]);
                         }
                         context.raw = Command::from_wrench(&w);
                     }

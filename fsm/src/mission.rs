@@ -191,7 +191,7 @@ impl Mission {
 
     /// The last line of defence, independent of the states' own logic: no motion outside the active
     /// states, neutral whenever an input the mission depends on is stale or missing, and no forward surge
-    /// while the latest diver box is at or inside the stand-off.
+    /// while the latest diver observation is at or inside the stand-off or has no distance cue.
     fn update_output(&mut self, dt: f64) {
         let state = self.sm.state();
         let raw = self.ctx.raw;
@@ -204,7 +204,7 @@ impl Mission {
                 // The newest box may be closer than the one the state last computed with.
                 (Command::Wrench { mut wrench }, Some(b)) => {
                     wrench[axis::SURGE] =
-                        follow::standoff(&self.ctx.cfg.follow, b.size(), wrench[axis::SURGE]);
+                        follow::standoff(&self.ctx.cfg.follow, b.scale, wrench[axis::SURGE]);
                     Command::Wrench { wrench }
                 }
                 (raw, _) => raw,

@@ -1,6 +1,7 @@
 //! Closed loop: the mission drives a simulated vehicle (first-order response to the wrench, planar
 //! kinematics plus depth) after a simulated diver who swims away, seen through a pinhole camera model
-//! that turns the diver's relative position into a bounding box.
+//! that turns the diver's relative position into a bounding box and, while her pose is detected, her
+//! apparent size (the distance cue).
 
 mod common;
 
@@ -19,6 +20,9 @@ const TAU: f64 = 0.6;
 /// box size is `DIVER_SIZE / distance`: 0.30 at 2.0 m, 0.40 (the default stand-off) at 1.5 m.
 const FOCAL: f64 = 0.8;
 const DIVER_SIZE: f64 = 0.6;
+/// Apparent size (m) of the diver's two hands held in front of the chest: all a hands-only detection
+/// spans when the pose detector has lost the diver.
+const HANDS_SIZE: f64 = 0.15;
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Vehicle {
@@ -50,7 +54,7 @@ impl Vehicle {
     }
 
     /// The diver at (north, east, up) as the camera sees it: `None` when outside the field of view.
-    fn camera(&self, diver: [f64; 3]) -> Option<DiverBox> {
+    fn camera(&self, diver: [f64; 3], pose: bool) -> Option<DiverBox> {
         let (dx, dy, dz) = (diver[0] - self.x, diver[1] - self.y, diver[2] - self.z);
         let (s, c) = self.psi.sin_cos();
         let ahead = dx * c + dy * s;
@@ -60,12 +64,14 @@ impl Vehicle {
         }
         let cx = 0.5 + FOCAL * right / ahead;
         let cy = 0.5 - FOCAL * dz / ahead;
-        let size = (DIVER_SIZE / ahead).min(1.0);
+        // With the pose in view its proportions give the distance; the hands alone give none.
+        let size = (if pose { DIVER_SIZE } else { HANDS_SIZE } / ahead).min(1.0);
         ((0.0..=1.0).contains(&cx) && (0.0..=1.0).contains(&cy)).then_some(DiverBox {
             cx,
             cy,
             w: size,
             h: size,
+            scale: pose.then_some(DIVER_SIZE / ahead),
         })
     }
 
@@ -78,6 +84,8 @@ struct Sim {
     m: Mission,
     veh: Vehicle,
     diver: [f64; 3],
+    /// Whether the pose detector sees the diver (otherwise only her hands are detected).
+    pose: bool,
     t: f64,
     /// Gestures the diver shows: (from, to, gesture) in sim time.
     script: Vec<(f64, f64, Gesture)>,
@@ -89,8 +97,10 @@ struct Sample {
     t: f64,
     state: &'static str,
     distance: f64,
-    size: Option<f64>,
+    /// The observation's distance cue.
+    scale: Option<f64>,
     surge: f64,
+    yaw: f64,
 }
 
 impl Sim {
@@ -101,6 +111,7 @@ impl Sim {
             m,
             veh: Vehicle::default(),
             diver,
+            pose: true,
             t: 0.0,
             script: Vec::new(),
             log: Vec::new(),
@@ -116,7 +127,7 @@ impl Sim {
 
     /// One 20 Hz control period; the diver moves with `diver_vel` (m/s).
     fn step(&mut self, diver_vel: [f64; 3]) {
-        let seen = self.veh.camera(self.diver);
+        let seen = self.veh.camera(self.diver, self.pose);
         let g = self.gesture_at(self.t);
         self.m.handle(&Event::Vehicle(LINK_UP));
         self.m.handle(&Event::Decision {
@@ -130,8 +141,9 @@ impl Sim {
             t: self.t,
             state: self.m.state_name(),
             distance: self.veh.distance(self.diver),
-            size: seen.map(|b| b.size()),
+            scale: seen.and_then(|b| b.scale),
             surge: c.wrench()[axis::SURGE],
+            yaw: c.wrench()[axis::YAW],
         });
         self.veh.step(&c, DT);
         for (p, v) in self.diver.iter_mut().zip(diver_vel) {
@@ -241,7 +253,7 @@ fn follow_scenario(cfg: MissionConfig) {
     // The whole run, not just Following: never forward with the box at or past the stand-off size.
     let standoff_size = sim.m.config().follow.standoff_size;
     for s in &sim.log {
-        if s.size.is_some_and(|z| z >= standoff_size) {
+        if s.scale.is_some_and(|z| z >= standoff_size) {
             assert!(s.surge <= 0.0, "{s:?}");
         }
     }
@@ -262,7 +274,7 @@ fn backs_off_from_a_diver_who_comes_closer_only_as_configured() {
         sim.run(4.0, [0.3 * toward[0] / n, 0.3 * toward[1] / n, 0.0]);
         let tail = &sim.log[sim.log.len() - 80..];
         for s in tail {
-            if s.size.is_some_and(|z| z >= standoff_size) {
+            if s.scale.is_some_and(|z| z >= standoff_size) {
                 assert!(s.surge <= 0.0, "forward inside the stand-off: {s:?}");
             }
             assert!(
@@ -295,4 +307,34 @@ fn stop_halts_the_following_vehicle() {
         after.first()
     );
     assert!(sim.veh.u.abs() < 0.05, "still moving at {} m/s", sim.veh.u);
+}
+
+#[test]
+fn losing_the_pose_inside_the_standoff_never_closes_in() {
+    let mut sim = Sim::new(MissionConfig::default(), [3.0, 0.0, 0.0]);
+    sim.reach_following();
+    // The diver comes to 1.2 m, inside the 1.5 m stand-off, straight ahead.
+    let (s, c) = sim.veh.psi.sin_cos();
+    sim.diver = [sim.veh.x + 1.2 * c, sim.veh.y + 1.2 * s, sim.veh.z];
+    sim.run(1.0, [0.0; 3]);
+    let lost_at = sim.log.len();
+    let start = sim.veh.distance(sim.diver);
+    // The pose detector loses her; only her hands (a small box) are still detected while she drifts
+    // to the vehicle's right.
+    sim.pose = false;
+    sim.run(5.0, [-0.1 * s, 0.1 * c, 0.0]);
+    let after = &sim.log[lost_at..];
+    for s in after {
+        assert!(s.surge <= 0.0, "closed in with the pose lost: {s:?}");
+        assert!(
+            s.distance >= start - 1e-3,
+            "moved towards the diver: {s:?} (from {start:.3} m)"
+        );
+    }
+    assert!(after.iter().all(|s| s.state == "Following"), "{:?}", after.last());
+    // Centring still works on the hands alone: the vehicle turns right after her.
+    assert!(
+        after.iter().any(|s| s.yaw > 0.0),
+        "never turned towards the diver"
+    );
 }

@@ -28,11 +28,28 @@ fn gesture() -> impl Strategy<Value = Gesture> {
 }
 
 fn diver_box() -> impl Strategy<Value = Option<DiverBox>> {
+    // The distance cue: usually the box's own size, sometimes another size (a box spanning more or less
+    // than the body), sometimes none (hands only).
+    let scaled =
+        (0.0..=1.0f64, 0.0..=1.0f64, 0.02..0.7f64, 0..4u8, 0.02..0.7f64).prop_map(|(cx, cy, s, k, o)| {
+            let scale = match k {
+                0 => None,
+                1 => Some(o),
+                _ => Some(s),
+            };
+            Some(DiverBox {
+                cx,
+                cy,
+                w: s,
+                h: s,
+                scale,
+            })
+        });
     prop_oneof![
         1 => Just(None),
-        4 => (0.0..=1.0f64, 0.0..=1.0f64, 0.02..0.7f64).prop_map(|(cx, cy, s)| Some(DiverBox { cx, cy, w: s, h: s })),
+        4 => scaled,
         // Occasionally garbage: it must be rejected, not acted on.
-        1 => (-1.0..2.0f64).prop_map(|v| Some(DiverBox { cx: v, cy: f64::NAN, w: v, h: 0.2 })),
+        1 => (-1.0..2.0f64).prop_map(|v| Some(DiverBox { cx: v, cy: f64::NAN, w: v, h: 0.2, scale: Some(v) })),
     ]
 }
 
@@ -116,12 +133,16 @@ fn check(m: &mut Mission, sh: &mut Shadow, ev: &Event, cfg: &MissionConfig) -> R
     if !fresh || !link {
         prop_assert!(!c.is_motion(), "motion with fresh={fresh} link={link}: {ctx}");
     }
-    // Never forward when the diver's (current) box is at or beyond the stand-off size.
+    // Never forward when the diver's (current) apparent size is at or beyond the stand-off size, or
+    // unknown.
     if let Some((b, t)) = sh.diver
         && sh.now - t <= cfg.inputs.diver_timeout_s
-        && b.size() >= cfg.follow.standoff_size
+        && b.scale.is_none_or(|s| s >= cfg.follow.standoff_size)
     {
-        prop_assert!(w[axis::SURGE] <= 0.0, "forward inside the stand-off: {ctx}");
+        prop_assert!(
+            w[axis::SURGE] <= 0.0,
+            "forward inside the stand-off or without a distance cue: {ctx}"
+        );
     }
     prop_assert!(
         w[axis::SURGE] >= -cfg.follow.max_backoff.max(cfg.motion.surge_speed) - 1e-12,

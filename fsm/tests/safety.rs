@@ -324,6 +324,7 @@ fn the_speed_cap_holds_for_every_command() {
             cy: 1.0,
             w: 0.01,
             h: 0.01,
+            scale: Some(0.01),
         }),
     );
     r.gesture(Gesture::Level, Some(near()));

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use diverlink::ardusub::{ControlMap, Link, Mode, Options};
-use diverlink::fsm::{Command, DiverBox, Event, Mission, MissionConfig, Operator};
+use diverlink::fsm::{Command, Event, Mission, MissionConfig, Operator};
 use serde_json::json;
 
 use decisions::{Decided, Decider, EngineDecider, FileDecider};
@@ -197,16 +197,7 @@ impl Run {
         }
         match frame {
             Some(f) => {
-                let diver = f.bbox().map(|b| {
-                    let (cx, cy) = b.center();
-                    DiverBox {
-                        cx: cx.into(),
-                        cy: cy.into(),
-                        w: b.width().into(),
-                        h: b.height().into(),
-                    }
-                });
-                self.mission.handle(&Event::Diver(diver));
+                self.mission.handle(&Event::Diver(f.diver_view()));
                 if let Some(d) = self.decider.push(f, t)? {
                     self.decision(d)?;
                 }

@@ -1,6 +1,8 @@
 //! Keypoint frames in the authors' layouts: which value is which landmark, which parts are present,
-//! and the statistics (coverage, bounding box, normalisation) computed from them.
+//! and the statistics (coverage, bounding box, normalisation) computed from them, and the diver as the
+//! mission sees her (`Frame::diver_view`: where in the image, how far from her body's proportions).
 
+pub mod diver;
 pub mod frame;
 pub mod layout;
 pub mod normalise;

@@ -20,6 +20,7 @@ pub fn near() -> DiverBox {
         cy: 0.5,
         w: 0.3,
         h: 0.3,
+        scale: Some(0.3),
     }
 }
 
@@ -30,6 +31,7 @@ pub fn far() -> DiverBox {
         cy: 0.5,
         w: 0.1,
         h: 0.1,
+        scale: Some(0.1),
     }
 }
 
