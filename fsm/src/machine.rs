@@ -9,6 +9,9 @@
 //! ```
 //! Guards run before the tick, as their own signals, so that a superstate's rule (link loss, stale stream,
 //! lost diver) always takes effect before a leaf's own tick logic.
+//!
+//! Search, Approach and Following carry their deadline (`until`, mission time) as state-local storage:
+//! none of them may last for ever (`search.timeout_s`, `approach.timeout_s`, `follow.max_s`).
 
 use statig::prelude::*;
 
@@ -46,6 +49,8 @@ pub enum StopCause {
     Gesture,
     /// The operator aborted; only the operator's Start lifts it.
     Operator,
+    /// The search found no diver within `search.timeout_s`; only the operator's Start lifts it.
+    SearchTimeout,
 }
 
 #[derive(Debug, Default)]
@@ -54,6 +59,16 @@ pub struct Machine;
 fn go(ctx: &mut Ctx, reason: impl Into<String>, target: State) -> Outcome<State> {
     ctx.reason = reason.into();
     Transition(target)
+}
+
+/// Search, with its deadline from now.
+fn into_search(ctx: &Ctx) -> State {
+    State::search(ctx.now + ctx.cfg.search.timeout_s)
+}
+
+/// Approach, with its deadline from now.
+fn into_approach(ctx: &Ctx) -> State {
+    State::approach(ctx.now + ctx.cfg.approach.timeout_s)
 }
 
 /// Start a behaviour that has been accepted (and confirmed where required).
@@ -65,7 +80,10 @@ fn start(ctx: &mut Ctx, b: Behaviour, why: String) -> Outcome<State> {
             ctx.note(format!("{why}: mapped to ignore"));
             Handled
         }
-        Behaviour::Follow => go(ctx, why, State::following()),
+        Behaviour::Follow => {
+            let until = now + ctx.cfg.follow.max_s;
+            go(ctx, why, State::following(until))
+        }
         Behaviour::Level => {
             let until = now + m.level_s;
             go(ctx, why, State::executing(b, until))
@@ -147,7 +165,8 @@ impl Machine {
                 Handled
             }
             Signal::Tick { .. } if *pending && context.link_ok() && context.stream_fresh() => {
-                go(context, "started", State::search())
+                let search = into_search(context);
+                go(context, "started", search)
             }
             _ => Super,
         }
@@ -216,11 +235,19 @@ impl Machine {
     }
 
     #[state(superstate = "active", entry_action = "enter_search")]
-    fn search(context: &mut Ctx, event: &Signal) -> Outcome<State> {
+    fn search(until: &mut f64, context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
             Signal::Tick { .. } => {
                 if context.diver().is_some() && context.diver_streak >= context.cfg.search.acquire_count {
-                    go(context, "diver acquired", State::approach())
+                    let approach = into_approach(context);
+                    go(context, "diver acquired", approach)
+                } else if context.now >= *until {
+                    // Turning in place for ever finds nobody and spends the battery: hold for the operator.
+                    let why = format!(
+                        "no diver found in search.timeout_s ({} s): holding for the operator",
+                        context.cfg.search.timeout_s
+                    );
+                    go(context, why, State::stopped(StopCause::SearchTimeout))
                 } else {
                     Self::enter_search(context);
                     Handled
@@ -235,9 +262,13 @@ impl Machine {
     fn lost_hold(until: &mut f64, context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
             Signal::Tick { .. } if context.diver().is_some() => {
-                go(context, "diver reacquired", State::approach())
+                let approach = into_approach(context);
+                go(context, "diver reacquired", approach)
             }
-            Signal::Tick { .. } if context.now >= *until => go(context, "diver still lost", State::search()),
+            Signal::Tick { .. } if context.now >= *until => {
+                let search = into_search(context);
+                go(context, "diver still lost", search)
+            }
             Signal::Tick { .. } => {
                 context.raw = Command::Hold;
                 Handled
@@ -266,7 +297,7 @@ impl Machine {
     }
 
     #[state(superstate = "tracking", entry_action = "enter_tracking")]
-    fn approach(context: &mut Ctx, event: &Signal) -> Outcome<State> {
+    fn approach(until: &mut f64, context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
             Signal::Tick { .. } => {
                 let engage = context.cfg.approach.engage_size;
@@ -275,6 +306,15 @@ impl Machine {
                     .is_some_and(|b| b.scale.is_some_and(|s| s >= engage))
                 {
                     return go(context, "diver in range", State::awaiting());
+                }
+                if context.now >= *until {
+                    // Never in range (no distance cue, or a diver keeping away): stop closing in and hold;
+                    // gestures still work from here.
+                    let why = format!(
+                        "diver not in range within approach.timeout_s ({} s): holding",
+                        context.cfg.approach.timeout_s
+                    );
+                    return go(context, why, State::awaiting());
                 }
                 let target = context.cfg.follow.target_size;
                 track_or_coast(context, target);
@@ -285,8 +325,16 @@ impl Machine {
     }
 
     #[state(superstate = "tracking", entry_action = "enter_tracking")]
-    fn following(context: &mut Ctx, event: &Signal) -> Outcome<State> {
+    fn following(until: &mut f64, context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
+            Signal::Tick { .. } if context.now >= *until => {
+                // A follow left running unattended would trail whoever the detector sees next.
+                let why = format!(
+                    "followed for follow.max_s ({} s): holding until FOLLOW_ME is asked again",
+                    context.cfg.follow.max_s
+                );
+                go(context, why, State::awaiting())
+            }
             Signal::Tick { .. } => {
                 let target = context.cfg.follow.target_size;
                 track_or_coast(context, target);
@@ -422,10 +470,10 @@ pub fn name(s: &State) -> &'static str {
         State::Idle { .. } => "Idle",
         State::Stopped { .. } => "Stopped",
         State::Failsafe {} => "Failsafe",
-        State::Search {} => "Search",
+        State::Search { .. } => "Search",
         State::LostHold { .. } => "LostHold",
-        State::Approach {} => "Approach",
-        State::Following {} => "Following",
+        State::Approach { .. } => "Approach",
+        State::Following { .. } => "Following",
         State::Awaiting {} => "Engaged.Awaiting",
         State::Confirming { .. } => "Engaged.Confirming",
         State::Executing { .. } => "Engaged.Executing",
@@ -441,7 +489,7 @@ pub fn is_active(s: &State) -> bool {
 pub fn behaviour(s: &State) -> Option<Behaviour> {
     match s {
         State::Confirming { behaviour, .. } | State::Executing { behaviour, .. } => Some(*behaviour),
-        State::Following {} => Some(Behaviour::Follow),
+        State::Following { .. } => Some(Behaviour::Follow),
         _ => None,
     }
 }

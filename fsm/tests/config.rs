@@ -74,3 +74,37 @@ fn file_errors_name_the_file() {
         .to_string();
     assert!(err.contains("no/such/mission.toml"), "{err}");
 }
+
+/// The error for this TOML, which must name `key` and mention every one of `words`.
+fn rejected(toml: &str, key: &str, words: &[&str]) {
+    let err = MissionConfig::from_toml_str(toml)
+        .map(|_| ())
+        .expect_err(toml)
+        .to_string();
+    assert!(err.contains(&format!("`{key}`")), "{toml}: {err}");
+    for w in words {
+        assert!(err.contains(w), "{toml}: {err} (expected {w:?})");
+    }
+}
+
+#[test]
+fn time_limits_are_bounded() {
+    for (section, key, hi) in [
+        ("search", "timeout_s", "600"),
+        ("approach", "timeout_s", "300"),
+        ("follow", "max_s", "3600"),
+    ] {
+        let dotted = format!("{section}.{key}");
+        let range = format!("[1, {hi}]");
+        for bad in ["0", "0.5", "1e6", "nan", "inf"] {
+            rejected(&format!("[{section}]\n{key} = {bad}\n"), &dotted, &[&range]);
+        }
+        let ok = MissionConfig::from_toml_str(&format!("[{section}]\n{key} = {hi}\n"));
+        assert!(ok.is_ok(), "{dotted}: {ok:?}");
+    }
+    let d = MissionConfig::default();
+    assert_eq!(
+        (d.search.timeout_s, d.approach.timeout_s, d.follow.max_s),
+        (120.0, 30.0, 300.0)
+    );
+}

@@ -10,6 +10,9 @@ enum Op {
     Decide(Gesture, f32),
     /// The same gesture decided several times in a row, each followed by a tick (a held gesture).
     Hold(Gesture, u8),
+    /// One quiet control period as the run loop makes it: live link, a NONE decision, this diver
+    /// observation, and a tick `dt` later.
+    Period(f64, Option<DiverBox>),
     NoDecision,
     Diver(Option<DiverBox>),
     Link(bool),
@@ -66,18 +69,58 @@ fn op() -> impl Strategy<Value = Op> {
     ]
 }
 
+/// A diver who mostly stays in view and signals now and then, with the inputs live: sequences that
+/// reach the deep states (Following) and stay there long enough to meet their time limits.
+fn calm_op() -> impl Strategy<Value = Op> {
+    let signal = prop_oneof![
+        Just(Gesture::None),
+        Just(Gesture::FollowMe),
+        Just(Gesture::Okay),
+        Just(Gesture::Me),
+        Just(Gesture::Level),
+    ];
+    prop_oneof![
+        12 => (0.02..0.3f64, diver_box()).prop_map(|(dt, b)| Op::Period(dt, b)),
+        3 => (signal, 1..8u8).prop_map(|(g, n)| Op::Hold(g, n)),
+        1 => (gesture(), 1..4u8).prop_map(|(g, n)| Op::Hold(g, n)),
+        1 => (0.0..0.4f64).prop_map(Op::Tick),
+    ]
+}
+
 fn config() -> impl Strategy<Value = MissionConfig> {
-    (1..4u32, 1..3u32, any::<bool>(), 0.0..0.3f64).prop_map(|(persistence, stop_p, confirm, backoff)| {
-        let mut c = MissionConfig::default();
-        c.decisions.persistence = persistence;
-        c.stop.persistence = stop_p;
-        c.follow.max_backoff = backoff;
-        c.search.acquire_count = 1;
-        if !confirm {
-            c.engaged.confirm.clear();
-        }
-        c
-    })
+    config_with_limits(1.0..8.0)
+}
+
+fn config_with_limits(limits: std::ops::Range<f64>) -> impl Strategy<Value = MissionConfig> {
+    // Time limits short enough for a sequence of a few hundred events to reach them.
+    let limits = (limits.clone(), limits.clone(), limits);
+    (1..4u32, 1..3u32, any::<bool>(), 0.0..0.3f64, limits).prop_map(
+        |(persistence, stop_p, confirm, backoff, (search, approach, follow))| {
+            let mut c = MissionConfig::default();
+            c.decisions.persistence = persistence;
+            // STOP may not need a longer run than the other gestures (validated).
+            c.stop.persistence = stop_p.min(persistence);
+            c.follow.max_backoff = backoff;
+            c.search.acquire_count = 1;
+            c.search.timeout_s = search;
+            c.approach.timeout_s = approach;
+            c.follow.max_s = follow;
+            if !confirm {
+                c.engaged.confirm.clear();
+            }
+            c
+        },
+    )
+}
+
+/// The time limit of a state that has one, with the word its timeout reason names it by.
+fn time_limit(state: &str, cfg: &MissionConfig) -> Option<(f64, &'static str)> {
+    match state {
+        "Search" => Some((cfg.search.timeout_s, "search.timeout_s")),
+        "Approach" => Some((cfg.approach.timeout_s, "approach.timeout_s")),
+        "Following" => Some((cfg.follow.max_s, "follow.max_s")),
+        _ => None,
+    }
 }
 
 /// What the test itself knows about the inputs, independently of the mission.
@@ -90,6 +133,8 @@ struct Shadow {
     diver: Option<(DiverBox, f64)>,
     /// (gesture, consecutive confident decisions of it)
     run: (Option<Gesture>, u32),
+    /// When the mission entered its current state.
+    entered: f64,
 }
 
 const LINK: VehicleStatus = VehicleStatus {
@@ -207,11 +252,28 @@ fn check(m: &mut Mission, sh: &mut Shadow, ev: &Event, cfg: &MissionConfig) -> R
         }
         sh.run = if run > 0 { (Some(*gesture), run) } else { (None, 0) };
     }
-    // Every transition in the log is stamped with the mission's current time.
+    // Every transition in the log is stamped with the mission's current time; a state left on its time
+    // limit was left at the limit, not before.
     for e in m.drain_log() {
-        if let LogEntry::Transition { t, .. } = e {
-            prop_assert!(t <= sh.now + 1e-9, "{ctx}");
+        if let LogEntry::Transition { t, from, reason, .. } = e {
+            prop_assert_eq!(t, sh.now, "{}", ctx);
+            if let Some((limit, key)) = time_limit(from, cfg)
+                && reason.contains(key)
+            {
+                prop_assert!(t >= sh.entered + limit, "left {from} early ({reason}): {ctx}");
+            }
         }
+    }
+    // ... and no state with a time limit outlasts it.
+    if after != before {
+        sh.entered = sh.now;
+    }
+    if let Some((limit, _)) = time_limit(after, cfg) {
+        prop_assert!(
+            sh.now < sh.entered + limit,
+            "{after} since {} outlasted its limit {limit} s: {ctx}",
+            sh.entered
+        );
     }
     Ok(())
 }
@@ -247,6 +309,15 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
                     events.push(Event::Tick { now });
                 }
             }
+            Op::Period(dt, b) => events.extend([
+                Event::Vehicle(LINK),
+                Event::Decision {
+                    gesture: Gesture::None,
+                    confidence: 0.9,
+                },
+                Event::Diver(b),
+                Event::Tick { now: sh.now + dt },
+            ]),
             Op::NoDecision => events.push(Event::NoDecision),
             Op::Diver(b) => events.push(Event::Diver(b)),
             Op::Link(alive) => events.push(Event::Vehicle(VehicleStatus {
@@ -285,6 +356,14 @@ proptest! {
 
     #[test]
     fn safety_rules_hold_for_any_event_sequence(cfg in config(), ops in prop::collection::vec(op(), 1..200)) {
+        run(cfg, ops)?;
+    }
+
+    #[test]
+    fn safety_rules_and_time_limits_hold_with_a_diver_in_view(
+        cfg in config_with_limits(1.0..3.0),
+        ops in prop::collection::vec(calm_op(), 1..300),
+    ) {
         run(cfg, ops)?;
     }
 }
@@ -334,6 +413,15 @@ fn random_sequences_reach_every_state() {
                         ]
                     })
                     .collect(),
+                Op::Period(dt, b) => vec![
+                    Event::Vehicle(LINK),
+                    Event::Decision {
+                        gesture: Gesture::None,
+                        confidence: 0.9,
+                    },
+                    Event::Diver(b),
+                    Event::Tick { now: now + dt },
+                ],
                 Op::NoDecision => vec![Event::NoDecision],
                 Op::Diver(b) => vec![Event::Diver(b)],
                 Op::Link(a) => vec![Event::Vehicle(VehicleStatus {

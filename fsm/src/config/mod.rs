@@ -171,6 +171,8 @@ impl Default for LimitsConfig {
 pub struct SearchConfig {
     pub yaw_rate: f64,
     pub acquire_count: u32,
+    /// A search that finds no diver in this long ends in Stopped (hold; only the operator restarts).
+    pub timeout_s: f64,
 }
 
 impl Default for SearchConfig {
@@ -178,6 +180,7 @@ impl Default for SearchConfig {
         SearchConfig {
             yaw_rate: 0.15,
             acquire_count: 3,
+            timeout_s: 120.0,
         }
     }
 }
@@ -186,11 +189,16 @@ impl Default for SearchConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ApproachConfig {
     pub engage_size: f64,
+    /// An approach that has not reached `engage_size` in this long hands over to Engaged.Awaiting (hold).
+    pub timeout_s: f64,
 }
 
 impl Default for ApproachConfig {
     fn default() -> Self {
-        ApproachConfig { engage_size: 0.28 }
+        ApproachConfig {
+            engage_size: 0.28,
+            timeout_s: 30.0,
+        }
     }
 }
 
@@ -208,6 +216,8 @@ pub struct FollowConfig {
     pub deadzone_heave: f64,
     pub max_backoff: f64,
     pub give_up_s: f64,
+    /// Following ends in Engaged.Awaiting (hold) after this long; the diver must ask again.
+    pub max_s: f64,
 }
 
 impl Default for FollowConfig {
@@ -223,6 +233,7 @@ impl Default for FollowConfig {
             deadzone_heave: 0.05,
             max_backoff: 0.15,
             give_up_s: 2.0,
+            max_s: 300.0,
         }
     }
 }

@@ -46,6 +46,8 @@ impl MissionConfig {
             ));
         }
         count("search.acquire_count", self.search.acquire_count)?;
+        range("search.timeout_s", self.search.timeout_s, 1.0, 600.0)?;
+        range("approach.timeout_s", self.approach.timeout_s, 1.0, 300.0)?;
 
         let f = &self.follow;
         range("follow.target_size", f.target_size, 0.01, 1.0)?;
@@ -88,6 +90,7 @@ impl MissionConfig {
         }
         range("follow.max_backoff", f.max_backoff, 0.0, 1.0)?;
         range("follow.give_up_s", f.give_up_s, 0.0, 60.0)?;
+        range("follow.max_s", f.max_s, 1.0, 3600.0)?;
         range("lost.hold_s", self.lost.hold_s, 0.0, 600.0)?;
 
         let e = &self.engaged;
