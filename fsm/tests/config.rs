@@ -88,6 +88,63 @@ fn rejected(toml: &str, key: &str, words: &[&str]) {
 }
 
 #[test]
+fn stop_stays_effective() {
+    // A threshold no honest STOP reaches, or a run no diver holds, would disable STOP.
+    rejected(
+        "[stop]\nmin_confidence = 1.0\n",
+        "stop.min_confidence",
+        &["[0, 0.9]"],
+    );
+    rejected(
+        "[stop]\nmin_confidence = 0.95\n",
+        "stop.min_confidence",
+        &["[0, 0.9]"],
+    );
+    rejected("[stop]\npersistence = 1000\n", "stop.persistence", &["1..=10"]);
+    rejected("[stop]\npersistence = 0\n", "stop.persistence", &["1..=10"]);
+    // STOP is never harder to accept than the gestures that start motion.
+    rejected(
+        "[decisions]\nmin_confidence = 0.4\n",
+        "stop.min_confidence",
+        &["decisions.min_confidence"],
+    );
+    rejected(
+        "[stop]\npersistence = 3\n[decisions]\npersistence = 2\n",
+        "stop.persistence",
+        &["decisions.persistence"],
+    );
+    let ok = MissionConfig::from_toml_str(
+        "[stop]\nmin_confidence = 0.9\npersistence = 10\n[decisions]\nmin_confidence = 0.95\npersistence = 12\n",
+    );
+    assert!(ok.is_ok(), "{ok:?}");
+}
+
+#[test]
+fn motions_are_bounded() {
+    for k in [
+        "vertical_s",
+        "lateral_s",
+        "surge_s",
+        "turn_s",
+        "level_s",
+        "me_timeout_s",
+    ] {
+        rejected(
+            &format!("[motion]\n{k} = 600\n"),
+            &format!("motion.{k}"),
+            &["[0, 30]"],
+        );
+        rejected(
+            &format!("[motion]\n{k} = 30.5\n"),
+            &format!("motion.{k}"),
+            &["[0, 30]"],
+        );
+        let ok = MissionConfig::from_toml_str(&format!("[motion]\n{k} = 30\n"));
+        assert!(ok.is_ok(), "{k}: {ok:?}");
+    }
+}
+
+#[test]
 fn time_limits_are_bounded() {
     for (section, key, hi) in [
         ("search", "timeout_s", "600"),
@@ -107,4 +164,20 @@ fn time_limits_are_bounded() {
         (d.search.timeout_s, d.approach.timeout_s, d.follow.max_s),
         (120.0, 30.0, 300.0)
     );
+}
+
+#[test]
+fn one_gesture_under_two_spellings_is_rejected_naming_both() {
+    rejected(
+        "[gestures]\nBUDDY_UP = \"follow\"\nbuddy-up = \"ignore\"\n",
+        "gestures.buddy-up",
+        &["`gestures.BUDDY_UP`", "BUDDY_UP"],
+    );
+    rejected(
+        "[gestures]\nToLeft = \"back\"\nLEFT = \"left\"\n",
+        "gestures.ToLeft",
+        &["`gestures.LEFT`"],
+    );
+    let ok = MissionConfig::from_toml_str("[gestures]\nBUDDY_UP = \"follow\"\nLEFT = \"back\"\n");
+    assert!(ok.is_ok(), "{ok:?}");
 }

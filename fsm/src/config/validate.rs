@@ -1,8 +1,17 @@
 //! Validation of a parsed [`MissionConfig`]: ranges and the relations between fields.
 
+use std::collections::BTreeMap;
+
 use super::{Axes, ConfigError, MissionConfig, invalid};
 use crate::behaviour::Behaviour;
 use crate::gesture::Gesture;
+
+/// Highest `stop.min_confidence`: above it a recogniser's honest but unsure STOP would be thrown away.
+const STOP_MAX_CONFIDENCE: f64 = 0.9;
+/// Most decisions a STOP may have to persist (about a third of a second at 30 decisions a second).
+const STOP_MAX_PERSISTENCE: u32 = 10;
+/// Longest open-loop motion or hold a single gesture may command.
+const MOTION_MAX_S: f64 = 30.0;
 
 impl MissionConfig {
     /// Every check the loader makes; the error names the offending key.
@@ -20,8 +29,40 @@ impl MissionConfig {
             1.0,
         )?;
         count("decisions.persistence", self.decisions.persistence)?;
-        range("stop.min_confidence", self.stop.min_confidence as f64, 0.0, 1.0)?;
-        count("stop.persistence", self.stop.persistence)?;
+        // STOP must stay effective: never harder to accept than a gesture that starts motion.
+        range(
+            "stop.min_confidence",
+            self.stop.min_confidence as f64,
+            0.0,
+            STOP_MAX_CONFIDENCE,
+        )?;
+        if self.stop.min_confidence > self.decisions.min_confidence {
+            return Err(invalid(
+                "stop.min_confidence",
+                format!(
+                    "({}) must be at most decisions.min_confidence ({}): STOP may not be harder to accept than any other gesture",
+                    self.stop.min_confidence, self.decisions.min_confidence
+                ),
+            ));
+        }
+        if !(1..=STOP_MAX_PERSISTENCE).contains(&self.stop.persistence) {
+            return Err(invalid(
+                "stop.persistence",
+                format!(
+                    "is {}, expected 1..={STOP_MAX_PERSISTENCE}",
+                    self.stop.persistence
+                ),
+            ));
+        }
+        if self.stop.persistence > self.decisions.persistence {
+            return Err(invalid(
+                "stop.persistence",
+                format!(
+                    "({}) must be at most decisions.persistence ({}): STOP may not need a longer run than any other gesture",
+                    self.stop.persistence, self.decisions.persistence
+                ),
+            ));
+        }
         if self.stop.resume_gesture == Gesture::Stop {
             return Err(invalid(
                 "stop.resume_gesture",
@@ -116,13 +157,14 @@ impl MissionConfig {
             ("level_s", m.level_s),
             ("me_timeout_s", m.me_timeout_s),
         ] {
-            range(&format!("motion.{k}"), v, 0.0, 600.0)?;
+            range(&format!("motion.{k}"), v, 0.0, MOTION_MAX_S)?;
         }
         range("motion.me_size", m.me_size, 0.01, 1.0)?;
         if m.me_size > f.standoff_size {
             return Err(invalid("motion.me_size", "must not exceed follow.standoff_size"));
         }
 
+        let mut spelled: BTreeMap<Gesture, &str> = BTreeMap::new();
         for (name, b) in &self.gestures {
             let key = format!("gestures.{name}");
             let g = Gesture::parse_name(name).ok_or_else(|| {
@@ -131,6 +173,13 @@ impl MissionConfig {
                     format!("is not a gesture; known names: {}", Gesture::known_names()),
                 )
             })?;
+            // Two spellings of one gesture would leave which mapping wins to the key order.
+            if let Some(first) = spelled.insert(g, name) {
+                return Err(invalid(
+                    &key,
+                    format!("and `gestures.{first}` both name {g}; keep one of them"),
+                ));
+            }
             if g == Gesture::Stop || g == Gesture::None {
                 return Err(invalid(&key, format!("cannot be mapped ({g} is reserved)")));
             }
