@@ -3,7 +3,8 @@
 # the parity-test photographs. Everything comes from Debian and PyPI at set-up time; nothing downloads at
 # run time. Idempotent: each step is skipped when its result is present and valid.
 #
-#   1. Debian packages clang, libclang-dev, libopencv-dev (installed when root and missing).
+#   1. Debian packages clang, libclang-dev, libopencv-dev, gstreamer1.0-plugins-base (installed when root
+#      and missing; the last has the GStreamer elements the live-source test uses).
 #   2. .venv-vision/mediapipe: mediapipe==0.10.18 with protobuf<5 (the models' source, and the reference).
 #   3. .venv-vision/convert: tensorflow-cpu 2.22 + tf2onnx 1.17 + onnxruntime 1.31.1 + ai-edge-litert 2.3
 #      (a separate venv: tf2onnx needs a newer protobuf than mediapipe accepts). Only when a model needs
@@ -32,7 +33,7 @@ free_disk() { df -h --output=avail . 2>/dev/null | tail -1 | tr -d ' '; }
 
 # 1. System packages (the opencv crate needs libclang to generate its bindings).
 missing=()
-for pkg in clang libclang-dev libopencv-dev; do
+for pkg in clang libclang-dev libopencv-dev gstreamer1.0-plugins-base; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
 done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -12,6 +12,7 @@
 //! smoothing.
 
 pub mod anchors;
+pub mod capture;
 pub mod detect;
 pub mod extract;
 pub mod hand;
@@ -27,6 +28,7 @@ pub mod tensor;
 
 use std::path::PathBuf;
 
+pub use capture::{Capture, CaptureStats, Captured};
 pub use extract::{ExtractOptions, ExtractReport, Extractor, extract_folder, extract_video};
 pub use hands::Hands;
 pub use holistic::Holistic;

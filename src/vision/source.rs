@@ -56,6 +56,12 @@ impl SourceSpec {
     pub fn is_static(&self) -> bool {
         matches!(self, SourceSpec::ImageDir(_))
     }
+
+    /// Cameras and GStreamer pipelines deliver frames at their own pace, on the wall clock (read them
+    /// through [`super::Capture`]); video files and image folders are recordings, timed by frame index.
+    pub fn is_live(&self) -> bool {
+        matches!(self, SourceSpec::Camera(_) | SourceSpec::Gstreamer(_))
+    }
 }
 
 impl std::fmt::Display for SourceSpec {
@@ -183,12 +189,28 @@ impl FrameSource {
             .map(PathBuf::as_path)
     }
 
-    /// Read the next frame into `frame`; returns its time in seconds, or None at the end.
+    /// Read the next frame into `frame`; returns its time in seconds (its index over the frame rate: a
+    /// recording's time), or None at the end.
     pub fn read(&mut self, frame: &mut Mat) -> Result<Option<f64>, VisionError> {
         let t = self.index as f64 / self.fps;
+        self.read_stamped(frame, || t)
+    }
+
+    /// Read the next frame into `frame`, stamped by `now()` the moment it was grabbed, before it is
+    /// decoded (a live source's time); None at the end.
+    pub fn read_stamped(
+        &mut self,
+        frame: &mut Mat,
+        now: impl FnOnce() -> f64,
+    ) -> Result<Option<f64>, VisionError> {
+        let t;
         match &mut self.capture {
             Some(cap) => {
-                if !cap.read(frame)? || frame.empty() {
+                if !cap.grab()? {
+                    return Ok(None);
+                }
+                t = now();
+                if !cap.retrieve(frame, 0)? || frame.empty() {
                     return Ok(None);
                 }
             }
@@ -201,6 +223,7 @@ impl FrameSource {
                     what: path.display().to_string(),
                     reason: "path is not valid UTF-8".into(),
                 })?;
+                t = now();
                 *frame = opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR)?;
                 if frame.empty() {
                     return Err(VisionError::Open {
