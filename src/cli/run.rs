@@ -4,6 +4,7 @@ mod decisions;
 mod feed;
 mod journal;
 mod source;
+mod stop;
 mod vehicle;
 #[cfg(feature = "video")]
 mod video;
@@ -11,8 +12,6 @@ mod video;
 use std::io::{BufRead, IsTerminal};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -22,8 +21,9 @@ use diverlink::fsm::{Command, DiverBox, Event, Mission, MissionConfig, Operator}
 use serde_json::json;
 
 use decisions::{Decided, Decider, EngineDecider, FileDecider};
-use feed::Feed;
+use feed::{Feed, Next};
 use journal::Journal;
+use stop::{Stop, signal_name};
 use vehicle::Vehicle;
 
 #[derive(clap::Args)]
@@ -186,15 +186,10 @@ impl Run {
         Ok(())
     }
 
-    /// One control step at recording time `t`: time, vehicle, operator, then the command goes out.
+    /// One control step at recording time `t`: time, vehicle, the frame (None: the source has ended),
+    /// operator, then the command goes out.
     fn step(&mut self, t: f64, frame: Option<&diverlink::Frame>, start: bool) -> anyhow::Result<()> {
-        self.mission.handle(&Event::Tick { now: t });
-        let status = self.vehicle.status();
-        self.mission.handle(&Event::Vehicle(status));
-        if self.seen.link_alive != Some(status.link_alive) {
-            self.seen.link_alive = Some(status.link_alive);
-            self.journal.log("vehicle", t, serde_json::to_value(status)?)?;
-        }
+        self.tick(t)?;
         match frame {
             Some(f) => {
                 let diver = f.bbox().map(|b| {
@@ -218,6 +213,32 @@ impl Run {
                 }
             }
         }
+        self.send(t, start)
+    }
+
+    /// A control step at time `t` while a live source has no new frame: the diver's last box ages in
+    /// the mission, and the engine reports a stall once no frame has come for its `stall_after_s`.
+    fn idle(&mut self, t: f64, start: bool) -> anyhow::Result<()> {
+        self.tick(t)?;
+        if let Some(d) = self.decider.tick(t) {
+            self.decision(d)?;
+        }
+        self.send(t, start)
+    }
+
+    fn tick(&mut self, t: f64) -> anyhow::Result<()> {
+        self.mission.handle(&Event::Tick { now: t });
+        let status = self.vehicle.status();
+        self.mission.handle(&Event::Vehicle(status));
+        if self.seen.link_alive != Some(status.link_alive) {
+            self.seen.link_alive = Some(status.link_alive);
+            self.journal.log("vehicle", t, serde_json::to_value(status)?)?;
+        }
+        Ok(())
+    }
+
+    /// Operator input, the mission's log, then the mission's command to the vehicle.
+    fn send(&mut self, t: f64, start: bool) -> anyhow::Result<()> {
         if start {
             self.mission.handle(&Event::Operator(Operator::Start));
         }
@@ -258,10 +279,10 @@ fn describe(c: &Command) -> String {
     }
 }
 
-/// Sleep until `deadline`, waking early on Ctrl-C. Returns false when interrupted.
-fn sleep_until(deadline: Instant, stop: &AtomicBool) -> bool {
+/// Sleep until `deadline`, waking early on a signal. Returns false when interrupted.
+fn sleep_until(deadline: Instant, stop: &Stop) -> bool {
     loop {
-        if stop.load(Ordering::SeqCst) {
+        if stop.requested() {
             return false;
         }
         let left = deadline.saturating_duration_since(Instant::now());
@@ -272,7 +293,98 @@ fn sleep_until(deadline: Instant, stop: &AtomicBool) -> bool {
     }
 }
 
+/// Wait for the vehicle, arm it (unless `--no-arm`) and set ALT_HOLD. False when a signal came first: the
+/// steps not yet taken are skipped, and an arm under way is finished and undone on the way out.
+fn start_vehicle(
+    vehicle: &mut Vehicle,
+    args: &Args,
+    wait_heartbeat: Duration,
+    journal: &mut Journal,
+    stop: &Stop,
+) -> anyhow::Result<bool> {
+    if vehicle.connection().is_none() {
+        return Ok(!stop.requested());
+    }
+    eprintln!("run: waiting for the vehicle on {} ...", args.mavlink);
+    let Some(status) = vehicle.wait_for_vehicle(wait_heartbeat)? else {
+        return Ok(false);
+    };
+    journal.log("vehicle", 0.0, serde_json::to_value(status)?)?;
+    if !args.no_arm && !stop.requested() {
+        vehicle.arm()?;
+    }
+    if stop.requested() {
+        return Ok(false);
+    }
+    if let Err(e) = vehicle.set_mode(Mode::AltHold) {
+        // Never leave the vehicle armed in a mode we did not choose.
+        vehicle
+            .shut_down()
+            .context("disarming after the mode change failed")?;
+        return Err(e.into());
+    }
+    eprintln!(
+        "run: vehicle {} in ALT_HOLD{}",
+        args.target_system,
+        if args.no_arm { "" } else { ", armed" }
+    );
+    Ok(!stop.requested())
+}
+
+/// The frames through the mission until the source ends, then `--linger` at the control rate with no
+/// frames, so that the mission sees the stream end. "finished", or "interrupted" on a signal.
+fn drive(
+    run: &mut Run,
+    feed: &mut Feed,
+    args: &Args,
+    wall0: Instant,
+    linger: Duration,
+    stop: &Stop,
+) -> anyhow::Result<&'static str> {
+    let control = Duration::from_secs_f64(1.0 / args.control_hz);
+    let mut started = args.wait_start;
+    let mut last_t: Option<f64> = None;
+    loop {
+        if stop.requested() {
+            return Ok("interrupted");
+        }
+        let (t, frame) = match feed.next(control)? {
+            Next::Frame(t, frame) => (t, Some(frame)),
+            Next::Idle(t) => (t, None),
+            Next::End => break,
+        };
+        if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), stop) {
+            return Ok("interrupted");
+        }
+        // A live frame grabbed just before an idle step may be handed over just after it.
+        let t = last_t.map_or(t, |last| t.max(last));
+        last_t = Some(t);
+        let start = !started;
+        started = true;
+        match &frame {
+            Some(f) => {
+                run.step(t, Some(f), start)?;
+                feed.after_step(f, run)?;
+            }
+            None => run.idle(t, start)?,
+        }
+    }
+    let now = wall0.elapsed().as_secs_f64() * args.speed;
+    let end = last_t.map_or(0.0, |t| t + 1.0 / feed.fps()).max(now);
+    let mut t = end;
+    while t < end + linger.as_secs_f64() {
+        if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), stop) {
+            return Ok("interrupted");
+        }
+        run.step(t, None, false)?;
+        t += control.as_secs_f64();
+    }
+    Ok("finished")
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // First of all, so that a signal at any later moment stops the run the safe way.
+    let stop = Stop::install()?;
     if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 1000.0) {
         bail!("--speed must be in (0, 1000], found {}", args.speed);
     }
@@ -297,62 +409,40 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.config.as_deref(),
         )?),
     };
-    let (mut feed, start_info) = match source {
-        Some(src) => Feed::replay(src, decider.as_ref(), &args.source)?,
-        None => feed::open_video(&args, decider.as_ref())?,
+    let opened = match source {
+        Some(src) => Some(Feed::replay(src, decider.as_ref(), &args.source)?),
+        None => feed::open_video(&args, decider.as_ref(), &stop)?,
+    };
+    let Some((mut feed, start_info)) = opened else {
+        // A signal while the camera was opening: nothing else is open yet.
+        return Ok(stop.exit_code());
     };
     let opts = link_options(&args)?;
     let mut journal = Journal::open(args.log.as_deref())?;
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("installing the Ctrl-C handler")?;
-    }
-
-    let vehicle = if args.dry_run {
-        Vehicle::DryRun {
-            armed: !args.no_arm,
-            map: opts.control,
-            last: None,
-        }
+    let mut vehicle = if args.dry_run {
+        Vehicle::dry_run(!args.no_arm, opts.control, stop.clone())
     } else {
-        let link = Link::connect(&args.mavlink, opts)?;
-        eprintln!("run: waiting for the vehicle on {} ...", args.mavlink);
-        let status = link.wait_for_vehicle(wait_heartbeat)?;
-        journal.log("vehicle", 0.0, serde_json::to_value(status)?)?;
-        if !args.no_arm {
-            link.arm()?;
-        }
-        if let Err(e) = link.set_mode(Mode::AltHold) {
-            // Never leave the vehicle armed in a mode we did not choose.
-            if !args.no_arm {
-                link.disarm().context("disarming after the mode change failed")?;
-            }
-            return Err(e.into());
-        }
-        eprintln!(
-            "run: vehicle {} in ALT_HOLD{}",
-            args.target_system,
-            if args.no_arm { "" } else { ", armed" }
-        );
-        Vehicle::Link(link)
+        Vehicle::link(Link::connect(&args.mavlink, opts)?, stop.clone())
     };
-    journal.log(
-        "start",
-        0.0,
-        json!({
-            "source": args.source.display().to_string(),
-            "name": start_info["name"],
-            "frames": start_info["frames"],
-            "fps": start_info["fps"],
-            "speed": args.speed,
-            "decisions": decider.describe(),
-            "mavlink": if args.dry_run { "dry-run".to_string() } else { args.mavlink.clone() },
-            "segments": start_info["segments"],
-        }),
-    )?;
+    let started = start_vehicle(&mut vehicle, &args, wait_heartbeat, &mut journal, &stop);
+    if matches!(started, Ok(true)) {
+        journal.log(
+            "start",
+            0.0,
+            json!({
+                "source": args.source.display().to_string(),
+                "name": start_info["name"],
+                "frames": start_info["frames"],
+                "fps": start_info["fps"],
+                "live": feed.epoch().is_some(),
+                "speed": args.speed,
+                "decisions": decider.describe(),
+                "mavlink": if args.dry_run { "dry-run".to_string() } else { args.mavlink.clone() },
+                "segments": start_info["segments"],
+            }),
+        )?;
+    }
     let operator = (args.wait_start || std::io::stdin().is_terminal()).then(operator_input);
     if args.wait_start {
         eprintln!("run: type `start` (or press Enter) to start the mission, `abort` to stop it");
@@ -366,57 +456,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         operator,
     };
 
-    let wall0 = Instant::now();
-    let mut outcome: anyhow::Result<&str> = Ok("finished");
-    let dt = 1.0 / feed.fps();
-    let mut last_t = None;
-    loop {
-        let (t, frame) = match feed.next_frame() {
-            Ok(Some(next)) => next,
-            Ok(None) => break,
-            Err(e) => {
-                outcome = Err(e);
-                break;
-            }
-        };
-        if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), &stop) {
-            outcome = Ok("interrupted");
-            break;
-        }
-        let first = last_t.is_none();
-        last_t = Some(t);
-        let stepped = run
-            .step(t, Some(&frame), first && !args.wait_start)
-            .and_then(|()| feed.after_step(&frame, &run));
-        if let Err(e) = stepped {
-            outcome = Err(e);
-            break;
-        }
-    }
+    // A live source's frames are stamped on its own clock; a recording starts now.
+    let wall0 = feed.epoch().unwrap_or_else(Instant::now);
+    let outcome = match started {
+        Ok(true) => drive(&mut run, &mut feed, &args, wall0, linger, &stop),
+        Ok(false) => Ok("interrupted"),
+        Err(e) => Err(e),
+    };
+    let capture = feed.capture_stats();
     let annotated = feed.finish();
-    // Linger past the last frame at the control rate, so the mission sees the stream end.
-    if matches!(outcome, Ok("finished")) {
-        let end = last_t.map_or(0.0, |t| t + dt);
-        let step = 1.0 / args.control_hz;
-        let mut t = end;
-        while t < end + linger.as_secs_f64() {
-            if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), &stop) {
-                outcome = Ok("interrupted");
-                break;
-            }
-            if let Err(e) = run.step(t, None, false) {
-                outcome = Err(e);
-                break;
-            }
-            t += step;
-        }
-    }
 
     let t_end = wall0.elapsed().as_secs_f64() * args.speed;
-    let shut = run.vehicle.shut_down(!args.no_arm);
-    let reason = match &outcome {
-        Ok(r) => r.to_string(),
-        Err(e) => format!("error: {e:#}"),
+    let shut = run.vehicle.shut_down();
+    let signal = stop.signal().map(signal_name);
+    let reason = match (&outcome, signal) {
+        (Ok("interrupted"), Some(name)) => format!("interrupted by {name}"),
+        (Ok(r), _) => r.to_string(),
+        (Err(e), _) => format!("error: {e:#}"),
     };
     let stats = run.vehicle.stats();
     run.journal.log(
@@ -424,9 +480,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         t_end,
         json!({
             "reason": reason,
+            "signal": signal,
             "state": run.mission.state_name(),
             "link": stats,
             "engine": run.decider.stats(),
+            "capture": capture,
             "annotated_frames": annotated.as_ref().ok().copied().flatten(),
         }),
     )?;
@@ -437,12 +495,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     shut.context("shutting down: the vehicle may still be armed")?;
     if let Some(s) = stats {
         eprintln!(
-            "run: {outcome}; sent {} MANUAL_CONTROL, {} HEARTBEAT; received {} ({} malformed, {} ignored)",
+            "run: {reason}; sent {} MANUAL_CONTROL, {} HEARTBEAT; received {} ({} malformed, {} ignored)",
             s.manual_control_sent, s.heartbeats_sent, s.received, s.malformed, s.ignored
         );
     }
     Ok(if outcome == "interrupted" {
-        ExitCode::from(130)
+        stop.exit_code()
     } else {
         ExitCode::SUCCESS
     })

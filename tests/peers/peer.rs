@@ -75,6 +75,10 @@ pub struct Transcript {
     /// When the peer went silent (`--silent-after`), Unix seconds.
     pub silent_from: Option<f64>,
     pub bad_data: usize,
+    /// Whether the vehicle was armed when the peer stopped (`--vehicle`).
+    pub armed_at_end: bool,
+    /// When it last armed, Unix seconds.
+    pub armed_at: Option<f64>,
 }
 
 impl Transcript {
@@ -187,11 +191,16 @@ impl Peer {
         let text = std::fs::read_to_string(&self.out).expect("peer transcript");
         let mut records = Vec::new();
         let (mut silent_from, mut bad_data) = (None, 0);
+        let (mut armed_at_end, mut armed_at) = (false, None);
         for line in text.lines() {
             let v: Value = serde_json::from_str(line).expect("transcript line is JSON");
             let kind = v["type"].as_str().unwrap_or_default().to_string();
             match kind.as_str() {
-                "SUMMARY" => silent_from = v["silent_from"].as_f64(),
+                "SUMMARY" => {
+                    silent_from = v["silent_from"].as_f64();
+                    armed_at_end = v["armed"].as_bool().unwrap_or(false);
+                    armed_at = v["armed_at"].as_f64();
+                }
                 "BAD_DATA" => bad_data += 1,
                 _ => records.push(Record {
                     t: v["t"].as_f64().unwrap_or(f64::NAN),
@@ -207,6 +216,8 @@ impl Peer {
             records,
             silent_from,
             bad_data,
+            armed_at_end,
+            armed_at,
         }
     }
 }

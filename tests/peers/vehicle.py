@@ -32,6 +32,9 @@ def main():
     ap.add_argument("--silent-after", type=float, default=None,
                     help="stop sending anything this many seconds after the first GCS message")
     ap.add_argument("--deny-arm", action="store_true", help="answer arm with MAV_RESULT_DENIED")
+    ap.add_argument("--arm-delay", type=float, default=0.0,
+                    help="arm this many seconds after the arm command (ACK IN_PROGRESS at once); "
+                         "a disarm meanwhile cancels it")
     ap.add_argument("--ignore-mode", action="store_true", help="ACK DO_SET_MODE but never change mode")
     ap.add_argument("--garbage", action="store_true",
                     help="also send noise, a bad-CRC frame, a bad enum and a foreign system's heartbeat")
@@ -77,6 +80,8 @@ def main():
     start = time.time()
     first_gcs = None
     armed = False
+    armed_at = None
+    arm_pending = None  # when a delayed arm takes effect
     mode = SUB_MANUAL
     next_hb = 0.0
     garbage_sent = False
@@ -103,6 +108,9 @@ def main():
 
     while not stop.is_set() and time.time() - start < args.duration:
         now = time.time()
+        if arm_pending is not None and now >= arm_pending:
+            armed, armed_at, arm_pending = True, now, None
+            heartbeat()
         if args.vehicle and have_peer() and not silent(now) and now >= next_hb:
             heartbeat()
             next_hb = now + 1.0
@@ -135,8 +143,15 @@ def main():
             if cmd == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 if args.deny_arm and msg.param1 == 1:
                     result = mavutil.mavlink.MAV_RESULT_DENIED
+                elif msg.param1 == 1 and args.arm_delay > 0 and not armed:
+                    if arm_pending is None:
+                        arm_pending = t + args.arm_delay
+                    result = mavutil.mavlink.MAV_RESULT_IN_PROGRESS
                 else:
+                    if msg.param1 == 1 and not armed:
+                        armed_at = t
                     armed = msg.param1 == 1
+                    arm_pending = None
             elif cmd == mavutil.mavlink.MAV_CMD_DO_SET_MODE:
                 if not args.ignore_mode:
                     mode = int(msg.param2)
@@ -150,6 +165,7 @@ def main():
         for rec in records:
             f.write(json.dumps(rec) + "\n")
         f.write(json.dumps({"type": "SUMMARY", "first_gcs": first_gcs, "start": start,
+                            "armed": armed, "armed_at": armed_at,
                             "silent_from": (first_gcs + args.silent_after)
                             if (args.silent_after is not None and first_gcs) else None}) + "\n")
 

@@ -2,6 +2,7 @@
 //! keypoints as it plays.
 
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 #[cfg(feature = "video")]
 use anyhow::Context;
@@ -10,9 +11,21 @@ use serde_json::json;
 
 #[cfg(feature = "video")]
 use super::describe;
+use super::stop::Stop;
 #[cfg(feature = "video")]
 use super::video;
 use super::{Args, Decider, Run, source};
+
+/// What the run loop does next.
+pub enum Next {
+    /// A frame and its time in seconds.
+    Frame(f64, diverlink::Frame),
+    /// A live source gave no frame within the wait: time `t` passes without one.
+    #[cfg_attr(not(feature = "video"), allow(dead_code))]
+    Idle(f64),
+    /// The source ended.
+    End,
+}
 
 /// Where the run's frames come from: recorded keypoints, or video turned into keypoints as it plays.
 pub enum Feed {
@@ -26,15 +39,20 @@ pub enum Feed {
 }
 
 impl Feed {
-    /// The next frame and its time in seconds from the start.
-    pub fn next_frame(&mut self) -> anyhow::Result<Option<(f64, diverlink::Frame)>> {
+    /// The next frame and its time in seconds from the start. Recordings answer at once; a live source
+    /// waits at most `wait` for its next frame.
+    #[cfg_attr(not(feature = "video"), allow(unused_variables))]
+    pub fn next(&mut self, wait: Duration) -> anyhow::Result<Next> {
         match self {
-            Feed::Replay { frames, fps, next } => Ok(frames.next().map(|f| {
-                *next += 1;
-                ((*next - 1) as f64 / *fps, f)
-            })),
+            Feed::Replay { frames, fps, next } => Ok(match frames.next() {
+                Some(f) => {
+                    *next += 1;
+                    Next::Frame((*next - 1) as f64 / *fps, f)
+                }
+                None => Next::End,
+            }),
             #[cfg(feature = "video")]
-            Feed::Video(v) => v.next_frame(),
+            Feed::Video(v) => v.next(wait),
         }
     }
 
@@ -43,6 +61,25 @@ impl Feed {
             Feed::Replay { fps, .. } => *fps,
             #[cfg(feature = "video")]
             Feed::Video(v) => v.fps(),
+        }
+    }
+
+    /// The wall clock a live source's frames are stamped on (its times are seconds since then); None for
+    /// recordings, whose times are their own.
+    pub fn epoch(&self) -> Option<Instant> {
+        match self {
+            Feed::Replay { .. } => None,
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.epoch(),
+        }
+    }
+
+    /// The live capture's counters, for the log's `end`.
+    pub fn capture_stats(&self) -> Option<serde_json::Value> {
+        match self {
+            Feed::Replay { .. } => None,
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.capture_stats().and_then(|s| serde_json::to_value(s).ok()),
         }
     }
 
@@ -127,15 +164,36 @@ pub fn check_video_args(args: &Args) -> anyhow::Result<bool> {
     Ok(video)
 }
 
+/// The video `--source`, or None when a signal came while it was opening.
 #[cfg(feature = "video")]
-pub fn open_video(args: &Args, decider: &dyn Decider) -> anyhow::Result<(Feed, serde_json::Value)> {
+pub fn open_video(
+    args: &Args,
+    decider: &dyn Decider,
+    stop: &Stop,
+) -> anyhow::Result<Option<(Feed, serde_json::Value)>> {
     let spec = args
         .source
         .to_str()
         .with_context(|| format!("--source {}: not valid UTF-8", args.source.display()))?;
     // A decision file carries no layout: Holistic, as SDG11 and the paper.
     let layout = decider.layout().unwrap_or(diverlink::keypoints::Layout::Holistic);
-    let v = video::VideoFeed::open(spec, layout, args.models.as_deref(), args.annotate.as_deref())?;
+    let Some(v) = video::VideoFeed::open(
+        spec,
+        layout,
+        args.models.as_deref(),
+        args.annotate.as_deref(),
+        stop,
+    )?
+    else {
+        return Ok(None);
+    };
+    if v.epoch().is_some() && args.speed != 1.0 {
+        bail!(
+            "--speed {} applies to recordings; {} is live and runs at its own pace",
+            args.speed,
+            v.describe()
+        );
+    }
     let info = json!({
         "name": v.describe(),
         "frames": v.frame_count(),
@@ -143,10 +201,14 @@ pub fn open_video(args: &Args, decider: &dyn Decider) -> anyhow::Result<(Feed, s
         "segments": [],
         "layout": layout.name(),
     });
-    Ok((Feed::Video(v), info))
+    Ok(Some((Feed::Video(v), info)))
 }
 
 #[cfg(not(feature = "video"))]
-pub fn open_video(_args: &Args, _decider: &dyn Decider) -> anyhow::Result<(Feed, serde_json::Value)> {
+pub fn open_video(
+    _args: &Args,
+    _decider: &dyn Decider,
+    _stop: &Stop,
+) -> anyhow::Result<Option<(Feed, serde_json::Value)>> {
     bail!("video sources need `--features video`")
 }

@@ -1,13 +1,30 @@
-//! The far end of the run: the real link, or `--dry-run` printing what would be sent.
+//! The far end of the run: the real link, or `--dry-run` printing what would be sent. However the run
+//! ends (the source's end, an error, a signal, a panic), the vehicle is left with neutral sticks and, if
+//! the run armed it, disarmed.
 
-use std::time::Duration;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use diverlink::ardusub::manual_control::for_command;
-use diverlink::ardusub::{ControlMap, Link, LinkStats, ManualControl, Mode};
+use diverlink::ardusub::{ControlMap, Link, LinkError, LinkStats, LinkStatus, ManualControl, Mode};
 use diverlink::fsm::{Command, VehicleStatus};
 
-pub enum Vehicle {
-    Link(Link),
+use super::stop::Stop;
+
+/// How often a wait for the vehicle looks at the stop flag.
+const STOP_POLL: Duration = Duration::from_millis(50);
+
+pub struct Vehicle {
+    end: End,
+    stop: Arc<Stop>,
+    /// An arm command may have gone out: disarm on the way out.
+    armed_by_us: bool,
+    shut_down: bool,
+}
+
+enum End {
+    /// Shared with the signal thread only so that it can put the sticks to neutral itself.
+    Link(Arc<Link>),
     /// No network: commands are printed; the vehicle is taken as alive, in ALT_HOLD, armed unless
     /// `--no-arm`.
     DryRun {
@@ -18,10 +35,83 @@ pub enum Vehicle {
 }
 
 impl Vehicle {
+    pub fn link(link: Link, stop: Arc<Stop>) -> Vehicle {
+        let link = Arc::new(link);
+        stop.guard(&link);
+        Vehicle {
+            end: End::Link(link),
+            stop,
+            armed_by_us: false,
+            shut_down: false,
+        }
+    }
+
+    pub fn dry_run(armed: bool, map: ControlMap, stop: Arc<Stop>) -> Vehicle {
+        Vehicle {
+            end: End::DryRun {
+                armed,
+                map,
+                last: None,
+            },
+            stop,
+            armed_by_us: armed,
+            shut_down: false,
+        }
+    }
+
+    /// The link, for the start-up (arming, mode); None in a dry run.
+    pub fn connection(&self) -> Option<&Link> {
+        match &self.end {
+            End::Link(l) => Some(l),
+            End::DryRun { .. } => None,
+        }
+    }
+
+    /// Wait up to `timeout` for the vehicle's first HEARTBEAT, giving up early on a signal (`None`).
+    pub fn wait_for_vehicle(&self, timeout: Duration) -> Result<Option<LinkStatus>, LinkError> {
+        let Some(link) = self.connection() else {
+            return Ok(None);
+        };
+        let start = Instant::now();
+        loop {
+            if self.stop.requested() {
+                return Ok(None);
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            match link.wait_for_vehicle(left.min(STOP_POLL)) {
+                Err(LinkError::NoVehicle { .. }) if !left.is_zero() => {}
+                Err(LinkError::NoVehicle { system, .. }) => {
+                    return Err(LinkError::NoVehicle {
+                        system,
+                        waited: timeout,
+                    });
+                }
+                other => return other.map(Some),
+            }
+        }
+    }
+
+    /// Arm, noting first that the vehicle may end up armed: an error or a signal during the wait for the
+    /// confirmation still disarms on the way out.
+    pub fn arm(&mut self) -> Result<(), LinkError> {
+        let End::Link(link) = &self.end else {
+            return Ok(());
+        };
+        self.armed_by_us = true;
+        link.arm()
+    }
+
+    pub fn set_mode(&self, mode: Mode) -> Result<(), LinkError> {
+        match &self.end {
+            End::Link(l) => l.set_mode(mode),
+            End::DryRun { .. } => Ok(()),
+        }
+    }
+
     pub fn status(&self) -> VehicleStatus {
-        match self {
-            Vehicle::Link(l) => l.status(),
-            Vehicle::DryRun { armed, .. } => VehicleStatus {
+        match &self.end {
+            End::Link(l) => l.status(),
+            End::DryRun { armed, .. } => VehicleStatus {
                 armed: *armed,
                 mode: Some(Mode::AltHold.number()),
                 link_alive: true,
@@ -30,18 +120,24 @@ impl Vehicle {
     }
 
     pub fn sticks(&self, c: &Command) -> ManualControl {
-        let map = match self {
-            Vehicle::Link(l) => l.options().control,
-            Vehicle::DryRun { map, .. } => *map,
+        let map = match &self.end {
+            End::Link(l) => l.options().control,
+            End::DryRun { map, .. } => *map,
         };
         for_command(c, &map)
     }
 
-    /// Hand the command to the sender thread; in a dry run print it when it changes.
+    /// Hand the command to the sender thread (neutral once a signal has come); in a dry run print it when
+    /// it changes.
     pub fn send(&mut self, c: Command, t: f64, state: &str) {
-        match self {
-            Vehicle::Link(l) => l.set_command(c),
-            Vehicle::DryRun { map, last, .. } => {
+        match &mut self.end {
+            End::Link(l) => self.stop.set_command(l, c),
+            End::DryRun { map, last, .. } => {
+                let c = if self.stop.requested() {
+                    Command::Neutral
+                } else {
+                    c
+                };
                 if *last != Some(c) {
                     let m = for_command(&c, map);
                     println!(
@@ -59,31 +155,44 @@ impl Vehicle {
     }
 
     pub fn stats(&self) -> Option<LinkStats> {
-        match self {
-            Vehicle::Link(l) => Some(l.stats()),
-            Vehicle::DryRun { .. } => None,
+        match &self.end {
+            End::Link(l) => Some(l.stats()),
+            End::DryRun { .. } => None,
         }
     }
 
-    /// Neutral, then disarm when we armed; the link closes when dropped.
-    pub fn shut_down(&mut self, disarm: bool) -> anyhow::Result<()> {
-        match self {
-            Vehicle::Link(l) => {
+    /// Neutral, then disarm if the run armed (or tried to arm); the link closes when dropped.
+    pub fn shut_down(&mut self) -> anyhow::Result<()> {
+        if std::mem::replace(&mut self.shut_down, true) {
+            return Ok(());
+        }
+        match &mut self.end {
+            End::Link(l) => {
                 l.set_command(Command::Neutral);
                 // Let the sender put at least one neutral on the wire before disarming.
                 std::thread::sleep(l.options().control_period() + Duration::from_millis(20));
-                if disarm {
+                if self.armed_by_us {
                     l.disarm()?;
                 }
                 Ok(())
             }
-            Vehicle::DryRun { armed, .. } => {
-                if disarm && *armed {
+            End::DryRun { armed, .. } => {
+                if self.armed_by_us && *armed {
                     println!("disarm (dry run)");
                     *armed = false;
                 }
                 Ok(())
             }
+        }
+    }
+}
+
+impl Drop for Vehicle {
+    /// An early return or a panic between arming and the run's own shut-down still leaves the vehicle
+    /// neutral and disarmed.
+    fn drop(&mut self) {
+        if let Err(e) = self.shut_down() {
+            eprintln!("run: shutting down: {e:#}; the vehicle may still be armed");
         }
     }
 }
