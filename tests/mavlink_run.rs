@@ -596,7 +596,7 @@ fn a_killed_run_keeps_every_logged_line() {
     let whole = if text.ends_with('\n') {
         lines.len()
     } else {
-        lines.len() - 1
+        lines.len().saturating_sub(1)
     };
     let entries: Vec<Value> = lines[..whole]
         .iter()
