@@ -16,6 +16,7 @@ fn main() {
         armed: true,
         mode: Some(2),
         link_alive: true,
+        overridden: false,
     };
     // (from, to) seconds of each gesture the diver shows; the diver is far until 3 s, then close.
     let script = [

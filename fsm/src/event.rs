@@ -74,6 +74,11 @@ pub struct VehicleStatus {
     pub mode: Option<u32>,
     /// False once the vehicle has been silent for the link's vehicle timeout.
     pub link_alive: bool,
+    /// The vehicle left the mode or armed state the link put it in (its pilot took over, or a vehicle
+    /// fail-safe such as ArduSub's fall-back to MANUAL on a depth-sensor failure). The link latches it
+    /// until it engages the vehicle again; the mission goes to Failsafe.
+    #[serde(default)]
+    pub overridden: bool,
 }
 
 /// Commands from the operator at the surface.

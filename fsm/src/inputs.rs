@@ -93,10 +93,13 @@ impl Ctx {
         !self.stalled && self.age(self.decision_t) <= self.cfg.inputs.decision_timeout_s
     }
 
-    /// The vehicle link is up according to a recent enough vehicle status.
+    /// The vehicle link is up according to a recent enough vehicle status, and the vehicle is still in
+    /// the state the link put it in (not overridden by its pilot or a vehicle fail-safe).
     pub fn link_ok(&self) -> bool {
         match &self.vehicle {
-            Some((s, t)) => s.link_alive && self.age(Some(*t)) <= self.cfg.inputs.vehicle_timeout_s,
+            Some((s, t)) => {
+                s.link_alive && !s.overridden && self.age(Some(*t)) <= self.cfg.inputs.vehicle_timeout_s
+            }
             None => false,
         }
     }

@@ -33,6 +33,8 @@ pub enum Signal {
     Abort,
     /// The vehicle link is down or the vehicle status is missing / too old.
     LinkLost,
+    /// The vehicle left the mode or armed state the link put it in (its pilot or a vehicle fail-safe).
+    VehicleOverride,
     /// The decision stream stalled or went quiet.
     Stale,
     /// No diver box for longer than `follow.give_up_s`.
@@ -199,6 +201,11 @@ impl Machine {
     fn active(context: &mut Ctx, event: &Signal) -> Outcome<State> {
         match event {
             Signal::LinkLost => go(context, "vehicle link lost", State::failsafe()),
+            Signal::VehicleOverride => go(
+                context,
+                "the vehicle left the commanded mode or disarmed (pilot or vehicle fail-safe)",
+                State::failsafe(),
+            ),
             Signal::Stale => go(context, "decision stream stale", State::failsafe()),
             Signal::Gesture(g) => {
                 context.note(format!("{g} ignored in this state"));

@@ -162,6 +162,9 @@ impl Mission {
             }
             Event::Vehicle(s) => {
                 self.ctx.vehicle = Some((*s, self.ctx.stamp()));
+                if s.overridden {
+                    self.dispatch(Signal::VehicleOverride);
+                }
                 if !s.link_alive {
                     self.dispatch(Signal::LinkLost);
                 }
@@ -173,6 +176,9 @@ impl Mission {
     }
 
     fn on_tick(&mut self, dt: f64) {
+        if self.ctx.vehicle.is_some_and(|(s, _)| s.overridden) {
+            self.dispatch(Signal::VehicleOverride);
+        }
         if !self.ctx.link_ok() {
             self.dispatch(Signal::LinkLost);
         }

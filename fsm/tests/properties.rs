@@ -79,6 +79,7 @@ const LINK: VehicleStatus = VehicleStatus {
     armed: true,
     mode: Some(2),
     link_alive: true,
+    overridden: false,
 };
 
 fn check(m: &mut Mission, sh: &mut Shadow, ev: &Event, cfg: &MissionConfig) -> Result<(), TestCaseError> {

@@ -117,6 +117,54 @@ fn no_motion_while_stopped_or_in_failsafe() {
 }
 
 #[test]
+fn a_vehicle_taken_over_by_its_pilot_means_failsafe_in_every_active_state() {
+    for (name, mut r) in every_state() {
+        let c = r.send(Event::Vehicle(VehicleStatus {
+            overridden: true,
+            mode: Some(19),
+            ..LINK_UP
+        }));
+        assert!(!c.is_motion(), "{name}: {c:?} right after the override");
+        let expected = if name == "Idle" { "Idle" } else { "Failsafe" };
+        assert_eq!(r.m.state_name(), expected, "from {name}");
+        if name != "Idle" {
+            let why = r.m.drain_log().into_iter().rev().find_map(|e| match e {
+                LogEntry::Transition {
+                    to: "Failsafe",
+                    reason,
+                    ..
+                } => Some(reason),
+                _ => None,
+            });
+            assert!(
+                why.as_deref()
+                    .is_some_and(|w| w.contains("left the commanded mode")),
+                "{name}: {why:?}"
+            );
+        }
+        // The override stays reported (the link latches it): an operator Start cannot restart the mission.
+        r.send(Event::Operator(Operator::Start));
+        for _ in 0..40 {
+            r.send(Event::Vehicle(VehicleStatus {
+                overridden: true,
+                ..LINK_UP
+            }));
+            r.send(Event::Decision {
+                gesture: Gesture::None,
+                confidence: 0.9,
+            });
+            r.send(Event::Diver(Some(far())));
+            assert!(!r.tick().is_motion(), "{name}: motion while overridden");
+        }
+        assert!(
+            matches!(r.m.state_name(), "Idle" | "Failsafe"),
+            "{name}: {}",
+            r.m.state_name()
+        );
+    }
+}
+
+#[test]
 fn diver_stop_can_be_lifted_by_the_resume_gesture_only_into_holding() {
     let mut r = Rig::following(MissionConfig::default());
     r.gesture(Gesture::Stop, Some(near()));

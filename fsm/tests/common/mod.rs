@@ -11,6 +11,7 @@ pub const LINK_UP: VehicleStatus = VehicleStatus {
     armed: true,
     mode: Some(2),
     link_alive: true,
+    overridden: false,
 };
 
 /// A diver straight ahead at engagement distance.
