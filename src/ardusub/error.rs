@@ -35,6 +35,12 @@ pub enum LinkError {
     },
     #[error("the vehicle link is down (no HEARTBEAT for {silent:?}) during {action}")]
     LinkDown { action: String, silent: Duration },
+    #[error("{cause}; the vehicle had been armed for it: {disarm}")]
+    NotEngaged {
+        #[source]
+        cause: Box<LinkError>,
+        disarm: String,
+    },
     #[error("sending {what} failed: {reason}")]
     Send { what: &'static str, reason: String },
     #[error("the link is closed")]

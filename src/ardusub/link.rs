@@ -1,11 +1,17 @@
-//! The link itself: one MAVLink connection, a sender thread and a receiver thread.
+//! The link itself: one socket of its own, a sender thread and a receiver thread.
 //!
 //! This file holds the [`Link`] handle and the state the threads share; `address` parses and opens the
-//! connection, `sender` and `receiver` are the two threads.
+//! socket, `transport` frames and moves the bytes, `inbound` decides what received bytes to believe,
+//! `engagement` what the link asked of the vehicle, `commands` arming and modes, `sender` and `receiver`
+//! are the two threads.
 
 mod address;
+mod commands;
+mod engagement;
+pub mod inbound;
 mod receiver;
 mod sender;
+mod transport;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -13,37 +19,40 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use diverlink_fsm::{Command, VehicleStatus};
-use mavlink::dialects::ardupilotmega::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavModeFlag, MavResult};
-use mavlink::{Connection, MavConnection, MavHeader};
+use mavlink::SigningData;
+use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
 
-use self::address::{open, parse_address};
+use self::address::{Kind, open, parse_address};
+use self::engagement::Engagement;
+use self::inbound::Inbound;
 use self::receiver::recv_loop;
 use self::sender::send_loop;
+use self::transport::Wire;
+use super::params::{ParamsState, VehicleParams};
 use super::signing::SigningKey;
-use super::{Battery, LinkError, LinkStats, LinkStatus, ManualControl, Mode, Options};
+use super::{Battery, ControlMap, LinkError, LinkStats, LinkStatus, ManualControl, Options};
 
 /// How long the receiver blocks before checking for shutdown.
 const RECV_POLL: Duration = Duration::from_millis(100);
 /// Commands still unconfirmed are sent again this often.
 const COMMAND_RESEND: Duration = Duration::from_secs(1);
 
-type Conn = Connection<MavMessage>;
-
 /// A connection to an ArduSub vehicle as its ground control station.
 ///
 /// Dropping the link (or calling [`Link::close`]) sends a final neutral MANUAL_CONTROL and stops both
-/// threads; it does not disarm (the caller decides, see [`Link::disarm`]).
+/// threads. A vehicle the link armed and has not disarmed is sent a disarm first (best effort, up to a
+/// second): whatever went wrong between arming and the end, the vehicle is not left armed by us.
 pub struct Link {
     shared: Arc<Shared>,
-    conn: Arc<Conn>,
     opts: Options,
     address: String,
     threads: Vec<JoinHandle<()>>,
 }
 
 struct Shared {
+    wire: Wire,
     state: Mutex<State>,
-    /// Notified on every vehicle HEARTBEAT and COMMAND_ACK.
+    /// Notified on every vehicle HEARTBEAT, COMMAND_ACK and PARAM_VALUE.
     changed: Condvar,
     stop: AtomicBool,
 }
@@ -57,6 +66,7 @@ struct Ack {
 struct State {
     command: Command,
     command_at: Instant,
+    first_heartbeat: Option<Instant>,
     last_heartbeat: Option<Instant>,
     armed: bool,
     mode: Option<u32>,
@@ -64,13 +74,55 @@ struct State {
     battery: Option<Battery>,
     last_sent: Option<ManualControl>,
     acks: Vec<Ack>,
+    engagement: Engagement,
+    params: VehicleParams,
+    /// Disarms sent since the vehicle last spoke (after link loss).
+    loss_disarms: u32,
     stats: LinkStats,
 }
 
 impl State {
+    fn new(now: Instant) -> State {
+        State {
+            command: Command::Neutral,
+            command_at: now,
+            first_heartbeat: None,
+            last_heartbeat: None,
+            armed: false,
+            mode: None,
+            system_status: None,
+            battery: None,
+            last_sent: None,
+            acks: Vec::new(),
+            engagement: Engagement::default(),
+            params: VehicleParams::default(),
+            loss_disarms: 0,
+            stats: LinkStats::default(),
+        }
+    }
+
     fn alive(&self, now: Instant, timeout: Duration) -> bool {
         self.last_heartbeat
             .is_some_and(|t| now.saturating_duration_since(t) < timeout)
+    }
+
+    /// The stick map with the vehicle's throttle parameters as read so far.
+    fn control_map(&self, opts: &Options) -> ControlMap {
+        ControlMap {
+            vehicle: self.params.throttle(),
+            ..opts.control
+        }
+    }
+
+    /// Give up on unanswered parameters `timeout` after the first HEARTBEAT.
+    fn settle_params(&mut self, now: Instant, timeout: Duration) {
+        if !self.params.settled()
+            && self
+                .first_heartbeat
+                .is_some_and(|t| now.saturating_duration_since(t) >= timeout)
+        {
+            self.params.state = ParamsState::TimedOut;
+        }
     }
 }
 
@@ -79,34 +131,23 @@ impl Link {
     /// the sender and receiver threads. Returns at once; see [`Link::wait_for_vehicle`].
     pub fn connect(address: &str, opts: Options) -> Result<Link, LinkError> {
         opts.validate()?;
-        let (transport, host_port) = parse_address(address)?;
+        let (kind, addr) = parse_address(address)?;
         let key = opts
             .signing_key
             .as_deref()
             .map(SigningKey::from_file)
             .transpose()?;
-        let mut conn = open(address, transport, &host_port)?;
-        // MAVLink 2 out; in, v1 is accepted too (an older companion may speak it) unless signing is on
-        // without accept_unsigned, where the signature check drops it.
-        conn.set_protocol_version(mavlink::MavlinkVersion::V2);
-        conn.set_allow_recv_any_version(true);
-        if let Some(key) = &key {
-            conn.setup_signing(Some(key.config(opts.signing_link_id, opts.accept_unsigned)));
-        }
-        let conn = Arc::new(conn);
+        let transport = open(address, kind, addr)?;
+        let signing = key
+            .as_ref()
+            .map(|k| SigningData::from_config(k.config(opts.signing_link_id, opts.accept_unsigned)));
+        let wire = Wire::new(transport, signing);
+        // udpout and tcpout know the vehicle's address; udpin learns it from the vehicle's HEARTBEAT.
+        let peer = if kind == Kind::UdpIn { None } else { wire.peer() };
+        let inbound = Inbound::new(&opts, key.as_ref(), peer);
         let shared = Arc::new(Shared {
-            state: Mutex::new(State {
-                command: Command::Neutral,
-                command_at: Instant::now(),
-                last_heartbeat: None,
-                armed: false,
-                mode: None,
-                system_status: None,
-                battery: None,
-                last_sent: None,
-                acks: Vec::new(),
-                stats: LinkStats::default(),
-            }),
+            wire,
+            state: Mutex::new(State::new(Instant::now())),
             changed: Condvar::new(),
             stop: AtomicBool::new(false),
         });
@@ -120,12 +161,15 @@ impl Link {
                 })
         };
         let sender = {
-            let (conn, shared, opts) = (conn.clone(), shared.clone(), opts.clone());
-            spawn("mavlink-send", Box::new(move || send_loop(&conn, &shared, &opts)))?
+            let (shared, opts) = (shared.clone(), opts.clone());
+            spawn("mavlink-send", Box::new(move || send_loop(&shared, &opts)))?
         };
         let receiver = {
-            let (conn, inner, opts) = (conn.clone(), shared.clone(), opts.clone());
-            match spawn("mavlink-recv", Box::new(move || recv_loop(&conn, &inner, &opts))) {
+            let (inner, opts) = (shared.clone(), opts.clone());
+            match spawn(
+                "mavlink-recv",
+                Box::new(move || recv_loop(&inner, &opts, inbound)),
+            ) {
                 Ok(h) => h,
                 Err(e) => {
                     shared.stop.store(true, Ordering::SeqCst);
@@ -136,7 +180,6 @@ impl Link {
         };
         Ok(Link {
             shared,
-            conn,
             opts,
             address: address.to_string(),
             threads: vec![sender, receiver],
@@ -149,6 +192,12 @@ impl Link {
 
     pub fn options(&self) -> &Options {
         &self.opts
+    }
+
+    /// The stick map the sender uses: `options().control` with the vehicle's throttle parameters (as read
+    /// so far; ArduSub's defaults for the rest).
+    pub fn control_map(&self) -> ControlMap {
+        self.lock().control_map(&self.opts)
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -181,6 +230,11 @@ impl Link {
             since_heartbeat: st.last_heartbeat.map(|t| now.saturating_duration_since(t)),
             battery: st.battery,
             last_sent: st.last_sent,
+            peer: self.shared.wire.peer(),
+            commanded_mode: st.engagement.mode,
+            overridden: st.engagement.overridden,
+            params: st.params,
+            throttle: st.params.throttle(),
             stats: st.stats,
         }
     }
@@ -209,167 +263,50 @@ impl Link {
         }
     }
 
-    /// Arm (COMMAND_LONG 400, param1 = 1), confirmed by the armed flag of the vehicle's HEARTBEAT.
-    pub fn arm(&self) -> Result<(), LinkError> {
-        self.set_armed(true)
-    }
-
-    /// Disarm (COMMAND_LONG 400, param1 = 0), confirmed by the vehicle's HEARTBEAT.
-    pub fn disarm(&self) -> Result<(), LinkError> {
-        self.set_armed(false)
-    }
-
-    fn set_armed(&self, arm: bool) -> Result<(), LinkError> {
-        let action = if arm { "arm" } else { "disarm" };
-        let cmd = self.command_long(
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            if arm { 1.0 } else { 0.0 },
-            0.0,
-        );
-        self.command_until(
-            action,
-            cmd,
-            |st| st.armed == arm,
-            |st| {
-                format!(
-                    "HEARTBEAT still shows {}",
-                    if st.armed { "armed" } else { "disarmed" }
-                )
-            },
-        )
-    }
-
-    /// Change flight mode (COMMAND_LONG 176 DO_SET_MODE, custom mode), confirmed by `custom_mode` in the
-    /// vehicle's HEARTBEAT.
-    pub fn set_mode(&self, mode: Mode) -> Result<(), LinkError> {
-        let n = mode.number();
-        let base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
-        let cmd = self.command_long(MavCmd::MAV_CMD_DO_SET_MODE, base, n as f32);
-        self.command_until(
-            &format!("set mode {mode}"),
-            cmd,
-            |st| st.mode == Some(n),
-            |st| {
-                format!(
-                    "HEARTBEAT still shows {}",
-                    st.mode.map_or_else(|| "no mode".to_string(), Mode::describe)
-                )
-            },
-        )
-    }
-
-    fn command_long(&self, command: MavCmd, param1: f32, param2: f32) -> COMMAND_LONG_DATA {
-        COMMAND_LONG_DATA {
-            param1,
-            param2,
-            param3: 0.0,
-            param4: 0.0,
-            param5: 0.0,
-            param6: 0.0,
-            param7: 0.0,
-            command,
-            target_system: self.opts.target_system,
-            target_component: self.opts.target_component,
-            confirmation: 0,
-        }
-    }
-
-    /// Send `cmd` (again every second) until the vehicle's state satisfies `done`, a COMMAND_ACK rejects
-    /// it, the vehicle falls silent, or `confirm_timeout` passes.
-    fn command_until(
-        &self,
-        action: &str,
-        mut cmd: COMMAND_LONG_DATA,
-        done: impl Fn(&State) -> bool,
-        shows: impl Fn(&State) -> String,
-    ) -> Result<(), LinkError> {
-        let timeout = self.opts.confirm_timeout;
-        let start = Instant::now();
-        let deadline = start + timeout;
-        let mut next_send = start;
-        let mut accepted = false;
+    /// Block until the vehicle's throttle parameters are all read, or `param_timeout` after its first
+    /// HEARTBEAT has passed (the rest are then ArduSub's defaults). Returns at once if no vehicle was seen.
+    pub fn wait_for_params(&self) -> VehicleParams {
+        let mut st = self.lock();
         loop {
             let now = Instant::now();
-            let st = self.lock();
-            if !st.alive(now, self.opts.vehicle_timeout) {
-                return Err(match st.last_heartbeat {
-                    None => LinkError::NoVehicle {
-                        system: self.opts.target_system,
-                        waited: start.elapsed(),
-                    },
-                    Some(t) => LinkError::LinkDown {
-                        action: action.to_string(),
-                        silent: now.saturating_duration_since(t),
-                    },
-                });
+            st.settle_params(now, self.opts.param_timeout);
+            let Some(first) = st.first_heartbeat else {
+                return st.params;
+            };
+            if st.params.settled() {
+                return st.params;
             }
-            if done(&st) {
-                return Ok(());
-            }
-            for ack in st
-                .acks
-                .iter()
-                .filter(|a| a.command == cmd.command && a.at >= start)
-            {
-                match ack.result {
-                    MavResult::MAV_RESULT_ACCEPTED => accepted = true,
-                    MavResult::MAV_RESULT_IN_PROGRESS => {}
-                    other => {
-                        return Err(LinkError::Rejected {
-                            action: action.to_string(),
-                            result: format!("{other:?}"),
-                        });
-                    }
-                }
-            }
-            if now >= deadline {
-                let ack = if accepted {
-                    "COMMAND_ACK accepted"
-                } else {
-                    "no COMMAND_ACK"
-                };
-                return Err(LinkError::Timeout {
-                    action: action.to_string(),
-                    waited: timeout,
-                    detail: format!("{ack}, {}", shows(&st)),
-                });
-            }
-            if now >= next_send {
-                drop(st);
-                let header = self.header();
-                self.conn
-                    .send(&header, &MavMessage::COMMAND_LONG(cmd.clone()))
-                    .map_err(|e| LinkError::Send {
-                        what: "COMMAND_LONG",
-                        reason: e.to_string(),
-                    })?;
-                cmd.confirmation = cmd.confirmation.saturating_add(1);
-                next_send = now + COMMAND_RESEND;
-                continue;
-            }
-            let until = next_send.min(deadline);
-            drop(wait(&self.shared, st, until.saturating_duration_since(now)));
+            let until = first + self.opts.param_timeout;
+            st = wait(&self.shared, st, until.saturating_duration_since(now));
         }
     }
 
-    fn header(&self) -> MavHeader {
-        header(&self.opts)
-    }
-
-    /// Stop the threads after a final neutral MANUAL_CONTROL.
+    /// Stop the threads after a final neutral MANUAL_CONTROL (and a disarm if the link armed the vehicle).
     pub fn close(mut self) {
         self.shutdown();
     }
 
     fn shutdown(&mut self) {
+        if self.threads.is_empty() {
+            return;
+        }
         self.set_command(Command::Neutral);
+        if self.lock().engagement.we_armed() {
+            // Let one neutral go out before the disarm, as an orderly stop would.
+            std::thread::sleep(self.opts.control_period() + Duration::from_millis(20));
+            self.disarm_unconfirmed(CLOSE_DISARM_SENDS);
+        }
         self.shared.stop.store(true, Ordering::SeqCst);
         self.shared.changed.notify_all();
+        self.shared.wire.shutdown();
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
     }
 }
+
+/// Disarms sent on close, 0.3 s apart, while the vehicle does not show disarmed.
+const CLOSE_DISARM_SENDS: u32 = 3;
 
 impl Drop for Link {
     fn drop(&mut self) {
@@ -393,8 +330,8 @@ fn wait<'a>(shared: &'a Shared, guard: MutexGuard<'a, State>, d: Duration) -> Mu
     }
 }
 
-fn header(opts: &Options) -> MavHeader {
-    MavHeader {
+fn header(opts: &Options) -> mavlink::MavHeader {
+    mavlink::MavHeader {
         system_id: u32::from(opts.system_id),
         component_id: opts.component_id,
         sequence: 0,

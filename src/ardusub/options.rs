@@ -27,6 +27,13 @@ pub struct Options {
     pub command_timeout: Duration,
     /// How long arm, disarm and mode changes may take to show in the vehicle's HEARTBEAT.
     pub confirm_timeout: Duration,
+    /// After link loss (no HEARTBEAT for `vehicle_timeout`) lasting this much longer, a vehicle the link
+    /// armed is sent a disarm, once a second, a few times: the vehicle may still hear us though we no
+    /// longer hear it. `None`: never.
+    pub loss_disarm_after: Option<Duration>,
+    /// How long after the first HEARTBEAT the link asks for the vehicle's throttle parameters before it
+    /// settles for ArduSub's defaults for those unanswered (see `docs/ardusub.md`).
+    pub param_timeout: Duration,
     /// MAVLink 2 signing key file (32 raw bytes or 64 hex digits); `None` sends unsigned.
     pub signing_key: Option<PathBuf>,
     /// Signing link id stamped into our signatures.
@@ -49,6 +56,8 @@ impl Default for Options {
             vehicle_timeout: Duration::from_secs(3),
             command_timeout: Duration::from_millis(500),
             confirm_timeout: Duration::from_secs(5),
+            loss_disarm_after: Some(Duration::from_secs(2)),
+            param_timeout: Duration::from_secs(3),
             signing_key: None,
             signing_link_id: 0,
             accept_unsigned: false,
@@ -92,6 +101,20 @@ impl Options {
         }
         if self.confirm_timeout.is_zero() {
             return bad("confirm_timeout", "must be positive".into());
+        }
+        if let Some(d) = self.loss_disarm_after
+            && d > Duration::from_secs(60)
+        {
+            return bad(
+                "loss_disarm_after",
+                format!("must be 0 to 60 s (or none), found {d:?}"),
+            );
+        }
+        if self.param_timeout > Duration::from_secs(30) {
+            return bad(
+                "param_timeout",
+                format!("must be 0 to 30 s, found {:?}", self.param_timeout),
+            );
         }
         if self.system_id == 0 || self.target_system == 0 {
             return bad("system_id", "system ids 0 are broadcast; use 1..=255".into());

@@ -89,9 +89,10 @@ pub struct Args {
     /// Seconds of vehicle silence that count as link loss
     #[arg(long, default_value_t = 3.0)]
     vehicle_timeout: f64,
-    /// ALT_HOLD throttle dead zone in z units (250 at ArduSub defaults; 0 for a linear heave)
-    #[arg(long, default_value_t = 250)]
-    heave_dead_zone: i16,
+    /// A fixed ALT_HOLD throttle dead zone in z units (0 for a linear heave) instead of the one derived
+    /// from the vehicle's parameters
+    #[arg(long)]
+    heave_dead_zone: Option<i16>,
     /// MAVLink 2 signing key file: 32 raw bytes or 64 hex digits (the vehicle must hold the same key)
     #[arg(long)]
     signing_key: Option<PathBuf>,
@@ -322,20 +323,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         eprintln!("run: waiting for the vehicle on {} ...", args.mavlink);
         let status = link.wait_for_vehicle(wait_heartbeat)?;
         journal.log("vehicle", 0.0, serde_json::to_value(status)?)?;
-        if !args.no_arm {
-            link.arm()?;
-        }
-        if let Err(e) = link.set_mode(Mode::AltHold) {
-            // Never leave the vehicle armed in a mode we did not choose.
-            if !args.no_arm {
-                link.disarm().context("disarming after the mode change failed")?;
-            }
-            return Err(e.into());
-        }
+        // Arms (unless --no-arm) and sets ALT_HOLD, disarming again if that fails.
+        let engaged = link.engage(Mode::AltHold, !args.no_arm)?;
         eprintln!(
-            "run: vehicle {} in ALT_HOLD{}",
+            "run: vehicle {} in ALT_HOLD{}; throttle {}",
             args.target_system,
-            if args.no_arm { "" } else { ", armed" }
+            if args.no_arm { "" } else { ", armed" },
+            engaged.params.describe()
         );
         Vehicle::Link(link)
     };

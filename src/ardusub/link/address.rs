@@ -1,19 +1,28 @@
 //! Connection addresses (`udpin:`, `udpout:`, `tcpout:`): checked before anything is opened, then opened.
 
-use std::net::ToSocketAddrs;
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
+use std::sync::Mutex;
+use std::time::Duration;
 
-use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{Connectable, UdpConfig, UdpMode};
+use mavlink::MavlinkReader;
 
-use super::{Conn, RECV_POLL};
+use super::RECV_POLL;
+use super::transport::Transport;
 use crate::ardusub::LinkError;
 
-pub(super) enum Transport {
-    Udp(UdpMode),
+/// How long a `tcpout` connect may take.
+const TCP_CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Kind {
+    /// Listen; the vehicle's address is learnt from its first HEARTBEAT.
+    UdpIn,
+    /// Send to the vehicle's address, and hear only that address.
+    UdpOut,
     TcpOut,
 }
 
-pub(super) fn parse_address(address: &str) -> Result<(Transport, String), LinkError> {
+pub(super) fn parse_address(address: &str) -> Result<(Kind, SocketAddr), LinkError> {
     let bad = |reason: String| LinkError::Address {
         address: address.to_string(),
         reason,
@@ -21,10 +30,10 @@ pub(super) fn parse_address(address: &str) -> Result<(Transport, String), LinkEr
     let (proto, rest) = address
         .split_once(':')
         .ok_or_else(|| bad("no transport prefix".into()))?;
-    let transport = match proto {
-        "udpin" => Transport::Udp(UdpMode::Udpin),
-        "udpout" => Transport::Udp(UdpMode::Udpout),
-        "tcpout" => Transport::TcpOut,
+    let kind = match proto {
+        "udpin" => Kind::UdpIn,
+        "udpout" => Kind::UdpOut,
+        "tcpout" => Kind::TcpOut,
         // tcpin blocks until a client connects and cannot be shut down cleanly; BlueOS listens on TCP
         // itself (tcpin 127.0.0.1:5777), so the engine connects out.
         "tcpin" => {
@@ -40,25 +49,52 @@ pub(super) fn parse_address(address: &str) -> Result<(Transport, String), LinkEr
     }
     port.parse::<u16>()
         .map_err(|_| bad(format!("port {port:?} is not a number 0..65535")))?;
-    rest.to_socket_addrs()
+    let addr = rest
+        .to_socket_addrs()
         .map_err(|e| bad(format!("cannot resolve {rest}: {e}")))?
         .next()
         .ok_or_else(|| bad(format!("{rest} resolves to no address")))?;
-    Ok((transport, rest.to_string()))
+    // A udpout link hears only the address it sends to; replies to "any address" come from elsewhere.
+    if kind == Kind::UdpOut && addr.ip().is_unspecified() {
+        return Err(bad(format!(
+            "udpout needs the vehicle's address, not {}",
+            addr.ip()
+        )));
+    }
+    Ok((kind, addr))
 }
 
-pub(super) fn open(address: &str, transport: Transport, host_port: &str) -> Result<Conn, LinkError> {
+/// Open the socket for `kind` at `addr`, reads timing out after [`RECV_POLL`].
+pub(super) fn open(address: &str, kind: Kind, addr: SocketAddr) -> Result<Transport, LinkError> {
     let connect_err = |source| LinkError::Connect {
         address: address.to_string(),
         source,
     };
-    match transport {
-        Transport::Udp(mode) => UdpConfig::new(host_port.to_string(), mode)
-            .read_timeout(RECV_POLL)
-            .connect()
-            .map_err(connect_err),
-        // The crate's tcpout sets a 100 ms read timeout itself.
-        Transport::TcpOut => mavlink::connect::<MavMessage>(address).map_err(connect_err),
+    match kind {
+        Kind::UdpIn | Kind::UdpOut => {
+            let (bind, peer) = match kind {
+                Kind::UdpIn => (addr, None),
+                _ if addr.is_ipv4() => (SocketAddr::from(([0, 0, 0, 0], 0)), Some(addr)),
+                _ => (SocketAddr::from(([0u16; 8], 0)), Some(addr)),
+            };
+            let socket = UdpSocket::bind(bind).map_err(connect_err)?;
+            socket.set_read_timeout(Some(RECV_POLL)).map_err(connect_err)?;
+            Ok(Transport::Udp {
+                socket,
+                peer: Mutex::new(peer),
+            })
+        }
+        Kind::TcpOut => {
+            let stream = TcpStream::connect_timeout(&addr, TCP_CONNECT_TIMEOUT).map_err(connect_err)?;
+            stream.set_read_timeout(Some(RECV_POLL)).map_err(connect_err)?;
+            let _ = stream.set_nodelay(true);
+            let reader = stream.try_clone().map_err(connect_err)?;
+            Ok(Transport::Tcp {
+                peer: stream.peer_addr().map_err(connect_err)?,
+                stream,
+                reader: Mutex::new(MavlinkReader::new(reader)),
+            })
+        }
     }
 }
 
@@ -70,15 +106,15 @@ mod tests {
     fn addresses_are_checked_before_opening() {
         assert!(matches!(
             parse_address("udpin:0.0.0.0:14550"),
-            Ok((Transport::Udp(UdpMode::Udpin), _))
+            Ok((Kind::UdpIn, _))
         ));
         assert!(matches!(
             parse_address("udpout:127.0.0.1:14550"),
-            Ok((Transport::Udp(UdpMode::Udpout), _))
+            Ok((Kind::UdpOut, _))
         ));
         assert!(matches!(
             parse_address("tcpout:127.0.0.1:5777"),
-            Ok((Transport::TcpOut, _))
+            Ok((Kind::TcpOut, _))
         ));
         for (bad, says) in [
             ("14550", "no transport prefix"),
@@ -87,6 +123,7 @@ mod tests {
             ("udpout:127.0.0.1:http", "not a number"),
             ("tcpin:0.0.0.0:5777", "tcpin is not supported"),
             ("udpout::14550", "missing host"),
+            ("udpout:0.0.0.0:14550", "needs the vehicle's address"),
         ] {
             let err = parse_address(bad)
                 .err()

@@ -1,17 +1,23 @@
 //! The sender thread: GCS HEARTBEAT at `heartbeat_hz` and MANUAL_CONTROL at a steady `control_hz`, with
-//! the fail-safe that turns a stale command or a silent vehicle into neutral sticks.
+//! the fail-safe that turns a stale command, a silent vehicle or an overridden one into neutral sticks;
+//! the requests for the vehicle's throttle parameters; and the disarm of a vehicle lost for too long.
 
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use mavlink::MavConnection;
 use mavlink::dialects::ardupilotmega::{
-    HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
+    PARAM_REQUEST_READ_DATA,
 };
 
-use super::{Conn, RECV_POLL, Shared, State, header, lock};
+use super::{COMMAND_RESEND, RECV_POLL, Shared, State, header, lock};
 use crate::ardusub::manual_control::for_command;
 use crate::ardusub::{ManualControl, Options};
+
+/// Unanswered parameters are asked for again this often, until `param_timeout`.
+const PARAM_RETRY: Duration = Duration::from_millis(500);
+/// Disarms sent (one per [`COMMAND_RESEND`]) once the link has been lost for `loss_disarm_after`.
+const LOSS_DISARM_SENDS: u32 = 5;
 
 fn gcs_heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -24,24 +30,35 @@ fn gcs_heartbeat() -> MavMessage {
     })
 }
 
-/// The sticks to send now: the caller's command while the vehicle is alive and the command fresh,
-/// neutral otherwise. Returns the sticks and whether neutral was forced by the fail-safe.
+/// The sticks to send now: the caller's command while the vehicle is alive, still engaged and the command
+/// fresh, neutral otherwise. Returns the sticks and whether neutral was forced by the fail-safe.
 fn sticks_now(st: &State, now: Instant, opts: &Options) -> (ManualControl, bool) {
     let alive = st.alive(now, opts.vehicle_timeout);
     let fresh = now.saturating_duration_since(st.command_at) <= opts.command_timeout;
-    if alive && fresh {
-        (for_command(&st.command, &opts.control), false)
+    if alive && fresh && st.engagement.overridden.is_none() {
+        (for_command(&st.command, &st.control_map(opts)), false)
     } else {
         (ManualControl::NEUTRAL, st.command.is_motion())
     }
 }
 
-pub(super) fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
+/// A disarm is due: the link armed the vehicle and has heard nothing for `vehicle_timeout +
+/// loss_disarm_after`.
+fn loss_disarm_due(st: &State, now: Instant, opts: &Options) -> bool {
+    let (Some(after), Some(last)) = (opts.loss_disarm_after, st.last_heartbeat) else {
+        return false;
+    };
+    st.engagement.we_armed()
+        && st.loss_disarms < LOSS_DISARM_SENDS
+        && now.saturating_duration_since(last) >= opts.vehicle_timeout + after
+}
+
+pub(super) fn send_loop(shared: &Shared, opts: &Options) {
     let hb_period = opts.heartbeat_period();
     let ctrl_period = opts.control_period();
     let start = Instant::now();
-    let (mut next_hb, mut next_ctrl) = (start, start);
-    let send = |msg: &MavMessage| matches!(conn.send(&header(opts), msg), Ok(n) if n > 0);
+    let (mut next_hb, mut next_ctrl, mut next_param, mut next_disarm) = (start, start, start, start);
+    let send = |msg: &MavMessage| matches!(shared.wire.send(&header(opts), msg), Ok(n) if n > 0);
     while !shared.stop.load(Ordering::SeqCst) {
         let now = Instant::now();
         if now >= next_hb {
@@ -67,6 +84,22 @@ pub(super) fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
             }
             next_ctrl = advance(next_ctrl, ctrl_period, now);
         }
+        if now >= next_param {
+            request_params(shared, opts, now, &send);
+            next_param = now + PARAM_RETRY;
+        }
+        if now >= next_disarm && loss_disarm_due(&lock(shared), now, opts) {
+            let ok = send(&MavMessage::COMMAND_LONG(disarm(opts)));
+            let mut st = lock(shared);
+            st.loss_disarms += 1;
+            st.engagement.disarm_requested();
+            if ok {
+                st.stats.disarms_unconfirmed += 1;
+            } else {
+                st.stats.send_errors += 1;
+            }
+            next_disarm = now + COMMAND_RESEND;
+        }
         let wake = next_hb.min(next_ctrl);
         std::thread::sleep(wake.saturating_duration_since(Instant::now()).min(RECV_POLL));
     }
@@ -77,6 +110,39 @@ pub(super) fn send_loop(conn: &Conn, shared: &Shared, opts: &Options) {
         let mut st = lock(shared);
         st.stats.manual_control_sent += 1;
         st.last_sent = Some(ManualControl::NEUTRAL);
+    }
+}
+
+/// Once the vehicle has been heard, ask for every throttle parameter it has not answered yet, until
+/// `param_timeout` after its first HEARTBEAT.
+fn request_params(shared: &Shared, opts: &Options, now: Instant, send: &impl Fn(&MavMessage) -> bool) {
+    let missing: Vec<&'static str> = {
+        let mut st = lock(shared);
+        st.settle_params(now, opts.param_timeout);
+        if st.first_heartbeat.is_none() || st.params.settled() {
+            return;
+        }
+        st.params.missing().collect()
+    };
+    let mut sent = 0;
+    for name in missing {
+        let msg = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: opts.target_system,
+            target_component: opts.target_component,
+            param_id: name.into(),
+        });
+        sent += u64::from(send(&msg));
+    }
+    lock(shared).stats.param_requests += sent;
+}
+
+fn disarm(opts: &Options) -> COMMAND_LONG_DATA {
+    COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        target_system: opts.target_system,
+        target_component: opts.target_component,
+        ..COMMAND_LONG_DATA::default()
     }
 }
 
@@ -91,27 +157,24 @@ mod tests {
     use diverlink_fsm::Command;
 
     use super::*;
-    use crate::ardusub::LinkStats;
+    use crate::ardusub::Override;
+
+    fn live(now: Instant) -> State {
+        let mut st = State::new(now);
+        st.command = Command::Wrench {
+            wrench: [0.5, 0.0, 0.0, 0.0, 0.0, 0.2],
+        };
+        st.last_heartbeat = Some(now);
+        st.armed = true;
+        st.mode = Some(2);
+        st
+    }
 
     #[test]
     fn stale_commands_and_silent_vehicles_give_neutral() {
         let opts = Options::default();
         let now = Instant::now();
-        let motion = Command::Wrench {
-            wrench: [0.5, 0.0, 0.0, 0.0, 0.0, 0.2],
-        };
-        let mut st = State {
-            command: motion,
-            command_at: now,
-            last_heartbeat: Some(now),
-            armed: true,
-            mode: Some(2),
-            system_status: None,
-            battery: None,
-            last_sent: None,
-            acks: Vec::new(),
-            stats: LinkStats::default(),
-        };
+        let mut st = live(now);
         assert_eq!(
             sticks_now(&st, now, &opts),
             (
@@ -133,6 +196,35 @@ mod tests {
         assert_eq!(sticks_now(&st, silent, &opts), (ManualControl::NEUTRAL, true));
         st.command = Command::Hold;
         assert_eq!(sticks_now(&st, silent, &opts), (ManualControl::NEUTRAL, false));
+    }
+
+    #[test]
+    fn an_overridden_vehicle_gets_neutral_whatever_the_command() {
+        let opts = Options::default();
+        let now = Instant::now();
+        let mut st = live(now);
+        st.engagement.overridden = Some(Override::Disarmed);
+        assert_eq!(sticks_now(&st, now, &opts), (ManualControl::NEUTRAL, true));
+    }
+
+    #[test]
+    fn a_lost_vehicle_we_armed_is_disarmed_a_few_times() {
+        let opts = Options::default();
+        let now = Instant::now();
+        let mut st = live(now);
+        let lost = now + opts.vehicle_timeout + opts.loss_disarm_after.unwrap();
+        assert!(!loss_disarm_due(&st, lost, &opts), "not armed by us");
+        st.engagement.armed_by_us();
+        assert!(!loss_disarm_due(&st, lost - Duration::from_millis(1), &opts));
+        assert!(loss_disarm_due(&st, lost, &opts));
+        st.loss_disarms = LOSS_DISARM_SENDS;
+        assert!(!loss_disarm_due(&st, lost, &opts));
+        let never = Options {
+            loss_disarm_after: None,
+            ..Options::default()
+        };
+        st.loss_disarms = 0;
+        assert!(!loss_disarm_due(&st, lost, &never));
     }
 
     #[test]

@@ -25,13 +25,14 @@ impl Vehicle {
                 armed: *armed,
                 mode: Some(Mode::AltHold.number()),
                 link_alive: true,
+                overridden: false,
             },
         }
     }
 
     pub fn sticks(&self, c: &Command) -> ManualControl {
         let map = match self {
-            Vehicle::Link(l) => l.options().control,
+            Vehicle::Link(l) => l.control_map(),
             Vehicle::DryRun { map, .. } => *map,
         };
         for_command(c, &map)
