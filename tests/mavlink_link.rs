@@ -8,7 +8,9 @@ mod peer;
 
 use std::time::{Duration, Instant};
 
-use diverlink::ardusub::{Link, LinkError, Mode, Options, signing::SigningKey};
+use diverlink::ardusub::{
+    Link, LinkError, LinkStatus, Mode, Options, Override, ThrottleParams, signing::SigningKey,
+};
 use diverlink::fsm::{Command, Event, Gesture, Mission, MissionConfig, Operator};
 use peer::{Peer, Transcript, free_udp_port, median_gap, unix_now};
 
@@ -63,7 +65,7 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
 
     hold(&link, Command::Hold, Duration::from_millis(600));
     let motion = Command::Wrench {
-        wrench: [0.5, -0.2, 0.3, 0.0, 0.0, -0.4],
+        wrench: [0.5, -0.2, 0.33, 0.0, 0.0, -0.4],
     };
     hold(&link, motion, Duration::from_millis(1200));
     let stop_at = unix_now();
@@ -109,7 +111,9 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
         mcs.len()
     );
 
-    // The motion itself: x forward, y left, z up outside the dead zone, r anticlockwise.
+    // The motion itself: x forward, y left, z up outside the dead zone, r anticlockwise. At ArduSub's
+    // default parameters (what the peer answers) a full stick climbs 190.5 cm/s; 0.33 of it is 62.9 cm/s,
+    // which needs control_in 633 (PWM 1618): z 795 climbs 63.1 cm/s, z 794 only 62.4.
     let moving: Vec<_> = mcs.iter().filter(|r| !r.is_neutral()).collect();
     assert!(
         moving.len() >= 18,
@@ -119,9 +123,11 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
     for r in &moving {
         assert_eq!(
             (r.int("x"), r.int("y"), r.int("z"), r.int("r")),
-            (500, -200, 825, -400),
+            (500, -200, 795, -400),
             "{r:?}"
         );
+        let climb = r.climb.expect("the peer's climb rate");
+        assert!((62.86..63.2).contains(&climb), "{climb} cm/s");
     }
     // Neutral (z = 500) before the motion, and within one control period of STOP.
     assert!(
@@ -259,34 +265,44 @@ fn the_link_fails_safe_on_its_own_when_the_caller_stops() {
     assert!(stats.failsafe_neutral_sent >= 10, "{stats:?}");
 }
 
+/// Poll `link` until `ready` holds (or `within` passes), then return the status it holds on.
+fn status_once(link: &Link, within: Duration, ready: impl Fn(&LinkStatus) -> bool) -> LinkStatus {
+    let end = Instant::now() + within;
+    loop {
+        let s = link.link_status();
+        if ready(&s) || Instant::now() >= end {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn garbage_and_foreign_messages_are_counted_and_ignored() {
+    // After every genuine HEARTBEAT (disarmed, MANUAL) the peer sends six lies, all claiming armed and
+    // ALT_HOLD: noise, a bad checksum, an undecodable enum, another system, a camera of the vehicle, a GCS
+    // posing as the autopilot. The last word the link hears is always a lie, so any lie it believed would
+    // show in the final state; and each kind is counted exactly.
     let peer = Peer::start(&["--vehicle", "--garbage", "--duration", "6"]);
     let link = Link::connect(&udpout(&peer), Options::default()).expect("connect");
     link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
     std::thread::sleep(Duration::from_millis(2200));
-    let s = link.link_status();
+    let t = peer.finish();
+    let n = t.summary_int("heartbeats_sent") as u64;
+    // Wait for the last burst to be read, however it is judged.
+    let s = status_once(&link, Duration::from_secs(2), |s| {
+        s.stats.malformed + s.stats.ignored + s.stats.vehicle_heartbeats >= 7 * n
+    });
     link.close();
-    peer.finish();
-    assert!(s.link_alive);
-    // The bad-CRC frame, the undecodable frame and the foreign system all claimed "armed": none counts.
-    assert!(!s.armed, "{s:?}");
-    assert_eq!(s.mode, Some(Mode::Manual.number()));
-    assert!(
-        s.stats.malformed >= 1,
-        "undecodable frame not counted: {:?}",
-        s.stats
-    );
-    assert!(
-        s.stats.ignored >= 1,
-        "foreign heartbeat not counted: {:?}",
-        s.stats
-    );
-    assert!(
-        s.stats.vehicle_heartbeats >= 2 && s.stats.sys_status >= 2,
-        "{:?}",
-        s.stats
-    );
+    assert!(n >= 3, "{n} heartbeats");
+    assert!(!s.armed, "a lie was believed: {s:?}");
+    assert_eq!(s.mode, Some(Mode::Manual.number()), "{s:?}");
+    assert_eq!(s.stats.vehicle_heartbeats, n, "{:?}", s.stats);
+    assert_eq!(s.stats.sys_status, n, "{:?}", s.stats);
+    // Noise and the bad checksum are datagrams with no frame; the bad enum a frame that does not decode.
+    assert_eq!(s.stats.malformed, 3 * n, "{:?}", s.stats);
+    // Another system, a camera, a GCS.
+    assert_eq!(s.stats.ignored, 3 * n, "{:?}", s.stats);
     let battery = s.battery.expect("SYS_STATUS battery");
     assert_eq!(battery.voltage_v, Some(15.8));
     assert_eq!(battery.current_a, Some(1.2));
@@ -446,5 +462,464 @@ fn signed_link_with_the_vehicle_key_and_refusal_of_a_wrong_key() {
     assert!(
         t.records.iter().all(|r| r.src_system != 255),
         "the vehicle accepted a wrong signature"
+    );
+}
+
+// ---- the vehicle's own state (issue #10 item 5) ----
+
+/// Drive `link` with `motion` for `d` while a mission watches `link.status()`; returns the mission's states
+/// in order.
+fn drive_and_watch(link: &Link, motion: Command, d: Duration) -> Vec<&'static str> {
+    let mut mission = Mission::new(MissionConfig::default()).expect("default mission");
+    let t0 = Instant::now();
+    let mut states: Vec<&'static str> = Vec::new();
+    while t0.elapsed() < d {
+        mission.handle(&Event::Tick {
+            now: t0.elapsed().as_secs_f64(),
+        });
+        mission.handle(&Event::Vehicle(link.status()));
+        mission.handle(&Event::Decision {
+            gesture: Gesture::None,
+            confidence: 0.9,
+        });
+        if states.is_empty() {
+            mission.handle(&Event::Operator(Operator::Start));
+        }
+        let name = mission.state_name();
+        if states.last() != Some(&name) {
+            states.push(name);
+        }
+        // The caller keeps asking for motion: the link alone must stop it.
+        link.set_command(motion);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    states
+}
+
+const CLIMB_AND_TURN: Command = Command::Wrench {
+    wrench: [0.0, 0.0, 0.5, 0.0, 0.0, 0.3],
+};
+
+/// After the vehicle announces `at` (Unix s) a state it was not asked for: from 0.5 s on (in fact from one
+/// control period on), only neutral sticks, and no mode request at all.
+fn assert_neutral_after(t: &Transcript, at: f64) {
+    let mcs = t.gcs("MANUAL_CONTROL");
+    assert!(
+        mcs.iter().any(|r| r.t < at && !r.is_neutral()),
+        "no motion before the vehicle changed"
+    );
+    let after: Vec<_> = mcs.iter().filter(|r| r.t > at + 0.5).collect();
+    assert!(after.len() >= 20, "the stream stopped: {}", after.len());
+    assert!(after.iter().all(|r| r.is_neutral()), "motion 0.5 s after");
+    let late_motion = mcs
+        .iter()
+        .filter(|r| r.t > at && !r.is_neutral())
+        .map(|r| r.t - at)
+        .fold(0.0, f64::max);
+    // In fact the next control tick (50 ms) already sends neutral; the margin is for a loaded machine.
+    assert!(late_motion <= 0.2, "motion {late_motion:.3} s after");
+    assert!(t.gcs("SET_MODE").is_empty(), "SET_MODE sent");
+    assert!(
+        t.gcs("COMMAND_LONG")
+            .iter()
+            .all(|r| r.int("command") != 176 || r.t < at),
+        "a mode request after the vehicle left the mode"
+    );
+}
+
+#[test]
+fn a_vehicle_that_leaves_alt_hold_gets_only_neutral_and_no_mode_requests() {
+    // ArduSub drops to MANUAL on a depth-sensor failure; the peer does it 1 s after ALT_HOLD.
+    let peer = Peer::start(&["--vehicle", "--switch-mode-after", "1.0", "--duration", "12"]);
+    let opts = Options {
+        control_hz: 20.0,
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    link.arm().expect("arm");
+    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
+    let states = drive_and_watch(&link, CLIMB_AND_TURN, Duration::from_millis(3000));
+    let s = link.link_status();
+    link.close();
+    let t = peer.finish();
+    let at = t.event("mode").expect("the vehicle changed mode");
+    assert_neutral_after(&t, at);
+    assert_eq!(
+        s.overridden,
+        Some(Override::ModeChanged {
+            commanded: 2,
+            reported: 19
+        })
+    );
+    assert_eq!(s.stats.vehicle_overrides, 1, "{:?}", s.stats);
+    assert!(s.stats.failsafe_neutral_sent >= 20, "{:?}", s.stats);
+    assert!(s.vehicle().overridden);
+    assert!(states.contains(&"Search"), "{states:?}");
+    assert_eq!(states.last(), Some(&"Failsafe"), "{states:?}");
+    // Whoever has the vehicle now keeps it: no mode request, and no disarm on close either.
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2)]);
+}
+
+#[test]
+fn a_vehicle_disarmed_by_its_pilot_gets_only_neutral() {
+    let peer = Peer::start(&["--vehicle", "--disarm-after", "1.5", "--duration", "12"]);
+    let opts = Options {
+        control_hz: 20.0,
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    link.arm().expect("arm");
+    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
+    let states = drive_and_watch(&link, CLIMB_AND_TURN, Duration::from_millis(3000));
+    let s = link.link_status();
+    link.close();
+    let t = peer.finish();
+    let at = t.event("disarmed").expect("the vehicle disarmed");
+    assert_neutral_after(&t, at);
+    assert_eq!(s.overridden, Some(Override::Disarmed));
+    assert_eq!(states.last(), Some(&"Failsafe"), "{states:?}");
+    // Its pilot disarmed it: the link does not disarm it again on close, nor re-arm it.
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2)]);
+}
+
+// ---- heave in ArduSub's units (item 6) ----
+
+#[test]
+fn the_vehicles_throttle_parameters_decide_the_heave() {
+    // Not ArduSub's defaults: a wider dead zone (THR_DZ 150) and slower pilot speeds. At gain 0.5 the old
+    // fixed map (dead zone 250 z) would put a small heave at z 753, inside this vehicle's dead zone.
+    let peer = Peer::start(&[
+        "--vehicle",
+        "--param",
+        "THR_DZ=150",
+        "--param",
+        "PILOT_SPEED_UP=200",
+        "--param",
+        "PILOT_SPEED_DN=80",
+        "--param",
+        "PILOT_ACCEL_Z=50",
+        "--duration",
+        "12",
+    ]);
+    let opts = Options {
+        control_hz: 20.0,
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    let engaged = link.engage(Mode::AltHold, true).expect("engage");
+    assert_eq!(
+        engaged.params.state,
+        diverlink::ardusub::params::ParamsState::Complete,
+        "{}",
+        engaged.params.describe()
+    );
+    let expected = ThrottleParams {
+        thr_dz: 150,
+        pilot_speed_up: 200,
+        pilot_speed_dn: 80,
+        pilot_accel_z: 50,
+        ..ThrottleParams::default()
+    };
+    assert_eq!(engaged.throttle, expected);
+    assert_eq!(link.control_map().vehicle, expected);
+    let heave = |h: f64| Command::Wrench {
+        wrench: [0.0, 0.0, h, 0.0, 0.0, 0.0],
+    };
+    for h in [0.01, 0.45, -0.45] {
+        hold(&link, heave(h), Duration::from_millis(400));
+    }
+    link.set_command(Command::Neutral);
+    link.disarm().expect("disarm");
+    link.close();
+    let t = peer.finish();
+    // Mid stick is control_in 480, the dead zone 330..630; full up (PWM 1700, control_in 740) climbs
+    // 200 * 110 / 370 = 59.5 cm/s, full down (control_in 220) descends 80 * 110 / 330 = 26.7 cm/s.
+    // 0.01 up (0.59 cm/s) needs control_in 632: PWM 1617, z 793 (792 gives 631: 0.54 cm/s).
+    // 0.45 up (26.8 cm/s) needs control_in 680: PWM 1654, z 885 (884 gives 679: 26.5 cm/s).
+    // 0.45 down (12.0 cm/s) needs control_in 280: PWM 1346, z 117 (118 gives 281: 11.9 cm/s).
+    let mut zs: Vec<i64> = t.gcs("MANUAL_CONTROL").iter().map(|r| r.int("z")).collect();
+    zs.dedup();
+    assert_eq!(zs, vec![500, 793, 885, 117, 500], "{zs:?}");
+    for r in t.gcs("MANUAL_CONTROL") {
+        // The peer's own model of ArduSub agrees with the link's, message by message.
+        let climb = r.climb.expect("climb");
+        let ours = expected.climb_rate_cms(r.int("z") as i16);
+        assert!(
+            (climb - ours).abs() < 1e-3,
+            "z {}: peer {climb}, link {ours}",
+            r.int("z")
+        );
+    }
+    let climb_at = |z| {
+        t.gcs("MANUAL_CONTROL")
+            .iter()
+            .find(|r| r.int("z") == z)
+            .and_then(|r| r.climb)
+            .unwrap()
+    };
+    assert!(climb_at(793) > 0.0 && climb_at(793) < 2.0);
+    assert!((26.75..27.5).contains(&climb_at(885)));
+    assert!((-12.5..=-12.0).contains(&climb_at(117)));
+    let asked: Vec<String> = t
+        .gcs("PARAM_REQUEST_READ")
+        .iter()
+        .map(|r| r.fields["param_id"].as_str().unwrap_or_default().to_string())
+        .collect();
+    for name in diverlink::ardusub::params::names() {
+        assert!(asked.iter().any(|a| a == name), "{name} never asked: {asked:?}");
+    }
+}
+
+#[test]
+fn unanswered_parameters_fall_back_to_ardusub_defaults_and_say_so() {
+    let peer = Peer::start(&["--vehicle", "--no-params", "--duration", "10"]);
+    let opts = Options {
+        param_timeout: Duration::from_millis(1200),
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    let t0 = Instant::now();
+    let engaged = link.engage(Mode::AltHold, false).expect("engage");
+    assert!(t0.elapsed() >= Duration::from_millis(1000), "{:?}", t0.elapsed());
+    assert_eq!(
+        engaged.params.state,
+        diverlink::ardusub::params::ParamsState::TimedOut
+    );
+    assert_eq!(engaged.throttle, ThrottleParams::default());
+    let said = engaged.params.describe();
+    assert!(said.contains("ArduSub defaults for THR_DZ"), "{said}");
+    assert_eq!(
+        diverlink::ardusub::to_manual_control(
+            &diverlink::fsm::Wrench::from_row_slice(&[0.0, 0.0, 0.33, 0.0, 0.0, 0.0]),
+            &link.control_map()
+        )
+        .z,
+        795
+    );
+    link.close();
+    let t = peer.finish();
+    // Asked for every name, again until the timeout.
+    let asked: Vec<String> = t
+        .gcs("PARAM_REQUEST_READ")
+        .iter()
+        .map(|r| r.fields["param_id"].as_str().unwrap_or_default().to_string())
+        .collect();
+    for name in diverlink::ardusub::params::names() {
+        let n = asked.iter().filter(|a| *a == name).count();
+        assert!(n >= 2, "{name} asked {n} times");
+    }
+}
+
+// ---- the link (item 9) ----
+
+fn spoofed_datagrams_cannot_take_a_udpin_link(signing: bool) {
+    let dir = tempfile::tempdir().expect("tmp");
+    let key = SigningKey::from_bytes(*b"diverlink-test-signing-key-32byt").expect("key");
+    let port = free_udp_port();
+    let opts = Options {
+        control_hz: 20.0,
+        signing_key: signing.then(|| key_file(&dir, &key)),
+        ..Options::default()
+    };
+    let link = Link::connect(&format!("udpin:127.0.0.1:{port}"), opts).expect("udpin");
+    let p = port.to_string();
+    let hex = key.to_hex();
+    let mut args = vec![
+        "--vehicle",
+        "--transport",
+        "udpout",
+        "--connect",
+        &p,
+        "--spoof",
+        "--duration",
+        "10",
+    ];
+    if signing {
+        // Signing on: the spoofer's (unsigned) vehicle heartbeats come first, before the vehicle's own.
+        args.extend(["--signing-key", &hex, "--spoof-early"]);
+    }
+    let peer = Peer::start(&args);
+    link.wait_for_vehicle(Duration::from_secs(5))
+        .expect("vehicle heartbeat on udpin");
+    // The spoofer claims an armed vehicle in ALT_HOLD five times a second; the vehicle is disarmed, in
+    // MANUAL. Watch every state the link reports.
+    let end = Instant::now() + Duration::from_millis(2500);
+    let mut peers = std::collections::BTreeSet::new();
+    while Instant::now() < end {
+        let s = link.link_status();
+        assert!(!s.armed, "a spoofed heartbeat was believed: {s:?}");
+        assert_eq!(s.mode, Some(19), "{s:?}");
+        peers.insert(s.peer);
+        link.set_command(Command::Hold);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The spoofer also sends DENIED acks for arming, addressed to us: they come from the wrong address.
+    link.arm().expect("arm, spoofed refusals notwithstanding");
+    let stats = link.stats();
+    link.close();
+    let t = peer.finish();
+    assert_eq!(peers.len(), 1, "the reply address moved: {peers:?}");
+    let locked = peers.into_iter().next().flatten().expect("locked on");
+    assert_eq!(i64::from(locked.port()), t.summary_int("own_port"));
+    assert!(t.summary_int("side_sent") >= 10, "{}", t.summary);
+    assert_eq!(
+        t.summary_int("side_received"),
+        0,
+        "the spoofer received our stream"
+    );
+    assert!(t.gcs("MANUAL_CONTROL").len() >= 40);
+    assert!(t.gcs("COMMAND_LONG").iter().any(|r| r.int("command") == 400));
+    if signing {
+        assert!(stats.foreign_source + stats.bad_signature >= 10, "{stats:?}");
+    } else {
+        assert!(stats.foreign_source >= 10, "{stats:?}");
+    }
+}
+
+#[test]
+fn spoofed_datagrams_cannot_redirect_a_udpin_link() {
+    spoofed_datagrams_cannot_take_a_udpin_link(false);
+}
+
+#[test]
+fn with_signing_unsigned_spoofs_cannot_even_lock_a_udpin_link() {
+    spoofed_datagrams_cannot_take_a_udpin_link(true);
+}
+
+#[test]
+fn a_flood_of_empty_datagrams_does_not_look_like_link_loss() {
+    let peer = Peer::start(&["--vehicle", "--flood-empty", "2000", "--duration", "10"]);
+    let opts = Options {
+        vehicle_timeout: Duration::from_millis(1500),
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    let end = Instant::now() + Duration::from_millis(4000);
+    let mut lost = 0;
+    while Instant::now() < end {
+        lost += usize::from(!link.link_status().link_alive);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let s = link.link_status();
+    link.close();
+    let t = peer.finish();
+    let flood = t.summary_int("side_sent") as u64;
+    assert!(flood >= 4000, "{flood} empty datagrams");
+    assert_eq!(lost, 0, "the link looked lost during the flood: {:?}", s.stats);
+    assert!(s.stats.vehicle_heartbeats >= 4, "{:?}", s.stats);
+    // Every empty datagram was read and judged (from the wrong address) rather than slept on.
+    assert!(s.stats.foreign_source >= flood * 9 / 10, "{:?}", s.stats);
+}
+
+#[test]
+fn acks_for_other_targets_or_components_decide_nothing() {
+    // Before each real ACCEPTED ack: a DENIED one addressed to another GCS (system 77), and a DENIED one
+    // for us from a camera (component 100).
+    let peer = Peer::start(&["--vehicle", "--foreign-acks", "--duration", "8"]);
+    let link = Link::connect(&udpout(&peer), Options::default()).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    link.arm().expect("arm: the refusals were not for us");
+    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
+    let s = link.stats();
+    link.close();
+    peer.finish();
+    assert!(s.not_for_us >= 2, "{s:?}");
+    assert!(s.command_acks >= 2, "{s:?}");
+}
+
+#[test]
+fn link_loss_after_arming_disarms_a_vehicle_that_still_hears_us() {
+    // The vehicle stops talking 1.5 s in, but still acts on what it hears.
+    let peer = Peer::start(&[
+        "--vehicle",
+        "--silent-after",
+        "1.5",
+        "--obey-while-silent",
+        "--duration",
+        "12",
+    ]);
+    let opts = Options {
+        vehicle_timeout: Duration::from_secs(1),
+        loss_disarm_after: Some(Duration::from_millis(500)),
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    link.arm().expect("arm");
+    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
+    hold(&link, Command::Hold, Duration::from_millis(4000));
+    let closed_at = unix_now();
+    let stats = link.stats();
+    link.close();
+    let t = peer.finish();
+    let silent = t.silent_from.expect("went silent");
+    let disarms: Vec<f64> = t
+        .gcs("COMMAND_LONG")
+        .iter()
+        .filter(|r| r.int("command") == 400 && r.float("param1") == 0.0)
+        .map(|r| r.t)
+        .collect();
+    let first = *disarms.first().expect("no disarm after link loss");
+    // Last heartbeat at most 1 s before the silence; timeout 1 s, then 0.5 s.
+    assert!(
+        first > silent + 0.4 && first < silent + 1.5 + 0.3,
+        "disarm {:.2} s after the silence",
+        first - silent
+    );
+    assert!(first < closed_at, "the disarm came only with close");
+    assert!(stats.disarms_unconfirmed >= 1, "{stats:?}");
+    assert_eq!(t.summary["armed"], false, "the vehicle is still armed");
+}
+
+#[test]
+fn a_failure_between_arming_and_the_first_command_disarms() {
+    // The mode never changes: engage arms, fails on ALT_HOLD, and disarms before returning the error.
+    let peer = Peer::start(&["--vehicle", "--ignore-mode", "--duration", "10"]);
+    let opts = Options {
+        confirm_timeout: Duration::from_millis(1500),
+        ..Options::default()
+    };
+    let link = Link::connect(&udpout(&peer), opts).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    let err = link
+        .engage(Mode::AltHold, true)
+        .expect_err("ALT_HOLD never shows");
+    let msg = err.to_string();
+    assert!(matches!(err, LinkError::NotEngaged { .. }), "{msg}");
+    assert!(
+        msg.contains("ALT_HOLD") && msg.contains("disarmed again"),
+        "{msg}"
+    );
+    assert!(!link.status().armed);
+    link.close();
+    let t = peer.finish();
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
+    assert_eq!(t.summary["armed"], false);
+
+    // Armed and in ALT_HOLD, then the caller fails before its first command and drops the link.
+    let peer = Peer::start(&["--vehicle", "--duration", "10"]);
+    let link = Link::connect(&udpout(&peer), Options::default()).expect("connect");
+    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
+    link.arm().expect("arm");
+    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
+    drop(link);
+    let t = peer.finish();
+    assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);
+    assert_eq!(t.summary["armed"], false, "dropped while armed");
+    let mcs = t.gcs("MANUAL_CONTROL");
+    let disarm = t
+        .gcs("COMMAND_LONG")
+        .iter()
+        .find(|r| r.int("command") == 400 && r.float("param1") == 0.0)
+        .map(|r| r.t)
+        .unwrap();
+    assert!(
+        mcs.iter().filter(|r| r.t <= disarm).all(|r| r.is_neutral()),
+        "neutral before the disarm"
     );
 }

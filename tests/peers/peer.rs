@@ -43,6 +43,8 @@ pub struct Record {
     pub src_component: i64,
     pub signed: bool,
     pub fields: Map<String, Value>,
+    /// MANUAL_CONTROL: the climb rate (cm/s) ArduSub's ALT_HOLD would ask for, by the peer's own model.
+    pub climb: Option<f64>,
 }
 
 impl Record {
@@ -75,6 +77,10 @@ pub struct Transcript {
     /// When the peer went silent (`--silent-after`), Unix seconds.
     pub silent_from: Option<f64>,
     pub bad_data: usize,
+    /// Things the vehicle did on its own or was made to do (`what`: `mode`, `armed`, `disarmed`), in order.
+    pub events: Vec<Value>,
+    /// The peer's last word: `armed`, `mode`, `heartbeats_sent`, `side_sent`, `side_received`, ...
+    pub summary: Value,
 }
 
 impl Transcript {
@@ -84,6 +90,21 @@ impl Transcript {
             .iter()
             .filter(|r| r.kind == kind && r.src_system == 255)
             .collect()
+    }
+
+    /// When the vehicle first did `what` (an event), Unix seconds.
+    pub fn event(&self, what: &str) -> Option<f64> {
+        self.events
+            .iter()
+            .find(|e| e["what"] == what)
+            .and_then(|e| e["t"].as_f64())
+    }
+
+    /// A number from the summary.
+    pub fn summary_int(&self, key: &str) -> i64 {
+        self.summary[key]
+            .as_i64()
+            .unwrap_or_else(|| panic!("no {key} in the peer's summary {}", self.summary))
     }
 
     /// Our COMMAND_LONGs as (command, param1, param2), in order, repeats (retries) merged.
@@ -187,11 +208,16 @@ impl Peer {
         let text = std::fs::read_to_string(&self.out).expect("peer transcript");
         let mut records = Vec::new();
         let (mut silent_from, mut bad_data) = (None, 0);
+        let (mut events, mut summary) = (Vec::new(), Value::Null);
         for line in text.lines() {
             let v: Value = serde_json::from_str(line).expect("transcript line is JSON");
             let kind = v["type"].as_str().unwrap_or_default().to_string();
             match kind.as_str() {
-                "SUMMARY" => silent_from = v["silent_from"].as_f64(),
+                "SUMMARY" => {
+                    silent_from = v["silent_from"].as_f64();
+                    summary = v;
+                }
+                "EVENT" => events.push(v),
                 "BAD_DATA" => bad_data += 1,
                 _ => records.push(Record {
                     t: v["t"].as_f64().unwrap_or(f64::NAN),
@@ -200,6 +226,7 @@ impl Peer {
                     src_component: v["src_component"].as_i64().unwrap_or(-1),
                     signed: v["signed"].as_bool().unwrap_or(false),
                     fields: v["fields"].as_object().cloned().unwrap_or_default(),
+                    climb: v["climb"].as_f64(),
                 }),
             }
         }
@@ -207,6 +234,8 @@ impl Peer {
             records,
             silent_from,
             bad_data,
+            events,
+            summary,
         }
     }
 }
