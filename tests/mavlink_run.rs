@@ -67,8 +67,8 @@ fn phase(r: &Record) -> &'static str {
     match (r.int("x"), r.int("y"), r.int("z"), r.int("r")) {
         (0, 0, 500, 0) => "neutral",
         (0, 0, 500, r) if r > 0 => "yaw right",
-        (0, 0, z, 0) if z > 750 => "up",
-        (0, 0, z, 0) if z < 250 => "down",
+        (0, 0, z, 0) if z > 500 => "up",
+        (0, 0, z, 0) if z < 500 => "down",
         _ => "other",
     }
 }
@@ -137,7 +137,10 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     );
     let mcs = t.gcs("MANUAL_CONTROL");
     let top = mcs.iter().map(|r| r.int("z")).max().unwrap();
-    assert_eq!(top, 850, "0.4 ascent maps to 500 + 250 + 0.4 * 250");
+    assert_eq!(
+        top, 815,
+        "0.4 ascent at ArduSub's default parameters (docs/ardusub.md, heave)"
+    );
     assert!(
         mcs.iter().any(|r| r.int("r") == 150),
         "search yaw 0.15 -> r = 150"
@@ -309,8 +312,8 @@ fn dry_run_prints_the_commands_and_opens_no_link() {
     assert!(out.status.success(), "{}", text(&out));
     assert!(stdout.contains("Search") && stdout.contains("r=150"), "{stdout}");
     assert!(
-        stdout.contains("Engaged.Executing") && stdout.contains("z=150"),
-        "descent 0.4 -> z = 150: {stdout}"
+        stdout.contains("Engaged.Executing") && stdout.contains("z=187"),
+        "descent 0.4 -> z = 187 at ArduSub's default parameters: {stdout}"
     );
     assert!(stdout.contains("disarm (dry run)"), "{stdout}");
 }

@@ -43,6 +43,8 @@ pub struct Record {
     pub src_component: i64,
     pub signed: bool,
     pub fields: Map<String, Value>,
+    /// MANUAL_CONTROL: the climb rate (cm/s) ArduSub's ALT_HOLD would ask for, by the peer's own model.
+    pub climb: Option<f64>,
 }
 
 impl Record {
@@ -79,6 +81,10 @@ pub struct Transcript {
     pub armed_at_end: bool,
     /// When it last armed, Unix seconds.
     pub armed_at: Option<f64>,
+    /// Things the vehicle did on its own or was made to do (`what`: `mode`, `armed`, `disarmed`), in order.
+    pub events: Vec<Value>,
+    /// The peer's last word: `armed`, `mode`, `heartbeats_sent`, `side_sent`, `side_received`, ...
+    pub summary: Value,
 }
 
 impl Transcript {
@@ -88,6 +94,21 @@ impl Transcript {
             .iter()
             .filter(|r| r.kind == kind && r.src_system == 255)
             .collect()
+    }
+
+    /// When the vehicle first did `what` (an event), Unix seconds.
+    pub fn event(&self, what: &str) -> Option<f64> {
+        self.events
+            .iter()
+            .find(|e| e["what"] == what)
+            .and_then(|e| e["t"].as_f64())
+    }
+
+    /// A number from the summary.
+    pub fn summary_int(&self, key: &str) -> i64 {
+        self.summary[key]
+            .as_i64()
+            .unwrap_or_else(|| panic!("no {key} in the peer's summary {}", self.summary))
     }
 
     /// Our COMMAND_LONGs as (command, param1, param2), in order, repeats (retries) merged.
@@ -192,6 +213,7 @@ impl Peer {
         let mut records = Vec::new();
         let (mut silent_from, mut bad_data) = (None, 0);
         let (mut armed_at_end, mut armed_at) = (false, None);
+        let (mut events, mut summary) = (Vec::new(), Value::Null);
         for line in text.lines() {
             let v: Value = serde_json::from_str(line).expect("transcript line is JSON");
             let kind = v["type"].as_str().unwrap_or_default().to_string();
@@ -201,6 +223,9 @@ impl Peer {
                     armed_at_end = v["armed"].as_bool().unwrap_or(false);
                     armed_at = v["armed_at"].as_f64();
                 }
+                    summary = v;
+                }
+                "EVENT" => events.push(v),
                 "BAD_DATA" => bad_data += 1,
                 _ => records.push(Record {
                     t: v["t"].as_f64().unwrap_or(f64::NAN),
@@ -209,6 +234,7 @@ impl Peer {
                     src_component: v["src_component"].as_i64().unwrap_or(-1),
                     signed: v["signed"].as_bool().unwrap_or(false),
                     fields: v["fields"].as_object().cloned().unwrap_or_default(),
+                    climb: v["climb"].as_f64(),
                 }),
             }
         }
@@ -218,6 +244,8 @@ impl Peer {
             bad_data,
             armed_at_end,
             armed_at,
+            events,
+            summary,
         }
     }
 }

@@ -91,21 +91,16 @@ impl Vehicle {
         }
     }
 
-    /// Arm, noting first that the vehicle may end up armed: an error or a signal during the wait for the
-    /// confirmation still disarms on the way out.
-    pub fn arm(&mut self) -> Result<(), LinkError> {
+    /// Take the vehicle ([`Link::engage_unless`]): arm unless the pilot arms, then set `mode`, noting
+    /// first that the vehicle may end up armed, so that an error or a signal during the wait for a
+    /// confirmation still disarms on the way out. A signal between the steps stops there (`None`).
+    pub fn engage(&mut self, mode: Mode, arm: bool) -> Result<Option<LinkStatus>, LinkError> {
         let End::Link(link) = &self.end else {
-            return Ok(());
+            return Ok(None);
         };
-        self.armed_by_us = true;
-        link.arm()
-    }
-
-    pub fn set_mode(&self, mode: Mode) -> Result<(), LinkError> {
-        match &self.end {
-            End::Link(l) => l.set_mode(mode),
-            End::DryRun { .. } => Ok(()),
-        }
+        self.armed_by_us |= arm;
+        let stop = &self.stop;
+        link.engage_unless(mode, arm, || stop.requested())
     }
 
     pub fn status(&self) -> VehicleStatus {
@@ -115,13 +110,14 @@ impl Vehicle {
                 armed: *armed,
                 mode: Some(Mode::AltHold.number()),
                 link_alive: true,
+                overridden: false,
             },
         }
     }
 
     pub fn sticks(&self, c: &Command) -> ManualControl {
         let map = match &self.end {
-            End::Link(l) => l.options().control,
+            End::Link(l) => l.control_map(),
             End::DryRun { map, .. } => *map,
         };
         for_command(c, &map)
@@ -171,7 +167,8 @@ impl Vehicle {
                 l.set_command(Command::Neutral);
                 // Let the sender put at least one neutral on the wire before disarming.
                 std::thread::sleep(l.options().control_period() + Duration::from_millis(20));
-                if self.armed_by_us {
+                // A vehicle its pilot took over (another mode, disarmed) is theirs: no disarm.
+                if self.armed_by_us && l.link_status().overridden.is_none() {
                     l.disarm()?;
                 }
                 Ok(())
