@@ -178,6 +178,7 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
         mission.handle(&Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
+            fired: None,
         });
         if states.is_empty() {
             mission.handle(&Event::Operator(Operator::Start));

@@ -52,6 +52,7 @@ fn main() {
             Event::Decision {
                 gesture,
                 confidence: 0.9,
+                fired: None,
             },
             Event::Diver(diver),
             Event::Tick { now: t },

@@ -12,7 +12,20 @@ use crate::gesture::Gesture;
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Event {
     /// A fused, debounced decision from the arbitration engine (`Gesture::None` = no gesture).
-    Decision { gesture: Gesture, confidence: f32 },
+    ///
+    /// `fired` is the source's own verdict on whether this decision is a new command: `Some(true)` on
+    /// the step its decision policy fires `gesture`, `Some(false)` on the steps that only report the
+    /// gesture still active. With `Some(_)` the mission acts on a gesture other than STOP exactly on
+    /// `Some(true)`, so one fire is one command however the confidence moves while it stays active.
+    /// `None` (a source with no policy, e.g. a replayed decision file; the default when deserialising)
+    /// leaves it to the mission's own gate (`decisions.*`). STOP is level-triggered either way
+    /// (docs/mission.md, "Gestures").
+    Decision {
+        gesture: Gesture,
+        confidence: f32,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        fired: Option<bool>,
+    },
     /// The decision stream stalled (the engine produced its "no decision" state).
     NoDecision,
     /// The diver's bounding box in this camera frame, or `None` when no diver is detected.
@@ -147,6 +160,33 @@ mod tests {
         for bad in [0.0, -0.1, f64::NAN, f64::INFINITY] {
             assert!(!b.with_scale(Some(bad)).is_valid(), "{bad}");
         }
+    }
+
+    #[test]
+    fn a_serialised_decision_without_fired_has_no_policy_verdict() {
+        let ev: Event =
+            toml::from_str("kind = \"decision\"\ngesture = \"ASCEND\"\nconfidence = 0.8\n").unwrap();
+        assert_eq!(
+            ev,
+            Event::Decision {
+                gesture: Gesture::Ascend,
+                confidence: 0.8,
+                fired: None
+            }
+        );
+        let ev: Event =
+            toml::from_str("kind = \"decision\"\ngesture = \"ASCEND\"\nconfidence = 0.8\nfired = true\n")
+                .unwrap();
+        assert!(
+            matches!(
+                ev,
+                Event::Decision {
+                    fired: Some(true),
+                    ..
+                }
+            ),
+            "{ev:?}"
+        );
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! use diverlink_fsm::{Event, Mission, MissionConfig, Operator, VehicleStatus};
 //! let mut m = Mission::new(MissionConfig::default()).unwrap();
 //! m.handle(&Event::Vehicle(VehicleStatus { armed: true, mode: Some(2), link_alive: true }));
-//! m.handle(&Event::Decision { gesture: diverlink_fsm::Gesture::None, confidence: 0.9 });
+//! m.handle(&Event::Decision { gesture: diverlink_fsm::Gesture::None, confidence: 0.9, fired: None });
 //! m.handle(&Event::Operator(Operator::Start));
 //! m.handle(&Event::Tick { now: 0.0 });
 //! assert_eq!(m.state_name(), "Search");

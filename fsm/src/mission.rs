@@ -19,6 +19,10 @@ use crate::machine::{self, Machine, Signal};
 /// Accepts a gesture once it has been decided `persistence` times in a row with enough confidence, then
 /// not again until a different gesture (or none) has been decided in between. STOP is the exception: it
 /// is accepted on every decision once its run is long enough.
+///
+/// A decision that carries its source's `fired` verdict bypasses the count for every gesture but STOP:
+/// the source's policy has already debounced it, and re-counting its later steps would turn a dip and
+/// re-rise within one activation into a second command.
 #[derive(Debug, Clone)]
 struct Gate {
     current: Gesture,
@@ -39,7 +43,26 @@ impl Gate {
         *self = Gate::new();
     }
 
-    fn feed(&mut self, g: Gesture, confidence: f32, cfg: &MissionConfig) -> Option<Gesture> {
+    fn feed(
+        &mut self,
+        g: Gesture,
+        confidence: f32,
+        fired: Option<bool>,
+        cfg: &MissionConfig,
+    ) -> Option<Gesture> {
+        if let Some(fired) = fired.filter(|_| g != Gesture::Stop && g != Gesture::None) {
+            if !confidence.is_finite() {
+                self.reset();
+                return None;
+            }
+            // Latched, so that a decision of the same gesture without a verdict cannot fire it again.
+            *self = Gate {
+                current: g,
+                count: 1,
+                latched: true,
+            };
+            return fired.then_some(g);
+        }
         let (min, need) = if g == Gesture::Stop {
             (cfg.stop.min_confidence, cfg.stop.persistence)
         } else {
@@ -129,14 +152,18 @@ impl Mission {
                     self.on_tick(dt);
                 }
             }
-            Event::Decision { gesture, confidence } => {
+            Event::Decision {
+                gesture,
+                confidence,
+                fired,
+            } => {
                 // A decision after a silence longer than the timeout starts a fresh count.
                 if !self.ctx.stream_fresh() {
                     self.gate.reset();
                 }
                 self.ctx.decision_t = Some(self.ctx.stamp());
                 self.ctx.stalled = false;
-                match self.gate.feed(*gesture, *confidence, &self.ctx.cfg) {
+                match self.gate.feed(*gesture, *confidence, *fired, &self.ctx.cfg) {
                     Some(Gesture::Stop) => self.dispatch(Signal::Stop),
                     Some(g) => self.dispatch(Signal::Gesture(g)),
                     None => {}

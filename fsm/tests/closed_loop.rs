@@ -133,6 +133,7 @@ impl Sim {
         self.m.handle(&Event::Decision {
             gesture: g,
             confidence: 0.9,
+            fired: None,
         });
         self.m.handle(&Event::Diver(seen));
         self.m.handle(&Event::Tick { now: self.t });

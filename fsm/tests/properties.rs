@@ -196,7 +196,9 @@ fn check(m: &mut Mission, sh: &mut Shadow, ev: &Event, cfg: &MissionConfig) -> R
 
     // Consecutive confident decisions of this gesture, counted as the mission's gate should.
     let run = match ev {
-        Event::Decision { gesture, confidence } => {
+        Event::Decision {
+            gesture, confidence, ..
+        } => {
             let min = if *gesture == Gesture::Stop {
                 cfg.stop.min_confidence
             } else {
@@ -286,6 +288,7 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
         Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
+            fired: None,
         },
         Event::Operator(Operator::Start),
         Event::Tick { now: 0.0 },
@@ -296,6 +299,7 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
             Op::Decide(g, c) => events.push(Event::Decision {
                 gesture: g,
                 confidence: c,
+                fired: None,
             }),
             Op::Hold(g, n) => {
                 // The events are only applied (and `sh.now` moved) after this op: count time here.
@@ -305,6 +309,7 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
                     events.push(Event::Decision {
                         gesture: g,
                         confidence: 0.95,
+                        fired: None,
                     });
                     events.push(Event::Tick { now });
                 }
@@ -314,6 +319,7 @@ fn run(cfg: MissionConfig, ops: Vec<Op>) -> Result<(), TestCaseError> {
                 Event::Decision {
                     gesture: Gesture::None,
                     confidence: 0.9,
+                    fired: None,
                 },
                 Event::Diver(b),
                 Event::Tick { now: sh.now + dt },
@@ -399,6 +405,7 @@ fn random_sequences_reach_every_state() {
                 Op::Decide(g, c) => vec![Event::Decision {
                     gesture: g,
                     confidence: c,
+                    fired: None,
                 }],
                 Op::Hold(g, n) => (0..n)
                     .flat_map(|i| {
@@ -406,6 +413,7 @@ fn random_sequences_reach_every_state() {
                             Event::Decision {
                                 gesture: g,
                                 confidence: 0.95,
+                                fired: None,
                             },
                             Event::Tick {
                                 now: now + 0.05 * (i + 1) as f64,
@@ -418,6 +426,7 @@ fn random_sequences_reach_every_state() {
                     Event::Decision {
                         gesture: Gesture::None,
                         confidence: 0.9,
+                        fired: None,
                     },
                     Event::Diver(b),
                     Event::Tick { now: now + dt },

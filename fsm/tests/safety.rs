@@ -63,6 +63,7 @@ fn stop_wins_in_every_state_at_once() {
         let c = r.send(Event::Decision {
             gesture: Gesture::Stop,
             confidence: 0.9,
+            fired: None,
         });
         assert!(!c.is_motion(), "{name}: {c:?} right after STOP");
         let c = r.tick();
@@ -164,6 +165,7 @@ fn missing_vehicle_status_means_neutral_then_failsafe() {
         r.send(Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
+            fired: None,
         });
         r.send(Event::Diver(Some(far())));
         r.tick();
@@ -237,6 +239,7 @@ fn an_old_diver_box_counts_as_lost() {
         r.send(Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
+            fired: None,
         });
         r.tick();
     }
@@ -280,6 +283,7 @@ fn no_behaviour_without_the_required_persistence() {
     r.send(Event::Decision {
         gesture: Gesture::Ascend,
         confidence: 0.3,
+        fired: None,
     });
     for _ in 0..3 {
         r.step(Gesture::Ascend, Some(near()));

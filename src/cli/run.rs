@@ -170,6 +170,7 @@ impl Run {
             Event::Decision {
                 gesture: d.gesture,
                 confidence: d.confidence,
+                fired: self.decider.fires().then_some(d.fired),
             }
         };
         self.mission.handle(&ev);

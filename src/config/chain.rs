@@ -9,6 +9,12 @@
 //! the fired step is accepted for certain exactly when `enter >= stop.min_confidence` and
 //! `stop.persistence == 1`; any later step of a held STOP may already sit between `exit` and
 //! `stop.min_confidence`, so a longer mission persistence could drop a STOP the engine fired.
+//!
+//! Every other gesture needs no check: the run loop hands the mission the engine's `fired` verdict
+//! (`fsm::Event::Decision::fired`), and the mission acts on such a gesture exactly on the engine's fire,
+//! ignoring its own `decisions.min_confidence` and `decisions.persistence` (those only count decisions
+//! from a source without a policy, a replayed decision file). So the engine's `enter`, `margin`, `hold`
+//! and `refractory_s` alone decide when a gesture counts, and no second threshold has to agree with them.
 
 use std::cmp::Ordering;
 
@@ -81,7 +87,7 @@ fn stop_key(engine: &Config, field: &str, sets: impl Fn(&super::ClassPolicyPatch
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn engine(toml: &str) -> Config {
@@ -167,6 +173,88 @@ mod tests {
             msg.contains("`stop.persistence` = 3") && msg.contains("`policy.class.STOP.hold` = 2"),
             "{msg}"
         );
+    }
+
+    /// The chain end to end for the gestures other than STOP: `engine`'s decision policy on an ASCEND
+    /// showing that fires just above ASCEND's `enter`, dips between its `exit` and `enter` and rises
+    /// again, fed to an engaged default mission as the run loop feeds it; the number of policy fires and
+    /// of ASCENDs the mission executes.
+    pub(crate) fn fires_and_commands(engine: &Config) -> (usize, usize) {
+        use crate::arbiter::{CLASSES, Policy};
+        use crate::fsm::{DiverBox, Event, Mission, Operator, VehicleStatus};
+
+        let resolved = engine.resolve().unwrap();
+        let ascend = resolved.policy[Gesture::Ascend.index()];
+        let (enter, dip) = (ascend.enter, (ascend.exit + ascend.enter) / 2.0);
+        let mut policy = Policy::new(&resolved);
+        let mut cfg = MissionConfig::default();
+        cfg.engaged.confirm.clear();
+        cfg.motion.vertical_s = 0.2;
+        let mut m = Mission::new(cfg).unwrap();
+        let peaked = |g: Gesture, p: f32| {
+            let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+            v[g.index()] = p;
+            v
+        };
+        let diver = |size: f64| DiverBox {
+            cx: 0.5,
+            cy: 0.5,
+            w: size,
+            h: size,
+            scale: Some(size),
+        };
+        let link = VehicleStatus {
+            armed: true,
+            mode: Some(2),
+            link_alive: true,
+        };
+        // Start, approach from afar, engage near; then the ASCEND showing.
+        m.handle(&Event::Operator(Operator::Start));
+        let mut periods: Vec<([f32; CLASSES], DiverBox)> = Vec::new();
+        periods.extend([(peaked(Gesture::None, 0.95), diver(0.1)); 15]);
+        periods.extend([(peaked(Gesture::None, 0.95), diver(0.3)); 10]);
+        let showing = 25..145;
+        periods.extend([(peaked(Gesture::Ascend, enter + 0.02), diver(0.3)); 30]);
+        periods.extend([(peaked(Gesture::Ascend, dip), diver(0.3)); 30]);
+        periods.extend([(peaked(Gesture::Ascend, 0.95), diver(0.3)); 30]);
+        periods.extend([(peaked(Gesture::None, 0.95), diver(0.3)); 30]);
+        let (mut fires, mut commands, mut state) = (0, 0, m.state_name());
+        for (i, (p, b)) in periods.iter().enumerate() {
+            let t = i as f64 / 30.0;
+            let step = policy.step(p, t);
+            fires += usize::from(step.fired && step.gesture == Gesture::Ascend);
+            m.handle(&Event::Vehicle(link));
+            m.handle(&Event::Decision {
+                gesture: step.gesture,
+                confidence: step.confidence,
+                fired: Some(step.fired),
+            });
+            m.handle(&Event::Diver(Some(*b)));
+            m.handle(&Event::Tick { now: t });
+            if i == showing.start {
+                assert_eq!(m.state_name(), "Engaged.Awaiting", "enter {enter}");
+            }
+            let now = m.state_name();
+            commands += usize::from(now == "Engaged.Executing" && state != now);
+            state = now;
+        }
+        (fires, commands)
+    }
+
+    #[test]
+    fn every_gesture_the_engine_fires_is_one_mission_command_whatever_its_enter() {
+        // tune's whole `enter` grid, below and above the mission's decisions.min_confidence (0.6): the
+        // mission neither drops a fire below it nor counts a dip and re-rise across it as a second one.
+        assert!((MissionConfig::default().decisions.min_confidence - 0.6).abs() < 1e-6);
+        for enter in [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9] {
+            // ASCEND's own entry, so that STOP keeps its defaults (its exit under its enter).
+            let mut engine = Config::default();
+            let ascend = engine.policy.class.entry("ASCEND".into()).or_default();
+            ascend.enter = Some(enter);
+            ascend.exit = Some(enter * 0.6);
+            check_chain(&engine, &MissionConfig::default()).unwrap();
+            assert_eq!(fires_and_commands(&engine), (1, 1), "enter {enter}");
+        }
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! Every section and field may be omitted (it takes its default), but unknown keys, wrong types,
 //! out-of-range values and thresholds that can never fire are errors naming the key.
 
-mod chain;
+pub(crate) mod chain;
 mod validate;
 
 use std::collections::BTreeMap;

@@ -41,7 +41,8 @@ pub struct TuneOptions {
     pub max_median_latency_s: f64,
     pub stream: StreamOptions,
     /// The mission the tuned engine will run with: every candidate must agree with it on STOP
-    /// (`check_chain`), so STOP's `enter` never goes below its `stop.min_confidence`.
+    /// (`check_chain`), so STOP's `enter` never goes below its `stop.min_confidence`. The other
+    /// gestures' `enter` needs no floor: the mission acts on the engine's fires of them as they are.
     pub mission: MissionConfig,
 }
 
@@ -363,6 +364,34 @@ mod tests {
             .find(|c| c.policy.default.enter == 0.7)
             .unwrap();
         assert!((c.resolve().unwrap().policy[STOP].enter - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn every_threshold_candidate_fires_a_gesture_as_exactly_one_mission_command() {
+        // Tune scores a candidate by its engine fires, so each fire must be one mission command: for
+        // every `enter` on the grid, below the mission's decisions.min_confidence too, a showing that
+        // dips between exit and enter and rises again is commanded once.
+        let mission = MissionConfig::default();
+        let all = threshold_candidates(&Config::default(), mission.stop.min_confidence);
+        let mut enters: Vec<f32> = all.iter().map(|c| c.policy.default.enter).collect();
+        enters.sort_by(f32::total_cmp);
+        enters.dedup();
+        assert!(
+            enters.iter().any(|&e| e < mission.decisions.min_confidence),
+            "{enters:?}"
+        );
+        for enter in enters {
+            let c = all
+                .iter()
+                .find(|c| c.policy.default.enter == enter && c.policy.default.hold == 4)
+                .unwrap();
+            check_chain(c, &mission).unwrap();
+            assert_eq!(
+                crate::config::chain::tests::fires_and_commands(c),
+                (1, 1),
+                "enter {enter}"
+            );
+        }
     }
 
     #[test]

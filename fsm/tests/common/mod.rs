@@ -62,6 +62,7 @@ impl Rig {
         self.send(Event::Decision {
             gesture: g,
             confidence: 0.9,
+            fired: None,
         });
         self.send(Event::Diver(diver));
         self.tick()

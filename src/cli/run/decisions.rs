@@ -16,7 +16,8 @@ pub struct Decided {
     pub t: f64,
     pub gesture: Gesture,
     pub confidence: f32,
-    /// True on the step the engine fires a command (always false from a decision file).
+    /// True on the step the engine fires a command (always false from a decision file, whose decider
+    /// says it has no policy: [`Decider::fires`]).
     pub fired: bool,
     /// The stream stalled (no usable keypoints): the mission hears `NoDecision`.
     pub stalled: bool,
@@ -41,6 +42,12 @@ pub trait Decider {
     /// The keypoint layout the decider expects (None: any).
     fn layout(&self) -> Option<Layout> {
         None
+    }
+    /// True when the decider has a decision policy, so that [`Decided::fired`] is its verdict and the
+    /// mission acts on a gesture other than STOP exactly on a fire; false (a decision file) leaves
+    /// counting to the mission's own gate (`decisions.*`, docs/mission.md).
+    fn fires(&self) -> bool {
+        false
     }
 }
 
@@ -209,5 +216,9 @@ impl Decider for EngineDecider {
 
     fn layout(&self) -> Option<Layout> {
         Some(self.layout)
+    }
+
+    fn fires(&self) -> bool {
+        true
     }
 }
