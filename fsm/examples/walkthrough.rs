@@ -53,6 +53,7 @@ fn main() {
             Event::Decision {
                 gesture,
                 confidence: 0.9,
+                fired: None,
             },
             Event::Diver(diver),
             Event::Tick { now: t },
