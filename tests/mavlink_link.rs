@@ -482,6 +482,7 @@ fn drive_and_watch(link: &Link, motion: Command, d: Duration) -> Vec<&'static st
         mission.handle(&Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
+            fired: None,
         });
         if states.is_empty() {
             mission.handle(&Event::Operator(Operator::Start));

@@ -13,6 +13,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use diverlink::ardusub::ControlMap;
+use diverlink::ardusub::manual_control::for_command;
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::sdg11::write_array_npy;
 use peer::{Peer, Record, Transcript, median_gap};
@@ -60,6 +62,17 @@ fn decisions(dir: &Path, lines: &[&str]) -> PathBuf {
     let p = dir.join("decisions.jsonl");
     std::fs::write(&p, lines.join("\n") + "\n").expect("write decisions");
     p
+}
+
+/// The z the link sends for a pure heave at ArduSub's default throttle parameters (what the peer
+/// answers): the library's own throttle model, whose numbers are checked in src/ardusub/heave.rs.
+fn heave_z(heave: f64) -> i16 {
+    let c = diverlink::fsm::Command::Wrench {
+        wrench: [0.0, 0.0, heave, 0.0, 0.0, 0.0],
+    };
+    let z = for_command(&c, &ControlMap::default()).z;
+    assert!(if heave > 0.0 { z > 500 } else { z < 500 }, "heave {heave}: z {z}");
+    z
 }
 
 /// What a MANUAL_CONTROL does, in words, for comparing sequences.
@@ -138,7 +151,8 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
     let mcs = t.gcs("MANUAL_CONTROL");
     let top = mcs.iter().map(|r| r.int("z")).max().unwrap();
     assert_eq!(
-        top, 815,
+        top,
+        i64::from(heave_z(0.4)),
         "0.4 ascent at ArduSub's default parameters (docs/ardusub.md, heave)"
     );
     assert!(
@@ -312,8 +326,9 @@ fn dry_run_prints_the_commands_and_opens_no_link() {
     assert!(out.status.success(), "{}", text(&out));
     assert!(stdout.contains("Search") && stdout.contains("r=150"), "{stdout}");
     assert!(
-        stdout.contains("Engaged.Executing") && stdout.contains("z=187"),
-        "descent 0.4 -> z = 187 at ArduSub's default parameters: {stdout}"
+        stdout.contains("Engaged.Executing") && stdout.contains(&format!("z={}", heave_z(-0.4))),
+        "descent 0.4 -> z = {} at ArduSub's default parameters: {stdout}",
+        heave_z(-0.4)
     );
     assert!(stdout.contains("disarm (dry run)"), "{stdout}");
 }

@@ -153,6 +153,7 @@ fn a_vehicle_taken_over_by_its_pilot_means_failsafe_in_every_active_state() {
             r.send(Event::Decision {
                 gesture: Gesture::None,
                 confidence: 0.9,
+                fired: None,
             });
             r.send(Event::Diver(Some(far())));
             assert!(!r.tick().is_motion(), "{name}: motion while overridden");

@@ -207,6 +207,7 @@ pub(crate) mod tests {
             armed: true,
             mode: Some(2),
             link_alive: true,
+            overridden: false,
         };
         // Start, approach from afar, engage near; then the ASCEND showing.
         m.handle(&Event::Operator(Operator::Start));

@@ -222,7 +222,6 @@ impl Peer {
                     silent_from = v["silent_from"].as_f64();
                     armed_at_end = v["armed"].as_bool().unwrap_or(false);
                     armed_at = v["armed_at"].as_f64();
-                }
                     summary = v;
                 }
                 "EVENT" => events.push(v),
