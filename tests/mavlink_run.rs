@@ -71,7 +71,10 @@ fn heave_z(heave: f64) -> i16 {
         wrench: [0.0, 0.0, heave, 0.0, 0.0, 0.0],
     };
     let z = for_command(&c, &ControlMap::default()).z;
-    assert!(if heave > 0.0 { z > 500 } else { z < 500 }, "heave {heave}: z {z}");
+    assert!(
+        if heave > 0.0 { z > 500 } else { z < 500 },
+        "heave {heave}: z {z}"
+    );
     z
 }
 
