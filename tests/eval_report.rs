@@ -124,9 +124,20 @@ fn report_json_has_the_agreed_schema_and_figures() {
     assert_eq!(num(s, &["false_commands_per_min"]), 0.0);
     assert_eq!(num(s, &["flicker_per_min"]), 0.0);
     assert_eq!(num(s, &["none_share"]), 1.0);
+    // One STOP, no command: one edit on one sign.
+    assert_eq!(num(s, &["levenshtein_accuracy"]), 0.0);
+    assert_eq!(
+        (s["signs"].as_u64(), s["edit_distance"].as_u64()),
+        (Some(1), Some(1))
+    );
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(
-        md.contains("| Fused engine |") && md.contains("BUDDY_UP") && md.contains("Continuous recordings")
+        md.contains("| Fused engine |")
+            && md.contains("BUDDY_UP")
+            && md.contains("Continuous recordings")
+            && md.contains(
+                "| Levenshtein accuracy (command sequence vs sign sequence) | 0.000 (1 edits over 1 signs) |"
+            )
     );
 }
 

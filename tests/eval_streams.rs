@@ -75,6 +75,41 @@ fn hand_built_recording_scores_as_worked_out() {
     // Inside the 180 gesture frames only ASCEND 75..120 and LEFT 210..230 say something.
     assert_eq!(m.gesture_steps, 180);
     assert_eq!(m.gesture_none_steps, 180 - 45 - 20);
+    // Signs ASCEND STOP BUDDY_UP against commands ASCEND ASCEND LEFT OKAY BUDDY_UP: the repeat and OKAY
+    // are insertions, LEFT for STOP a substitution; 3 edits on 3 signs.
+    assert_eq!(m.sequences.len(), 1);
+    assert_eq!(
+        (
+            m.sequences[0].truth,
+            m.sequences[0].fired,
+            m.sequences[0].distance
+        ),
+        (3, 5, 3)
+    );
+    assert_eq!(m.levenshtein_accuracy(), Some(0.0));
+}
+
+#[test]
+fn levenshtein_accuracy_charges_a_miss_and_ignores_timing() {
+    // Commands for ASCEND (on time) and BUDDY_UP (late), STOP missed: 1 edit on 3 signs.
+    let steps: Vec<Step> = (0..600)
+        .map(|f| Step {
+            frame: f,
+            gesture: match f {
+                80 => Gesture::Ascend,
+                480 => Gesture::BuddyUp,
+                _ => Gesture::None,
+            },
+            fired: f == 80 || f == 480,
+        })
+        .collect();
+    let strict = streams::score_steps(&recording(), &steps, &StreamOptions { late_s: 0.0 });
+    let m = streams::score_steps(&recording(), &steps, &StreamOptions::default());
+    let want = 1.0 - 1.0 / 3.0;
+    assert!((m.levenshtein_accuracy().unwrap() - want).abs() < 1e-12);
+    // The late BUDDY_UP is a false idle command without the allowance, but the same sequence.
+    assert_eq!(strict.false_idle_commands, 1);
+    assert_eq!(strict.levenshtein_accuracy(), m.levenshtein_accuracy());
 }
 
 #[test]
@@ -100,6 +135,7 @@ fn silent_engine_detects_nothing_and_commands_nothing() {
     assert_eq!(m.false_commands_per_min(), Some(0.0));
     assert_eq!(m.none_share(), Some(1.0));
     assert_eq!(m.flicker_per_min(), Some(0.0));
+    assert_eq!(m.levenshtein_accuracy(), Some(0.0), "every sign missed");
 }
 
 #[test]
@@ -112,5 +148,7 @@ fn merging_pools_counts_and_latencies() {
     assert_eq!(total.events, 6);
     assert_eq!(total.latencies_s.len(), 4);
     assert_eq!(total.command_precision(), one.command_precision());
+    assert_eq!(total.sequences.len(), 2);
+    assert_eq!(total.levenshtein_accuracy(), one.levenshtein_accuracy());
     assert!((total.false_commands_per_min().unwrap() - one.false_commands_per_min().unwrap()).abs() < 1e-12);
 }

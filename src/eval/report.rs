@@ -168,6 +168,15 @@ pub struct StreamsReport {
     pub flicker_per_min: Option<f64>,
     pub none_share: Option<f64>,
     pub none_share_in_gestures: Option<f64>,
+    /// Levenshtein accuracy of the fired command sequence against the true sign sequence (Köpüklü et
+    /// al. 2019; `eval::streams::StreamMetrics::levenshtein_accuracy`); `null` without signs.
+    #[serde(default)]
+    pub levenshtein_accuracy: Option<f64>,
+    /// Summed over recordings: signs, and edit distance between the command and sign sequences.
+    #[serde(default)]
+    pub signs: usize,
+    #[serde(default)]
+    pub edit_distance: usize,
     pub duration_s: f64,
     pub idle_s: f64,
     /// Seconds after a segment's end during which a command still counts for it.
@@ -190,6 +199,9 @@ impl StreamsReport {
             flicker_per_min: m.flicker_per_min(),
             none_share: m.none_share(),
             none_share_in_gestures: m.none_share_in_gestures(),
+            levenshtein_accuracy: m.levenshtein_accuracy(),
+            signs: m.sequences.iter().map(|q| q.truth).sum(),
+            edit_distance: m.sequences.iter().map(|q| q.distance).sum(),
             duration_s: m.duration_s,
             idle_s: m.idle_s,
             late_s,
@@ -300,7 +312,7 @@ impl Report {
             let _ = writeln!(
                 s,
                 "\nstreams: {} recordings, {}/{} events detected, command precision {}, false commands {}/min idle, \
-                 median latency {} s, flicker {}/min, None share {}",
+                 median latency {} s, flicker {}/min, None share {}, Levenshtein accuracy {}",
                 st.recordings,
                 st.detected,
                 st.events,
@@ -308,7 +320,8 @@ impl Report {
                 opt(st.false_commands_per_min, 3),
                 opt(st.median_latency_s, 2),
                 opt(st.flicker_per_min, 2),
-                opt(st.none_share, 3)
+                opt(st.none_share, 3),
+                opt(st.levenshtein_accuracy, 3)
             );
         }
         s
@@ -457,7 +470,16 @@ impl Report {
             );
             let _ = writeln!(
                 s,
-                "\nA command counts for a gesture event up to {} s after the segment ends.\n",
+                "| Levenshtein accuracy (command sequence vs sign sequence) | {} ({} edits over {} signs) |",
+                opt(st.levenshtein_accuracy, 3),
+                st.edit_distance,
+                st.signs
+            );
+            let _ = writeln!(
+                s,
+                "\nA command counts for a gesture event up to {} s after the segment ends. The Levenshtein \
+                 accuracy (Köpüklü et al. 2019) ignores timing: per recording 1 - edits / signs, clipped at 0, \
+                 averaged weighted by signs; a wrong, a repeated and a missed command each cost one edit.\n",
                 st.late_s
             );
         }

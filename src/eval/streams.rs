@@ -7,6 +7,10 @@
 //! (latency = `f - start` frames, from onset); a command inside some event window with another label is
 //! *wrong*; a command outside every event window is a *false idle command*. Idle time is every frame not
 //! covered by a gesture segment.
+//!
+//! Beside these, the field's stream metric (Köpüklü et al. 2019, Real-time-GesRec): the *Levenshtein
+//! accuracy* of the sequence of fired commands against the sequence of true signs, which charges a
+//! wrong command, a repeated one and a missed sign alike, whatever their timing.
 
 use serde::{Deserialize, Serialize};
 
@@ -76,6 +80,51 @@ pub struct StreamMetrics {
     pub gesture_none_steps: usize,
     /// Changes of the decided label between consecutive steps.
     pub label_changes: usize,
+    /// Per recording: the fired command sequence against the true sign sequence.
+    #[serde(default)]
+    pub sequences: Vec<SequenceScore>,
+}
+
+/// One recording's command sequence against its sign sequence.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SequenceScore {
+    /// Signs in the recording (segments other than `NONE`).
+    pub truth: usize,
+    /// Commands fired.
+    pub fired: usize,
+    /// Levenshtein distance between the two label sequences (insertions, deletions, substitutions).
+    pub distance: usize,
+}
+
+impl SequenceScore {
+    pub fn new(truth: &[Gesture], fired: &[Gesture]) -> SequenceScore {
+        SequenceScore {
+            truth: truth.len(),
+            fired: fired.len(),
+            distance: levenshtein(truth, fired),
+        }
+    }
+
+    /// `1 - distance / truth`, clipped at 0; `None` for a recording without signs.
+    pub fn accuracy(&self) -> Option<f64> {
+        (self.truth > 0).then(|| (1.0 - self.distance as f64 / self.truth as f64).max(0.0))
+    }
+}
+
+/// Edit distance between two label sequences: the fewest insertions, deletions and substitutions that
+/// turn `a` into `b`.
+pub fn levenshtein(a: &[Gesture], b: &[Gesture]) -> usize {
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, x) in a.iter().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, y) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (diagonal + usize::from(x != y)).min(above + 1).min(row[j] + 1);
+            diagonal = above;
+        }
+    }
+    row[b.len()]
 }
 
 impl StreamMetrics {
@@ -96,6 +145,20 @@ impl StreamMetrics {
         self.gesture_steps += o.gesture_steps;
         self.gesture_none_steps += o.gesture_none_steps;
         self.label_changes += o.label_changes;
+        self.sequences.extend_from_slice(&o.sequences);
+    }
+
+    /// Levenshtein accuracy over the recordings with signs: each recording's `1 - distance / signs`
+    /// (clipped at 0), averaged with the recordings' sign counts as weights, as Köpüklü et al.'s
+    /// evaluation averages its videos; `None` when no recording has a sign.
+    pub fn levenshtein_accuracy(&self) -> Option<f64> {
+        let signs: usize = self.sequences.iter().map(|s| s.truth).sum();
+        let weighted: f64 = self
+            .sequences
+            .iter()
+            .filter_map(|s| s.accuracy().map(|a| a * s.truth as f64))
+            .sum();
+        (signs > 0).then(|| weighted / signs as f64)
     }
 
     /// Correct commands over all commands; `None` when nothing fired.
@@ -182,6 +245,7 @@ pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> Str
         ..StreamMetrics::default()
     };
     let mut detected = vec![false; events.len()];
+    let mut fired = Vec::new();
     let mut previous: Option<Gesture> = None;
     for step in steps {
         m.steps += 1;
@@ -203,6 +267,7 @@ pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> Str
             continue;
         }
         m.commands += 1;
+        fired.push(step.gesture);
         let f = step.frame;
         let open: Vec<usize> = (0..events.len())
             .filter(|&i| f >= events[i].start && f < events[i].end + late)
@@ -226,5 +291,48 @@ pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> Str
             m.false_idle_commands += 1;
         }
     }
+    let mut signs: Vec<_> = events.iter().map(|e| (e.start, e.label)).collect();
+    signs.sort_by_key(|(start, _)| *start);
+    let truth: Vec<Gesture> = signs.into_iter().map(|(_, g)| g).collect();
+    m.sequences.push(SequenceScore::new(&truth, &fired));
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use Gesture::{Ascend, Left, Level, Me, Right, Stop, You};
+
+    #[test]
+    fn levenshtein_counts_insertions_deletions_and_substitutions() {
+        assert_eq!(levenshtein(&[], &[]), 0);
+        assert_eq!(levenshtein(&[Ascend, Stop], &[]), 2);
+        assert_eq!(levenshtein(&[], &[Ascend, Stop, Me]), 3);
+        assert_eq!(levenshtein(&[Ascend, Stop, Me], &[Ascend, Stop, Me]), 0);
+        assert_eq!(levenshtein(&[Ascend, Stop, Me], &[Ascend, Left, Me]), 1);
+        // A double firing is one insertion, a missed sign one deletion.
+        assert_eq!(levenshtein(&[Ascend, Stop], &[Ascend, Ascend, Stop]), 1);
+        assert_eq!(levenshtein(&[Ascend, Stop, Me], &[Ascend, Me]), 1);
+        // The classic: kitten -> sitting is 3 (two substitutions and an insertion).
+        let kitten = [Ascend, Me, Stop, Stop, Right, Left];
+        let sitting = [You, Me, Stop, Stop, Me, Left, Level];
+        assert_eq!(levenshtein(&kitten, &sitting), 3);
+        assert_eq!(levenshtein(&sitting, &kitten), 3);
+    }
+
+    #[test]
+    fn levenshtein_accuracy_is_clipped_and_weighted_by_signs() {
+        let s = SequenceScore::new(&[Ascend, Stop, Me, You], &[Ascend, Stop, You]);
+        assert_eq!((s.truth, s.fired, s.distance), (4, 3, 1));
+        assert_eq!(s.accuracy(), Some(0.75));
+        // Five spurious commands on a one-sign recording: 1 - 5 is clipped to 0, not -4.
+        let noisy = SequenceScore::new(&[Stop], &[Stop, Me, Me, Me, Me, Me]);
+        assert_eq!(noisy.accuracy(), Some(0.0));
+        assert_eq!(SequenceScore::new(&[], &[Me]).accuracy(), None);
+        let mut m = StreamMetrics::default();
+        assert_eq!(m.levenshtein_accuracy(), None);
+        m.sequences = vec![s, noisy, SequenceScore::new(&[], &[Me])];
+        // (4 * 0.75 + 1 * 0) / 5 signs; the recording without signs has no say.
+        assert_eq!(m.levenshtein_accuracy(), Some(0.6));
+    }
 }
