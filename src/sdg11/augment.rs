@@ -1,16 +1,30 @@
-//! Training-time augmentation: the paper's recipe (Gaussian jitter sigma 0.01, global scale 0.9..1.1,
-//! time warp by 0.9 or 1.1 interpolated back to the clip length) plus underwater-style degradations
-//! (bursty hand drop-out, 15 FPS footage duplicated to 30 FPS).
+//! Training-time augmentation, as seeded recipes applied to a clip's image-coordinate keypoints before
+//! normalisation.
+//!
+//! - [`Augment::transfer`] (the default of `diverlink train` and `eval`) covers what changes between
+//!   cameras and divers: the mirror image (the other hand; LEFT and RIGHT swap labels), the view (camera
+//!   roll, distance, position in the picture, foreshortening), the diver's build (shoulder width, arm
+//!   segments, hand size), tempo and onset, 15 FPS footage, bursty hand drop-out and detector noise on
+//!   the scale of each part. See [`geometry`].
+//! - [`Augment::paper`] is exactly the paper's recipe (Gaussian jitter sigma 0.01, global scale
+//!   0.9..1.1, time warp by 0.9 or 1.1 interpolated back to the clip length); [`Augment::underwater`]
+//!   adds bursty hand drop-out and 15 FPS duplication to it.
 //!
 //! Only detected parts are touched: a missing part stays missing (all zeros, flagged absent) through
-//! every step, so jitter never turns a missing hand into a fake detection.
+//! every step, so jitter never turns a missing hand into a fake detection. Every random draw comes from
+//! the generator passed in, and a step that is switched off draws nothing, so a recipe's output is a
+//! function of its settings, the clip and the seed.
+
+pub mod geometry;
 
 use rand::Rng;
 use rand::seq::IndexedRandom;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use self::geometry::{BuildRange, ViewRange, mirror, mirror_label};
 use super::length::sample_at;
+use crate::gesture::Gesture;
 use crate::keypoints::{Frame, Part};
 
 /// Bursty drop-out of each hand independently, like a detector losing a hand for several frames.
@@ -22,8 +36,16 @@ pub struct HandDropout {
     pub mean_burst: f64,
 }
 
-/// An augmentation recipe. [`Augment::paper`] is exactly the paper's; [`Augment::underwater`] adds
-/// drop-out and frame duplication.
+/// Tempo and onset of a clip: the clip is played `factor` times slower (log-uniform in `range`) about
+/// its centre and moved by up to `max_shift` of its length earlier or later, then sampled back at its
+/// own length (edge frames held where the source runs out).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tempo {
+    pub range: (f64, f64),
+    pub max_shift: f64,
+}
+
+/// An augmentation recipe (see the module documentation for the named ones).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Augment {
     /// Standard deviation of the Gaussian noise added to every present value (0 disables).
@@ -39,11 +61,28 @@ pub struct Augment {
     /// Probability that a clip is turned into 15 FPS footage upsampled to 30 (every odd frame repeats
     /// the even one before it).
     pub duplicate_prob: f64,
+    /// Probability that a clip is mirrored (only where its label is known and the mirror image is a sign
+    /// of the set: [`geometry::mirror_label`]).
+    #[serde(default)]
+    pub mirror_prob: f64,
+    /// The diver's build, drawn once per clip (`None` disables).
+    #[serde(default)]
+    pub build: Option<BuildRange>,
+    /// The camera's view, drawn once per clip (`None` disables).
+    #[serde(default)]
+    pub view: Option<ViewRange>,
+    /// Tempo and onset, drawn once per clip (`None` disables).
+    #[serde(default)]
+    pub tempo: Option<Tempo>,
+    /// Gaussian noise per frame and landmark with a deviation of this share of its part's size
+    /// (shoulder width, palm length; 0 disables).
+    #[serde(default)]
+    pub relative_jitter: f32,
 }
 
 impl Default for Augment {
     fn default() -> Self {
-        Augment::paper()
+        Augment::transfer()
     }
 }
 
@@ -55,8 +94,7 @@ impl Augment {
             scale_range: Some((0.9, 1.1)),
             time_warp_factors: vec![0.9, 1.1],
             time_warp_prob: 1.0,
-            hand_dropout: None,
-            duplicate_prob: 0.0,
+            ..Augment::none()
         }
     }
 
@@ -72,6 +110,44 @@ impl Augment {
         }
     }
 
+    /// What changes between cameras and divers, for models that must work on divers and footage the
+    /// data did not show:
+    ///
+    /// - mirror image on half of the clips (LEFT and RIGHT swap labels);
+    /// - build: shoulder width, upper arm, forearm and hand size each 1 +- 12%;
+    /// - view: roll +-20 degrees, scale 0.7..1.4 (log-uniform), stretch along the diver's horizontal
+    ///   1/1.15..1.15, moved by +-15% of the picture in x and y;
+    /// - tempo 0.7..1.4 (log-uniform) and an onset moved by up to 10% of the clip;
+    /// - noise of 5% of each part's size per landmark and frame (shoulder width, palm length);
+    /// - 15 FPS footage on 30% of the clips; hand drop-out bursts (start 3% per frame, 8 frames long:
+    ///   about a fifth of the seen hand frames lost on top of what the detector already lost).
+    ///
+    /// No fixed absolute jitter or scale: the view and the relative noise cover them in proportion to
+    /// the diver's size in the picture.
+    pub fn transfer() -> Self {
+        Augment {
+            mirror_prob: 0.5,
+            build: Some(BuildRange { max_change: 0.12 }),
+            view: Some(ViewRange {
+                max_roll_deg: 20.0,
+                scale: (0.7, 1.4),
+                max_stretch: 0.15,
+                max_shift: 0.15,
+            }),
+            tempo: Some(Tempo {
+                range: (0.7, 1.4),
+                max_shift: 0.1,
+            }),
+            relative_jitter: 0.05,
+            duplicate_prob: 0.3,
+            hand_dropout: Some(HandDropout {
+                start_prob: 0.03,
+                mean_burst: 8.0,
+            }),
+            ..Augment::none()
+        }
+    }
+
     /// No change at all (for switching augmentation off without special cases).
     pub fn none() -> Self {
         Augment {
@@ -81,15 +157,90 @@ impl Augment {
             time_warp_prob: 0.0,
             hand_dropout: None,
             duplicate_prob: 0.0,
+            mirror_prob: 0.0,
+            build: None,
+            view: None,
+            tempo: None,
+            relative_jitter: 0.0,
         }
     }
 
-    /// An augmented copy of a clip, same length. Steps in the paper's order (jitter, scale, warp), then
-    /// duplication and drop-out.
+    /// The recipe for a bundle's training record: the Debug form of the paper's fields, then each of the
+    /// later steps only when it is on, so that bundles trained with the paper's or the underwater recipe
+    /// record what they always recorded.
+    pub fn describe(&self) -> String {
+        let mut s = format!(
+            "Augment {{ jitter_sigma: {:?}, scale_range: {:?}, time_warp_factors: {:?}, time_warp_prob: {:?}, \
+             hand_dropout: {:?}, duplicate_prob: {:?}",
+            self.jitter_sigma,
+            self.scale_range,
+            self.time_warp_factors,
+            self.time_warp_prob,
+            self.hand_dropout,
+            self.duplicate_prob
+        );
+        if self.mirror_prob > 0.0 {
+            s += &format!(", mirror_prob: {:?}", self.mirror_prob);
+        }
+        if let Some(b) = &self.build {
+            s += &format!(", build: {b:?}");
+        }
+        if let Some(v) = &self.view {
+            s += &format!(", view: {v:?}");
+        }
+        if let Some(t) = &self.tempo {
+            s += &format!(", tempo: {t:?}");
+        }
+        if self.relative_jitter > 0.0 {
+            s += &format!(", relative_jitter: {:?}", self.relative_jitter);
+        }
+        s + " }"
+    }
+
+    /// An augmented copy of a clip whose label is not known: like [`Augment::apply_labelled`] but never
+    /// mirrored.
     pub fn apply(&self, frames: &[Frame], rng: &mut impl Rng) -> Vec<Frame> {
+        self.run(frames, None, rng).0
+    }
+
+    /// An augmented copy of a clip of `label`, same length, and the label it now shows (the mirror
+    /// image of LEFT is RIGHT). Steps: mirror, build, view; then the paper's jitter, scale and warp;
+    /// tempo, relative noise, 15 FPS duplication and drop-out.
+    pub fn apply_labelled(
+        &self,
+        frames: &[Frame],
+        label: Gesture,
+        rng: &mut impl Rng,
+    ) -> (Vec<Frame>, Gesture) {
+        let (out, label) = self.run(frames, Some(label), rng);
+        (out, label.expect("a known label stays known"))
+    }
+
+    fn run(
+        &self,
+        frames: &[Frame],
+        label: Option<Gesture>,
+        rng: &mut impl Rng,
+    ) -> (Vec<Frame>, Option<Gesture>) {
         let mut out = frames.to_vec();
+        let mut label = label;
         if out.is_empty() {
-            return out;
+            return (out, label);
+        }
+        if self.mirror_prob > 0.0
+            && let Some(mirrored) = label.and_then(mirror_label)
+            && rng.random_bool(self.mirror_prob.min(1.0))
+        {
+            out = out.iter().map(mirror).collect();
+            label = Some(mirrored);
+        }
+        if let Some(range) = self.build {
+            let build = range.sample(rng);
+            out.iter_mut().for_each(|f| build.apply(f));
+        }
+        if let Some(range) = self.view {
+            let view = range.sample(&out, rng);
+            out.iter_mut().for_each(|f| view.apply(f));
         }
         if self.jitter_sigma > 0.0
             && let Ok(normal) = Normal::new(0.0f32, self.jitter_sigma)
@@ -112,13 +263,32 @@ impl Augment {
         {
             out = time_warp(&out, factor);
         }
+        if let Some(t) = self.tempo {
+            let (lo, hi) = t.range;
+            let factor = if lo > 0.0 && lo < hi {
+                rng.random_range(lo.ln()..hi.ln()).exp()
+            } else {
+                1.0
+            };
+            let max = t.max_shift.max(0.0) * out.len() as f64;
+            let shift = if max > 0.0 {
+                rng.random_range(-max..max)
+            } else {
+                0.0
+            };
+            out = retime(&out, factor, shift);
+        }
+        if self.relative_jitter > 0.0 {
+            out.iter_mut()
+                .for_each(|f| geometry::jitter_relative(f, self.relative_jitter, rng));
+        }
         if self.duplicate_prob > 0.0 && rng.random_bool(self.duplicate_prob.min(1.0)) {
             out = duplicate_15fps(&out);
         }
         if let Some(d) = self.hand_dropout {
             hand_dropout(&mut out, d, rng);
         }
-        out
+        (out, label)
     }
 }
 
@@ -140,6 +310,19 @@ pub fn time_warp(frames: &[Frame], factor: f64) -> Vec<Frame> {
     let c = (frames.len() - 1) as f64 / 2.0;
     (0..frames.len())
         .map(|i| sample_at(frames, c + (i as f64 - c) / factor))
+        .collect()
+}
+
+/// Like [`time_warp`], and moved by `shift` frames: output frame `i` shows source time
+/// `c + (i - c) / factor + shift`, clamped to the clip (a positive shift starts later in the source: an
+/// earlier onset).
+pub fn retime(frames: &[Frame], factor: f64, shift: f64) -> Vec<Frame> {
+    if frames.len() < 2 || factor <= 0.0 || !shift.is_finite() {
+        return frames.to_vec();
+    }
+    let c = (frames.len() - 1) as f64 / 2.0;
+    (0..frames.len())
+        .map(|i| sample_at(frames, c + (i as f64 - c) / factor + shift))
         .collect()
 }
 
@@ -280,5 +463,148 @@ mod tests {
         assert_eq!(d[1], c[0]);
         assert_eq!(d[2], c[2]);
         assert_eq!(d[3], c[2]);
+    }
+
+    /// A clip with a pose and a right hand that moves, every value distinct.
+    fn moving_clip() -> Vec<Frame> {
+        (0..60)
+            .map(|i| {
+                let mut f = Frame::empty(Layout::Holistic);
+                let v: Vec<f32> = (0..99)
+                    .map(|k| 0.3 + ((i * 7 + k * 13) % 97) as f32 / 200.0)
+                    .collect();
+                f.set_part(Part::Pose, &v);
+                if i % 3 != 0 {
+                    let h: Vec<f32> = (0..63)
+                        .map(|k| 0.4 + ((i * 5 + k * 11) % 89) as f32 / 300.0)
+                        .collect();
+                    f.set_part(Part::RightHand, &h);
+                }
+                f
+            })
+            .collect()
+    }
+
+    fn fingerprint(a: &Augment, c: &[Frame]) -> u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let mut h: u64 = 0xcbf29ce484222325;
+        for _ in 0..3 {
+            for f in a.apply(c, &mut rng) {
+                for v in f.values() {
+                    h = (h ^ v.to_bits() as u64).wrapping_mul(0x100000001b3);
+                }
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn the_paper_and_underwater_recipes_are_bit_for_bit_what_they_were() {
+        // Recorded from the recipes before the transfer recipe's steps were added: bundles trained with
+        // `--augment paper` (models/default) stay reproducible.
+        let c = moving_clip();
+        assert_eq!(fingerprint(&Augment::paper(), &c), 0x7b3682c45267925f);
+        assert_eq!(fingerprint(&Augment::underwater(), &c), 0x10d219af62281f43);
+    }
+
+    #[test]
+    fn the_paper_recipe_is_described_as_bundles_always_recorded_it() {
+        // models/default/bundle.json, sttr.training.augment.
+        assert_eq!(
+            Augment::paper().describe(),
+            "Augment { jitter_sigma: 0.01, scale_range: Some((0.9, 1.1)), time_warp_factors: [0.9, 1.1], \
+             time_warp_prob: 1.0, hand_dropout: None, duplicate_prob: 0.0 }"
+        );
+        let t = Augment::transfer().describe();
+        for part in [
+            "mirror_prob: 0.5",
+            "max_change: 0.12",
+            "max_roll_deg: 20.0",
+            "range: (0.7, 1.4)",
+            "relative_jitter: 0.05",
+        ] {
+            assert!(t.contains(part), "{part} in {t}");
+        }
+    }
+
+    #[test]
+    fn mirrored_left_is_right_and_symmetric_signs_keep_their_label() {
+        let c = moving_clip();
+        let a = Augment {
+            mirror_prob: 1.0,
+            ..Augment::none()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (out, label) = a.apply_labelled(&c, Gesture::Left, &mut rng);
+        assert_eq!(label, Gesture::Right);
+        assert_eq!(a.apply_labelled(&c, Gesture::Right, &mut rng).1, Gesture::Left);
+        for g in [
+            Gesture::Me,
+            Gesture::You,
+            Gesture::Stop,
+            Gesture::Okay,
+            Gesture::BuddyUp,
+        ] {
+            assert_eq!(a.apply_labelled(&c, g, &mut rng).1, g);
+        }
+        // The right hand is now the left one; without a label nothing is mirrored.
+        assert!(
+            out.iter()
+                .zip(&c)
+                .all(|(o, i)| o.is_present(Part::LeftHand) == i.is_present(Part::RightHand))
+        );
+        assert!(out.iter().all(|o| !o.is_present(Part::RightHand)));
+        assert_eq!(a.apply(&c, &mut rng), c);
+        // With the default probability about half of the clips are mirrored.
+        let t = Augment::transfer();
+        let mirrored = (0..400)
+            .filter(|_| t.apply_labelled(&c, Gesture::Left, &mut rng).1 == Gesture::Right)
+            .count();
+        assert!((160..240).contains(&mirrored), "{mirrored} of 400");
+    }
+
+    #[test]
+    fn the_transfer_recipe_is_seeded_and_keeps_missing_parts_missing() {
+        let c = moving_clip();
+        let a = Augment::transfer();
+        let run = |seed| a.apply_labelled(&c, Gesture::Stop, &mut ChaCha8Rng::seed_from_u64(seed));
+        let (out, _) = run(3);
+        assert_eq!(out.len(), c.len());
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3).0, run(4).0);
+        for f in &out {
+            // A mirrored clip's hand sits in the left slot; either way one slot only, the other all zeros.
+            assert!(!(f.is_present(Part::LeftHand) && f.is_present(Part::RightHand)));
+            for part in [Part::LeftHand, Part::RightHand] {
+                if !f.is_present(part) {
+                    let r = Layout::Holistic.range(part).unwrap();
+                    assert!(f.values()[r].iter().all(|v| *v == 0.0));
+                }
+            }
+            assert!(f.values().iter().all(|v| v.is_finite()));
+        }
+        // The view moved the diver: the mean pose position changed by more than the noise would.
+        let centre = |v: &[Frame]| geometry::clip_centre(v);
+        let moved = (0..20)
+            .filter(|s| {
+                let (o, _) = run(*s);
+                let (a, b) = (centre(&o), centre(&c));
+                (a[0] - b[0]).abs() + (a[1] - b[1]).abs() > 0.01
+            })
+            .count();
+        assert!(moved >= 15, "{moved} of 20 clips moved");
+    }
+
+    #[test]
+    fn retime_moves_the_onset() {
+        let c = clip(61);
+        let later = retime(&c, 1.0, -5.0);
+        let earlier = retime(&c, 1.0, 5.0);
+        assert_eq!(later[10].values()[0], c[5].values()[0]);
+        assert_eq!(earlier[10].values()[0], c[15].values()[0]);
+        // The source runs out: edge frames are held.
+        assert_eq!(later[0], c[0]);
+        assert_eq!(earlier[60], c[60]);
+        assert_eq!(retime(&c, 1.1, 0.0), time_warp(&c, 1.1));
     }
 }

@@ -1,0 +1,588 @@
+//! What changes between cameras and divers, as changes of image-coordinate keypoints: the mirror image
+//! (the other hand), the view (camera roll, distance, position in the picture, foreshortening), the
+//! diver's build (shoulder width, arm segments, hand size) and detector noise on the scale of each part.
+//!
+//! Everything works on MediaPipe's image coordinates, before normalisation, so the normaliser sees the
+//! changed frames as it would see another camera's. Distances are measured with y scaled by
+//! [`ASPECT`] (x is a share of the image width, y of its height), so a rotation is a rotation of the
+//! picture and not a shear. Only detected parts are touched; a missing part stays missing.
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::gesture::Gesture;
+use crate::keypoints::layout::{hand, pose};
+use crate::keypoints::normalise::ASPECT;
+use crate::keypoints::{Frame, Part};
+
+/// MediaPipe pose landmarks that trade places in a mirror image (left and right of the body).
+const POSE_PAIRS: [(usize, usize); 16] = [
+    (pose::LEFT_EYE_INNER, pose::RIGHT_EYE_INNER),
+    (pose::LEFT_EYE, pose::RIGHT_EYE),
+    (pose::LEFT_EYE_OUTER, pose::RIGHT_EYE_OUTER),
+    (pose::LEFT_EAR, pose::RIGHT_EAR),
+    (pose::MOUTH_LEFT, pose::MOUTH_RIGHT),
+    (pose::LEFT_SHOULDER, pose::RIGHT_SHOULDER),
+    (pose::LEFT_ELBOW, pose::RIGHT_ELBOW),
+    (pose::LEFT_WRIST, pose::RIGHT_WRIST),
+    (pose::LEFT_PINKY, pose::RIGHT_PINKY),
+    (pose::LEFT_INDEX, pose::RIGHT_INDEX),
+    (pose::LEFT_THUMB, pose::RIGHT_THUMB),
+    (pose::LEFT_HIP, pose::RIGHT_HIP),
+    (pose::LEFT_KNEE, pose::RIGHT_KNEE),
+    (pose::LEFT_ANKLE, pose::RIGHT_ANKLE),
+    (pose::LEFT_HEEL, pose::RIGHT_HEEL),
+    (pose::LEFT_FOOT_INDEX, pose::RIGHT_FOOT_INDEX),
+];
+
+/// The label of a sign seen in a mirror, or `None` where the mirror image is no sign of the set.
+///
+/// SDG11 does not say which hand makes a sign: ASCEND, DESCEND, OKAY, STOP, LEVEL, ME, YOU, FOLLOW_ME
+/// and BUDDY_UP made with the other hand are the same sign, and a left-handed diver makes them so.
+/// LEFT and RIGHT name a direction, which the mirror turns round: a diver sweeping to their left
+/// becomes a diver sweeping to their right. `None` (idle) stays idle.
+pub fn mirror_label(g: Gesture) -> Option<Gesture> {
+    Some(match g {
+        Gesture::Left => Gesture::Right,
+        Gesture::Right => Gesture::Left,
+        other => other,
+    })
+}
+
+/// The frame as a mirror would show it: x -> 1 - x, the body's left and right landmarks exchanged and
+/// the two hand slots exchanged (MediaPipe names a hand by the body side it belongs to).
+pub fn mirror(f: &Frame) -> Frame {
+    let mut out = Frame::empty(f.layout());
+    let flip = |v: &[f32]| -> Vec<f32> { v.chunks_exact(3).flat_map(|p| [1.0 - p[0], p[1], p[2]]).collect() };
+    if let Some(p) = f.part(Part::Pose) {
+        let mut v = flip(p);
+        for (a, b) in POSE_PAIRS {
+            for k in 0..3 {
+                v.swap(a * 3 + k, b * 3 + k);
+            }
+        }
+        out.set_part(Part::Pose, &v);
+    }
+    for (from, to) in [
+        (Part::LeftHand, Part::RightHand),
+        (Part::RightHand, Part::LeftHand),
+    ] {
+        if let Some(h) = f.part(from) {
+            out.set_part(to, &flip(h));
+        }
+    }
+    out
+}
+
+/// A point in isotropic coordinates: x, y in image widths, z as MediaPipe gives it (on the scale of x).
+type P3 = [f32; 3];
+
+fn get(v: &[f32], l: usize) -> P3 {
+    [v[l * 3], v[l * 3 + 1] * ASPECT, v[l * 3 + 2]]
+}
+
+fn put(v: &mut [f32], l: usize, p: P3) {
+    v[l * 3] = p[0];
+    v[l * 3 + 1] = p[1] / ASPECT;
+    v[l * 3 + 2] = p[2];
+}
+
+fn sub(a: P3, b: P3) -> P3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn add(a: P3, b: P3) -> P3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+fn lerp_from(origin: P3, p: P3, k: f32) -> P3 {
+    add(origin, sub(p, origin).map(|d| d * k))
+}
+
+fn norm(a: P3) -> f32 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// One camera's view of the diver, relative to the recorded one: the picture scaled by `scale` (the
+/// diver nearer or further), stretched by `stretch` along the diver's horizontal (foreshortening of a
+/// diver turned away, or another lens), rolled by `roll` radians, all about `centre`, then moved by
+/// `shift` (shares of the image width and height).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    pub centre: [f32; 2],
+    pub scale: f32,
+    pub stretch: f32,
+    pub roll: f32,
+    pub shift: [f32; 2],
+}
+
+impl View {
+    /// Apply to every present part. z scales with the picture (it is on the scale of x) and does not
+    /// turn with a roll about the camera axis.
+    pub fn apply(&self, f: &mut Frame) {
+        let (sin, cos) = self.roll.sin_cos();
+        let (sx, sy) = (self.scale * self.stretch, self.scale / self.stretch);
+        let c = [self.centre[0], self.centre[1] * ASPECT];
+        for &part in f.layout().parts() {
+            let Some(v) = f.part(part) else { continue };
+            let mut v = v.to_vec();
+            for l in 0..v.len() / 3 {
+                let p = get(&v, l);
+                let (dx, dy) = ((p[0] - c[0]) * sx, (p[1] - c[1]) * sy);
+                let q = [
+                    c[0] + cos * dx - sin * dy + self.shift[0],
+                    c[1] + sin * dx + cos * dy + self.shift[1] * ASPECT,
+                    p[2] * self.scale,
+                ];
+                put(&mut v, l, q);
+            }
+            f.set_part(part, &v);
+        }
+    }
+}
+
+/// Where the diver is in a clip: the mean of the detected pose landmarks, else of the hand landmarks,
+/// else the image centre.
+pub fn clip_centre(frames: &[Frame]) -> [f32; 2] {
+    for parts in [&[Part::Pose][..], &[Part::LeftHand, Part::RightHand][..]] {
+        let (mut sx, mut sy, mut n) = (0f64, 0f64, 0usize);
+        for f in frames {
+            for &part in parts {
+                if let Some(v) = f.part(part) {
+                    for p in v.chunks_exact(3) {
+                        sx += p[0] as f64;
+                        sy += p[1] as f64;
+                        n += 1;
+                    }
+                }
+            }
+        }
+        if n > 0 {
+            return [(sx / n as f64) as f32, (sy / n as f64) as f32];
+        }
+    }
+    [0.5, 0.5]
+}
+
+/// Ranges a [`View`] is drawn from, once per clip.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ViewRange {
+    /// Camera roll, uniform in +-this many degrees.
+    pub max_roll_deg: f32,
+    /// Scale, log-uniform in this range.
+    pub scale: (f32, f32),
+    /// Stretch along the diver's horizontal, log-uniform in 1/(1 + s) .. 1 + s.
+    pub max_stretch: f32,
+    /// Move in the picture, uniform in +-this share of the image width (x) and height (y).
+    pub max_shift: f32,
+}
+
+fn log_uniform(rng: &mut impl Rng, (lo, hi): (f32, f32)) -> f32 {
+    if lo > 0.0 && lo < hi {
+        rng.random_range(lo.ln()..hi.ln()).exp()
+    } else {
+        lo.max(f32::MIN_POSITIVE)
+    }
+}
+
+fn symmetric(rng: &mut impl Rng, max: f32) -> f32 {
+    if max > 0.0 {
+        rng.random_range(-max..max)
+    } else {
+        0.0
+    }
+}
+
+impl ViewRange {
+    pub fn sample(&self, frames: &[Frame], rng: &mut impl Rng) -> View {
+        let stretch = 1.0 + self.max_stretch.max(0.0);
+        View {
+            centre: clip_centre(frames),
+            scale: log_uniform(rng, self.scale),
+            stretch: log_uniform(rng, (1.0 / stretch, stretch)),
+            roll: symmetric(rng, self.max_roll_deg).to_radians(),
+            shift: [symmetric(rng, self.max_shift), symmetric(rng, self.max_shift)],
+        }
+    }
+}
+
+/// A diver's build relative to the recorded one: factors on the shoulder width, the upper arms, the
+/// forearms and the hands (the same on both sides).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Build {
+    pub shoulders: f32,
+    pub upper_arm: f32,
+    pub forearm: f32,
+    pub hand: f32,
+}
+
+/// The pose landmarks of one arm: shoulder, elbow, wrist, and the knuckles BlazePose puts on the hand.
+struct Arm {
+    shoulder: usize,
+    elbow: usize,
+    wrist: usize,
+    knuckles: [usize; 3],
+    hand: Part,
+}
+
+const ARMS: [Arm; 2] = [
+    Arm {
+        shoulder: pose::LEFT_SHOULDER,
+        elbow: pose::LEFT_ELBOW,
+        wrist: pose::LEFT_WRIST,
+        knuckles: [pose::LEFT_PINKY, pose::LEFT_INDEX, pose::LEFT_THUMB],
+        hand: Part::LeftHand,
+    },
+    Arm {
+        shoulder: pose::RIGHT_SHOULDER,
+        elbow: pose::RIGHT_ELBOW,
+        wrist: pose::RIGHT_WRIST,
+        knuckles: [pose::RIGHT_PINKY, pose::RIGHT_INDEX, pose::RIGHT_THUMB],
+        hand: Part::RightHand,
+    },
+];
+
+impl Build {
+    /// Rebuild the arms outwards from the shoulder midpoint: each shoulder moves along the shoulder line,
+    /// each segment is scaled along its own direction and whatever hangs below it follows, the hand
+    /// (the pose's knuckles and the hand landmarks) is scaled about its wrist and carried to where the
+    /// wrist went. Without a pose only the hands' size changes.
+    pub fn apply(&self, f: &mut Frame) {
+        let mut carried = [[0f32; 3]; 2];
+        if let Some(p) = f.part(Part::Pose) {
+            let mut v = p.to_vec();
+            let mid = lerp_from(get(&v, pose::LEFT_SHOULDER), get(&v, pose::RIGHT_SHOULDER), 0.5);
+            for (arm, moved) in ARMS.iter().zip(carried.iter_mut()) {
+                let shoulder = get(&v, arm.shoulder);
+                let new_shoulder = lerp_from(mid, shoulder, self.shoulders);
+                let d0 = sub(new_shoulder, shoulder);
+                let elbow = add(get(&v, arm.elbow), d0);
+                let new_elbow = lerp_from(new_shoulder, elbow, self.upper_arm);
+                let d1 = add(d0, sub(new_elbow, elbow));
+                let wrist = add(get(&v, arm.wrist), d1);
+                let new_wrist = lerp_from(new_elbow, wrist, self.forearm);
+                let d2 = add(d1, sub(new_wrist, wrist));
+                for k in arm.knuckles {
+                    let knuckle = add(get(&v, k), d2);
+                    put(&mut v, k, lerp_from(new_wrist, knuckle, self.hand));
+                }
+                put(&mut v, arm.shoulder, new_shoulder);
+                put(&mut v, arm.elbow, new_elbow);
+                put(&mut v, arm.wrist, new_wrist);
+                *moved = d2;
+            }
+            f.set_part(Part::Pose, &v);
+        }
+        for (arm, moved) in ARMS.iter().zip(carried) {
+            let Some(h) = f.part(arm.hand) else { continue };
+            let mut v = h.to_vec();
+            // Hand z is relative to its own wrist: the hand is carried in the picture, not in depth.
+            let wrist = get(&v, hand::WRIST);
+            let new_wrist = [wrist[0] + moved[0], wrist[1] + moved[1], wrist[2]];
+            for l in 0..v.len() / 3 {
+                let p = add(get(&v, l), sub(new_wrist, wrist));
+                put(&mut v, l, lerp_from(new_wrist, p, self.hand));
+            }
+            f.set_part(arm.hand, &v);
+        }
+    }
+}
+
+/// Ranges a [`Build`] is drawn from, once per clip: each factor uniform in 1 +- `max_change`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BuildRange {
+    pub max_change: f32,
+}
+
+impl BuildRange {
+    pub fn sample(&self, rng: &mut impl Rng) -> Build {
+        let m = self.max_change.clamp(0.0, 0.9);
+        let mut k = || 1.0 + symmetric(rng, m);
+        Build {
+            shoulders: k(),
+            upper_arm: k(),
+            forearm: k(),
+            hand: k(),
+        }
+    }
+}
+
+/// The size a part's detection noise is measured against: the shoulder width for the pose, the palm
+/// length (wrist to middle knuckle) for a hand.
+fn part_size(part: Part, v: &[f32]) -> f32 {
+    match part {
+        Part::Pose => {
+            let d = sub(get(v, pose::LEFT_SHOULDER), get(v, pose::RIGHT_SHOULDER));
+            (d[0] * d[0] + d[1] * d[1]).sqrt()
+        }
+        Part::LeftHand | Part::RightHand => norm(sub(get(v, hand::MIDDLE_MCP), get(v, hand::WRIST))),
+    }
+}
+
+/// Gaussian noise on every present landmark with a deviation of `share` of its part's size, equal in
+/// x, y and z (in isotropic units): a far diver's small hand gets small noise, as a detector gives it.
+pub fn jitter_relative(f: &mut Frame, share: f32, rng: &mut impl Rng) {
+    for &part in f.layout().parts() {
+        let Some(v) = f.part(part) else { continue };
+        let sigma = share * part_size(part, v);
+        if !(sigma.is_finite() && sigma > 0.0) {
+            continue;
+        }
+        let mut v = v.to_vec();
+        for l in 0..v.len() / 3 {
+            let p = get(&v, l);
+            let mut n = || sigma * <StandardNormal as Distribution<f32>>::sample(&StandardNormal, rng);
+            put(&mut v, l, [p[0] + n(), p[1] + n(), p[2] + n()]);
+        }
+        f.set_part(part, &v);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keypoints::Layout;
+
+    /// A holistic frame with every landmark at a distinct spot, hands attached at the pose wrists.
+    fn diver() -> Frame {
+        let mut f = Frame::empty(Layout::Holistic);
+        let spot = |l: usize, k: usize| ((l * 7 + k * 5) % 13) as f32 / 50.0;
+        let mut p: Vec<f32> = (0..33)
+            .flat_map(|l| [0.35 + spot(l, 0), 0.3 + spot(l, 1), spot(l, 2) - 0.1])
+            .collect();
+        p[pose::LEFT_SHOULDER * 3] = 0.6;
+        p[pose::RIGHT_SHOULDER * 3] = 0.4;
+        f.set_part(Part::Pose, &p);
+        for (part, w) in [
+            (Part::LeftHand, pose::LEFT_WRIST),
+            (Part::RightHand, pose::RIGHT_WRIST),
+        ] {
+            let h: Vec<f32> = (0..21)
+                .flat_map(|l| {
+                    let d = if l == 0 { 0.0 } else { 0.01 + spot(l, 0) / 8.0 };
+                    [
+                        p[w * 3] + d,
+                        p[w * 3 + 1] - d * 0.7,
+                        if l == 0 { 0.0 } else { -d / 2.0 },
+                    ]
+                })
+                .collect();
+            f.set_part(part, &h);
+        }
+        f
+    }
+
+    fn dist(f: &Frame, (pa, a): (Part, usize), (pb, b): (Part, usize)) -> f32 {
+        norm(sub(get(f.part(pa).unwrap(), a), get(f.part(pb).unwrap(), b)))
+    }
+
+    #[test]
+    fn mirror_exchanges_sides_and_labels() {
+        let f = diver();
+        let m = mirror(&f);
+        let (l, r) = (
+            f.landmark(Part::Pose, pose::LEFT_SHOULDER).unwrap(),
+            f.landmark(Part::Pose, pose::RIGHT_SHOULDER).unwrap(),
+        );
+        let ml = m.landmark(Part::Pose, pose::LEFT_SHOULDER).unwrap();
+        assert!((ml[0] - (1.0 - r[0])).abs() < 1e-6 && ml[1] == r[1] && ml[2] == r[2]);
+        assert!((m.landmark(Part::Pose, pose::RIGHT_SHOULDER).unwrap()[0] - (1.0 - l[0])).abs() < 1e-6);
+        // The right hand becomes the left one, attached to the (new) left wrist.
+        let rh = f.landmark(Part::RightHand, 8).unwrap();
+        let ml8 = m.landmark(Part::LeftHand, 8).unwrap();
+        assert!((ml8[0] - (1.0 - rh[0])).abs() < 1e-6 && ml8[1] == rh[1]);
+        assert_eq!(
+            m.landmark(Part::LeftHand, 0).map(|p| p[0]),
+            m.landmark(Part::Pose, pose::LEFT_WRIST).map(|p| p[0])
+        );
+        // Twice is the identity; the nose stays the nose.
+        let back = mirror(&m);
+        assert!(
+            back.values()
+                .iter()
+                .zip(f.values())
+                .all(|(a, b)| (a - b).abs() < 1e-6)
+        );
+        assert!(
+            (m.landmark(Part::Pose, pose::NOSE).unwrap()[0]
+                - (1.0 - f.landmark(Part::Pose, pose::NOSE).unwrap()[0]))
+                .abs()
+                < 1e-6
+        );
+        // A missing hand stays missing, in the other slot.
+        let mut one = f.clone();
+        one.clear_part(Part::LeftHand);
+        let m1 = mirror(&one);
+        assert!(!m1.is_present(Part::RightHand) && m1.is_present(Part::LeftHand));
+        assert_eq!(mirror_label(Gesture::Left), Some(Gesture::Right));
+        assert_eq!(mirror_label(Gesture::Right), Some(Gesture::Left));
+        for g in [
+            Gesture::Me,
+            Gesture::You,
+            Gesture::Stop,
+            Gesture::Okay,
+            Gesture::None,
+        ] {
+            assert_eq!(mirror_label(g), Some(g));
+        }
+    }
+
+    #[test]
+    fn a_roll_and_a_move_keep_every_bone_length_and_a_scale_scales_them() {
+        let f = diver();
+        let bones = [
+            ((Part::Pose, pose::LEFT_SHOULDER), (Part::Pose, pose::LEFT_ELBOW)),
+            ((Part::Pose, pose::RIGHT_ELBOW), (Part::Pose, pose::RIGHT_WRIST)),
+            ((Part::Pose, pose::LEFT_HIP), (Part::Pose, pose::RIGHT_SHOULDER)),
+            ((Part::LeftHand, hand::WRIST), (Part::LeftHand, hand::INDEX_TIP)),
+            (
+                (Part::RightHand, hand::MIDDLE_MCP),
+                (Part::RightHand, hand::MIDDLE_TIP),
+            ),
+        ];
+        for (scale, roll) in [(1.0f32, 0.35f32), (1.0, -0.2), (1.3, 0.3), (0.7, 0.1)] {
+            let view = View {
+                centre: [0.48, 0.52],
+                scale,
+                stretch: 1.0,
+                roll,
+                shift: [0.07, -0.05],
+            };
+            let mut g = f.clone();
+            view.apply(&mut g);
+            assert_ne!(g, f);
+            for (a, b) in bones {
+                let (before, after) = (dist(&f, a, b), dist(&g, a, b));
+                assert!(
+                    (after - scale * before).abs() < 1e-5,
+                    "{a:?}-{b:?}: {before} -> {after} at scale {scale}"
+                );
+            }
+        }
+        // A stretch is not a similarity: it changes lengths (that is what it is for).
+        let mut g = f.clone();
+        View {
+            centre: [0.5, 0.5],
+            scale: 1.0,
+            stretch: 1.2,
+            roll: 0.0,
+            shift: [0.0; 2],
+        }
+        .apply(&mut g);
+        let (a, b) = bones[2];
+        assert!((dist(&g, a, b) - dist(&f, a, b)).abs() > 1e-3);
+    }
+
+    #[test]
+    fn a_build_changes_only_the_segment_it_names() {
+        let f = diver();
+        let arm = |g: &Frame, s: usize, e: usize, w: usize| {
+            (
+                dist(g, (Part::Pose, s), (Part::Pose, e)),
+                dist(g, (Part::Pose, e), (Part::Pose, w)),
+            )
+        };
+        let mut g = f.clone();
+        Build {
+            shoulders: 1.0,
+            upper_arm: 1.0,
+            forearm: 1.2,
+            hand: 1.0,
+        }
+        .apply(&mut g);
+        let (u0, f0) = arm(&f, pose::LEFT_SHOULDER, pose::LEFT_ELBOW, pose::LEFT_WRIST);
+        let (u1, f1) = arm(&g, pose::LEFT_SHOULDER, pose::LEFT_ELBOW, pose::LEFT_WRIST);
+        assert!(
+            (u1 - u0).abs() < 1e-6 && (f1 - 1.2 * f0).abs() < 1e-5,
+            "{u0} {f0} -> {u1} {f1}"
+        );
+        // The hand went with the wrist and kept its shape.
+        for part in [Part::LeftHand, Part::RightHand] {
+            let w = if part == Part::LeftHand {
+                pose::LEFT_WRIST
+            } else {
+                pose::RIGHT_WRIST
+            };
+            let (hw, pw) = (g.landmark(part, 0).unwrap(), g.landmark(Part::Pose, w).unwrap());
+            assert!((hw[0] - pw[0]).abs() < 1e-6 && (hw[1] - pw[1]).abs() < 1e-6);
+            let tip = ((part, hand::WRIST), (part, hand::INDEX_TIP));
+            assert!((dist(&g, tip.0, tip.1) - dist(&f, tip.0, tip.1)).abs() < 1e-6);
+        }
+        let mut g = f.clone();
+        Build {
+            shoulders: 1.1,
+            upper_arm: 0.9,
+            forearm: 1.0,
+            hand: 1.15,
+        }
+        .apply(&mut g);
+        let sw = |g: &Frame| {
+            dist(
+                g,
+                (Part::Pose, pose::LEFT_SHOULDER),
+                (Part::Pose, pose::RIGHT_SHOULDER),
+            )
+        };
+        assert!((sw(&g) - 1.1 * sw(&f)).abs() < 1e-5);
+        let (u2, f2) = arm(&g, pose::RIGHT_SHOULDER, pose::RIGHT_ELBOW, pose::RIGHT_WRIST);
+        let (u0, f0) = arm(&f, pose::RIGHT_SHOULDER, pose::RIGHT_ELBOW, pose::RIGHT_WRIST);
+        assert!((u2 - 0.9 * u0).abs() < 1e-5 && (f2 - f0).abs() < 1e-5);
+        let palm = |g: &Frame| {
+            dist(
+                g,
+                (Part::RightHand, hand::WRIST),
+                (Part::RightHand, hand::MIDDLE_MCP),
+            )
+        };
+        assert!((palm(&g) - 1.15 * palm(&f)).abs() < 1e-5);
+        // Without a pose the hands still change size, about their wrist.
+        let mut h = f.to_hands();
+        let wrist = h.landmark(Part::LeftHand, 0).unwrap();
+        Build {
+            shoulders: 1.0,
+            upper_arm: 1.0,
+            forearm: 1.0,
+            hand: 0.8,
+        }
+        .apply(&mut h);
+        assert_eq!(h.landmark(Part::LeftHand, 0).unwrap(), wrist);
+        let palm_l = |g: &Frame| {
+            dist(
+                g,
+                (Part::LeftHand, hand::WRIST),
+                (Part::LeftHand, hand::MIDDLE_MCP),
+            )
+        };
+        assert!((palm_l(&h) - 0.8 * palm_l(&f)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn relative_jitter_follows_the_part_size() {
+        use rand::SeedableRng;
+        let f = diver();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (mut pose_d, mut hand_d) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let mut g = f.clone();
+            jitter_relative(&mut g, 0.05, &mut rng);
+            pose_d.push(g.values()[0] - f.values()[0]);
+            hand_d.push(g.values()[99 + 30] - f.values()[99 + 30]);
+        }
+        let sd = |d: &[f32]| (d.iter().map(|x| x * x).sum::<f32>() / d.len() as f32).sqrt();
+        let pose_size = part_size(Part::Pose, f.part(Part::Pose).unwrap());
+        let hand_size = part_size(Part::LeftHand, f.part(Part::LeftHand).unwrap());
+        assert!(
+            (sd(&pose_d) / (0.05 * pose_size) - 1.0).abs() < 0.15,
+            "{} vs {}",
+            sd(&pose_d),
+            0.05 * pose_size
+        );
+        assert!(
+            (sd(&hand_d) / (0.05 * hand_size) - 1.0).abs() < 0.15,
+            "{} vs {}",
+            sd(&hand_d),
+            0.05 * hand_size
+        );
+    }
+}
