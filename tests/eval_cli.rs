@@ -34,7 +34,8 @@ fn eval_trains_tests_and_reports() {
     let data = tmp.path().join("data");
     let opts = SynthOptions {
         seed: 11,
-        clips_per_class: 2,
+        // Five clips per class on the training side (one of the two divers): the fewest train accepts.
+        clips_per_class: 10,
         divers: 2,
         streams: 1,
         stream_secs: (10.0, 11.0),
@@ -87,7 +88,31 @@ fn eval_trains_tests_and_reports() {
         "synth writes a manifest: {}",
         v["split"]
     );
+    // The training side is one diver: validation cannot be grouped, and the report says so.
+    let notes: Vec<&str> = v["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.starts_with("run 0 training: validation not grouped: manifest.csv names 1 diver")),
+        "{notes:?}"
+    );
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.starts_with("run 0 training data: every clip is from one diver")),
+        "{notes:?}"
+    );
     assert_eq!(v["streams"]["recordings"], 1);
+    assert!(
+        v["streams"]["levenshtein_accuracy"].is_number(),
+        "{}",
+        v["streams"]
+    );
     assert!(v["streams"]["events"].as_u64().unwrap() >= 1);
     for key in ["false_commands_per_min", "flicker_per_min", "none_share"] {
         assert!(v["streams"][key].is_number(), "{key}: {}", v["streams"][key]);

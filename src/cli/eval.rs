@@ -6,14 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::eval::protocol::{self, EvalOptions};
-use diverlink::keypoints::Coords;
 use diverlink::recognisers::SttrPreset;
 
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum CoordsArg {
-    Image,
-    Body,
-}
+use super::train::{AugmentArg, CoordsArg};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -35,18 +30,23 @@ pub struct Args {
     /// Share of clips in the test split.
     #[arg(long, default_value_t = 0.2)]
     test_frac: f64,
-    /// Epochs of the ST-TR and LSTM per run (training protocol).
-    #[arg(long, default_value_t = 20)]
+    /// Epochs of the ST-TR and LSTM per run (training protocol). Under the transfer augmentation the
+    /// ST-TR is still learning at 20 (docs/evaluation.md).
+    #[arg(long, default_value_t = 40)]
     epochs: usize,
     /// Epochs of the MLP per run (training protocol).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 15)]
     mlp_epochs: usize,
     /// ST-TR variant trained per run.
     #[arg(long, value_enum, default_value = "paper")]
     preset: SttrPreset,
-    /// Coordinate frame of the normalisation trained per run: image (the paper's) or body.
-    #[arg(long, value_enum, default_value = "image")]
+    /// Coordinate frame of the normalisation trained per run: body (the default) or image (the paper's
+    /// reproduction setting).
+    #[arg(long, value_enum, default_value = "body")]
     coords: CoordsArg,
+    /// Augmentation recipe of the models trained per run (as `diverlink train --augment`).
+    #[arg(long, value_enum, default_value = "transfer")]
+    augment: AugmentArg,
     /// Report directory (report.md, report.json, PNG figures, per-run bundles).
     #[arg(long, default_value = "eval-report")]
     out: PathBuf,
@@ -94,10 +94,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     opts.epochs = args.epochs;
     opts.mlp_epochs = args.mlp_epochs;
     opts.preset = args.preset;
-    opts.coords = match args.coords {
-        CoordsArg::Image => Coords::Image,
-        CoordsArg::Body => Coords::Body,
-    };
+    opts.coords = args.coords.coords();
+    opts.augment = args.augment.recipe();
     opts.sweep = args.sweep;
     opts.lenient = args.lenient;
     if let Some(n) = args.synth_clips_per_class {

@@ -5,13 +5,17 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::keypoints::{Coords, Layout};
-use diverlink::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
+use diverlink::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 use diverlink::recognisers::{ModelKind, SttrPreset};
 use diverlink::sdg11::augment::Augment;
 use diverlink::sdg11::{self, LoadOptions};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum AugmentArg {
+pub enum AugmentArg {
+    /// What changes between cameras and divers: mirror image (LEFT/RIGHT swap labels), build, camera
+    /// roll, distance and position, tempo and onset, 15 FPS footage, hand drop-out, noise on each part's
+    /// scale (the default; docs/models.md).
+    Transfer,
     /// Jitter 0.01, scale 0.9..1.1, time warp 0.9 or 1.1 (the paper's recipe).
     Paper,
     /// The paper's recipe plus bursty hand drop-out and 15 FPS duplication.
@@ -19,10 +23,43 @@ enum AugmentArg {
     None,
 }
 
+impl AugmentArg {
+    pub fn recipe(self) -> Augment {
+        match self {
+            AugmentArg::Transfer => Augment::transfer(),
+            AugmentArg::Paper => Augment::paper(),
+            AugmentArg::Underwater => Augment::underwater(),
+            AugmentArg::None => Augment::none(),
+        }
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum CoordsArg {
-    Image,
+pub enum CoordsArg {
+    /// Shoulder-centred pose, hand shapes relative to their wrist, wrists relative to the shoulders
+    /// (the default: divers at other places and distances in the picture look alike).
     Body,
+    /// Raw image coordinates: the paper's normalisation, for reproducing it and for the authors'
+    /// models.
+    Image,
+}
+
+impl CoordsArg {
+    pub fn coords(self) -> Coords {
+        match self {
+            CoordsArg::Body => Coords::Body,
+            CoordsArg::Image => Coords::Image,
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SplitArg {
+    /// Held-out test and validation by diver when manifest.csv names every clip's diver (and there
+    /// are enough divers), stratified per class otherwise.
+    Auto,
+    /// Stratified per class whatever the manifest says.
+    Stratified,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -82,11 +119,15 @@ pub struct Args {
     /// Share of the remaining clips used for validation (model selection, calibration).
     #[arg(long, default_value_t = 0.15)]
     val_frac: f64,
-    #[arg(long, value_enum, default_value = "paper")]
+    /// How the held-out and validation sides are chosen.
+    #[arg(long, value_enum, default_value = "auto")]
+    split: SplitArg,
+    /// Augmentation recipe.
+    #[arg(long, value_enum, default_value = "transfer")]
     augment: AugmentArg,
-    /// Coordinate frame of the normalisation: image (the paper's) or body (shoulder-centred pose, hand
-    /// shapes relative to their wrist; see docs/arbiter.md).
-    #[arg(long, value_enum, default_value = "image")]
+    /// Coordinate frame of the normalisation: body (the default) or image (the paper's reproduction
+    /// setting; see docs/models.md).
+    #[arg(long, value_enum, default_value = "body")]
     coords: CoordsArg,
     /// Keep the sequence models at the 11 SDG11 classes even when recordings offer idle windows.
     #[arg(long)]
@@ -137,11 +178,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(m) => vec![m],
         None => vec![ModelKind::Sttr, ModelKind::Mlp],
     };
-    let augment = match args.augment {
-        AugmentArg::Paper => Augment::paper(),
-        AugmentArg::Underwater => Augment::underwater(),
-        AugmentArg::None => Augment::none(),
-    };
+    let augment = args.augment.recipe();
     let created_by = format!(
         "diverlink {}",
         std::env::args().skip(1).collect::<Vec<_>>().join(" ")
@@ -166,24 +203,32 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         mlp_epochs: args.mlp_epochs,
         holdout: args.holdout,
         val_frac: args.val_frac,
-        augment,
-        coords: match args.coords {
-            CoordsArg::Image => Coords::Image,
-            CoordsArg::Body => Coords::Body,
+        split: match args.split {
+            SplitArg::Auto => SplitPolicy::Auto,
+            SplitArg::Stratified => SplitPolicy::Stratified,
         },
+        augment,
+        coords: args.coords.coords(),
         sequence_none: !args.no_sequence_none,
         mlp_idle_share: 0.25,
         source: args.data.display().to_string(),
         created_by,
     };
     eprintln!(
-        "train: {} clips, {} recordings, {} layout, seed {}",
+        "train: {} clips, {} recordings, {} layout, {} coordinates, seed {}",
         ds.clips.len(),
         ds.recordings.len(),
         ds.layout.name(),
+        opts.coords.name(),
         args.seed
     );
-    let reports = if args.threads > 0 {
+    // Said before the minutes of training as well as in the summary; a refusal comes from train itself.
+    if let Ok(warnings) = train::checks::check(&ds.clips) {
+        for w in warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    let trained = if args.threads > 0 {
         rayon::ThreadPoolBuilder::new()
             .num_threads(args.threads)
             .build()
@@ -192,7 +237,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         train::train(&ds, &opts, &args.out)?
     };
-    for r in &reports {
+    for r in &trained.models {
         let test = r
             .test
             .as_ref()
@@ -209,6 +254,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.seconds,
             r.seconds_per_epoch
         );
+    }
+    println!("{}", trained.grouping.describe());
+    for w in &trained.warnings {
+        println!("warning: {w}");
     }
     println!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)

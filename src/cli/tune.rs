@@ -7,7 +7,7 @@ use anyhow::Context;
 use diverlink::config::Config;
 use diverlink::engine::Engine;
 use diverlink::eval::tune::{TuneOptions, tune};
-use diverlink::recognisers::train::data::partition;
+use diverlink::recognisers::train::split::{SplitPolicy, partition};
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 use diverlink::sdg11::{self, LoadOptions};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -70,7 +70,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for path in &args.data {
         let ds = sdg11::load(path, &lo).with_context(|| format!("loading {}", path.display()))?;
         anyhow::ensure!(!ds.clips.is_empty(), "{} holds no clips", path.display());
-        let part = partition(&ds, args.holdout, args.val_frac, args.seed);
+        // Stratified, as the shipped bundle was trained and its config tuned; a bundle trained with the
+        // diver-grouped default of `train` had other validation clips (docs/models.md).
+        let part = partition(
+            &ds,
+            args.holdout,
+            args.val_frac,
+            args.seed,
+            SplitPolicy::Stratified,
+        );
         sets.push((ds, part));
     }
     let clips: Vec<_> = sets
@@ -115,7 +123,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
          # bundle: {} (sha256 {})\n\
          # data: {}\n\
          # split: stratified, test {:.0}% held out and unused (seed {}), validation {:.0}% of the rest (seed {});\n\
-         #        recordings shuffled (seed {}) and cut in the same shares (as `diverlink train`)\n\
+         #        recordings shuffled (seed {}) and cut in the same shares (as `diverlink train --split stratified`)\n\
          # tuned on: {} validation clips, {} validation recordings ({:.1} min idle)\n\
          # temperatures fitted by NLL; weights by clip macro F1 (within one clip of the best counts as a tie,\n\
          # and the most even split between the models wins); thresholds by events detected with at most\n\

@@ -33,6 +33,7 @@ use crate::config::Config;
 use crate::engine::Engine;
 use crate::keypoints::{Coords, Layout};
 use crate::recognisers::{Bundle, SttrPreset, default_bundle_dir};
+use crate::sdg11::augment::Augment;
 use crate::sdg11::{self, Clip, LoadOptions, Recording};
 use crate::synth::{self, Degrade, SynthOptions};
 
@@ -71,6 +72,8 @@ pub struct EvalOptions {
     pub preset: SttrPreset,
     /// Coordinate frame of the normaliser trained per run (training protocol).
     pub coords: Coords,
+    /// Augmentation of the models trained per run (training protocol).
+    pub augment: Augment,
     pub sweep: bool,
     /// Skip defective clips instead of failing.
     pub lenient: bool,
@@ -92,10 +95,11 @@ impl EvalOptions {
             runs: 5,
             seed: 0,
             test_frac: 0.2,
-            epochs: 20,
-            mlp_epochs: 10,
+            epochs: 40,
+            mlp_epochs: 15,
             preset: SttrPreset::Paper,
-            coords: Coords::Image,
+            coords: Coords::Body,
+            augment: Augment::transfer(),
             sweep: false,
             lenient: false,
             synthetic: synthetic_test_options(),

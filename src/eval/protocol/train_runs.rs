@@ -14,9 +14,8 @@ use crate::eval::metrics::Confusion;
 use crate::eval::report::{Model, ModelReport, Report, StreamsReport};
 use crate::eval::streams::{StreamMetrics, StreamOptions};
 use crate::keypoints::Layout;
-use crate::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, TrainOptions};
+use crate::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 use crate::recognisers::{Bundle, ModelKind};
-use crate::sdg11::augment::Augment;
 use crate::sdg11::{self, Clip, Dataset, LoadReport, Recording};
 
 fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
@@ -54,7 +53,8 @@ fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
         // The split is made here; training carves only its validation side from the training clips.
         holdout: 0.0,
         val_frac: 0.15,
-        augment: Augment::paper(),
+        split: SplitPolicy::Auto,
+        augment: opts.augment.clone(),
         coords: opts.coords,
         sequence_none: true,
         mlp_idle_share: 0.25,
@@ -72,7 +72,19 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
         )));
     }
     let runs = opts.runs.max(1);
-    let grouped = data.clips.iter().all(|c| c.group.is_some());
+    let mut notes = data.notes.clone();
+    let all_grouped = data.clips.iter().all(|c| c.group.is_some());
+    let groups: std::collections::BTreeSet<&str> =
+        data.clips.iter().filter_map(|c| c.group.as_deref()).collect();
+    // One diver cannot be split by diver: every clip would land on one side.
+    let grouped = all_grouped && groups.len() >= 2;
+    if all_grouped && !grouped {
+        notes.push(
+            "manifest.csv names one diver: the split is stratified, so the test clips come from the diver \
+             trained on"
+                .into(),
+        );
+    }
     let seeds: Vec<u64> = (0..runs as u64).map(|r| opts.seed.wrapping_add(r)).collect();
     let mut per_model: Vec<(Model, Vec<Confusion>)> = Vec::new();
     let mut outcomes = Vec::new();
@@ -83,6 +95,7 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
     let mut config_hashes = Vec::new();
     let mut config_source = String::new();
     let mut test_clips = 0;
+    let mut training_lines: Vec<String> = Vec::new();
     for (run, &seed) in seeds.iter().enumerate() {
         let split = if grouped {
             sdg11::split::grouped(&data.clips, opts.test_frac, seed)
@@ -102,7 +115,16 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
             "{} (eval run {run}, training side, seed {seed})",
             data.description
         );
-        train::train(&train_ds, &train_options(opts, seed, &source), &bundle_dir)?;
+        let run_trained = train::train(&train_ds, &train_options(opts, seed, &source), &bundle_dir)?;
+        for line in std::iter::once(format!("training: {}", run_trained.grouping.describe()))
+            .chain(run_trained.warnings.iter().map(|w| format!("training data: {w}")))
+        {
+            // A line every run says alike is noted once, with the first run that said it.
+            if !training_lines.contains(&line) {
+                notes.push(format!("run {run} {line}"));
+                training_lines.push(line);
+            }
+        }
         let bundle = Bundle::load(&bundle_dir)?;
         trained.push(bundle.hash());
         let (config, src, hash) = load_config(opts.config.as_deref(), &bundle_dir)?;
@@ -150,7 +172,6 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
         opts.test_frac * 100.0,
     );
     config_hashes.dedup();
-    let mut notes = data.notes.clone();
     notes.push(format!(
         "each run trains ST-TR ({} preset, {} epochs), MLP ({} epochs) and LSTM ({} epochs) from scratch",
         opts.preset.name(),

@@ -1,5 +1,5 @@
 //! Training samples from a loaded data set: normalised windows for the sequence models and labelled
-//! frames for the per-frame MLP, with the split into train / validation / held-out test.
+//! frames for the per-frame MLP (the split into sides is `split`'s).
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::gesture::Gesture;
 use crate::keypoints::{Frame, Normaliser};
 use crate::sdg11::augment::Augment;
-use crate::sdg11::{Clip, Dataset, Recording, split};
+use crate::sdg11::{Clip, Recording};
 
 /// A dense batch source: `n` samples of `len` values each, labels as class indices.
 #[derive(Debug, Clone, Default)]
@@ -33,55 +33,6 @@ impl Samples {
         debug_assert_eq!(values.len(), self.len);
         self.x.extend_from_slice(values);
         self.y.push(label);
-    }
-}
-
-/// Clip and recording indices of each side. Validation is carved from the training side only.
-#[derive(Debug, Clone, Default)]
-pub struct Partition {
-    pub train: Vec<usize>,
-    pub val: Vec<usize>,
-    pub test: Vec<usize>,
-    pub rec_train: Vec<usize>,
-    pub rec_val: Vec<usize>,
-    pub rec_test: Vec<usize>,
-}
-
-/// Stratified held-out test split first (`holdout`, may be 0), then a stratified validation split of
-/// what remains (`val_frac`). Recordings are shuffled and cut in the same proportions.
-pub fn partition(ds: &Dataset, holdout: f64, val_frac: f64, seed: u64) -> Partition {
-    let all: Vec<usize> = (0..ds.clips.len()).collect();
-    let (rest, test) = if holdout > 0.0 {
-        let s = split::stratified(&ds.clips, holdout, seed);
-        (s.train, s.test)
-    } else {
-        (all, Vec::new())
-    };
-    let rest_clips: Vec<Clip> = rest.iter().map(|&i| ds.clips[i].clone()).collect();
-    let inner = split::stratified(&rest_clips, val_frac, seed.wrapping_add(1));
-    let train = inner.train.iter().map(|&i| rest[i]).collect();
-    let val = inner.test.iter().map(|&i| rest[i]).collect();
-
-    let mut recs: Vec<usize> = (0..ds.recordings.len()).collect();
-    recs.shuffle(&mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(2)));
-    let n = recs.len();
-    let n_test = if holdout > 0.0 && n >= 3 {
-        ((n as f64 * holdout).round() as usize).max(1)
-    } else {
-        0
-    };
-    let n_val = if n - n_test >= 2 {
-        ((n as f64 * val_frac).round() as usize).max(1)
-    } else {
-        0
-    };
-    Partition {
-        train,
-        val,
-        test,
-        rec_test: recs[..n_test].to_vec(),
-        rec_val: recs[n_test..n_test + n_val].to_vec(),
-        rec_train: recs[n_test + n_val..].to_vec(),
     }
 }
 
@@ -111,8 +62,8 @@ pub fn idle_windows<'a>(recs: impl IntoIterator<Item = &'a Recording>, window: u
     out
 }
 
-/// Sequence samples: one window per clip (augmented when `aug` is given), plus idle windows as `None`
-/// when the model has a None class.
+/// Sequence samples: one window per clip (augmented when `aug` is given, with the label the augmented
+/// clip shows), plus idle windows as `None` when the model has a None class.
 pub fn windows(
     clips: &[&Clip],
     idle: &[&[Frame]],
@@ -129,10 +80,17 @@ pub fn windows(
     let mut aug = aug;
     let mut push = |frames: &[Frame], label: Gesture, s: &mut Samples| {
         let start = s.x.len();
-        match aug.as_mut() {
-            Some((a, rng)) => normalise_into(norm, &a.apply(frames, rng), &mut s.x),
-            None => normalise_into(norm, frames, &mut s.x),
-        }
+        let label = match aug.as_mut() {
+            Some((a, rng)) => {
+                let (frames, label) = a.apply_labelled(frames, label, rng);
+                normalise_into(norm, &frames, &mut s.x);
+                label
+            }
+            None => {
+                normalise_into(norm, frames, &mut s.x);
+                label
+            }
+        };
         debug_assert_eq!(s.x.len() - start, s.len);
         s.y.push(label.index() as u32);
     };

@@ -1,11 +1,15 @@
 //! Training the recognisers on an SDG11-layout data set into a bundle (`diverlink train`).
 //!
-//! Protocol: an optional stratified held-out test split (never looked at until the end), a stratified
-//! validation split carved from the rest, normalisation fitted on the training side only, model selection
-//! (best validation accuracy) and the calibration temperature on the validation side. Everything is seeded.
+//! Protocol: the data is checked (`checks`: refused when a class is too small), then an optional held-out
+//! test split (never looked at until the end) and a validation split carved from the rest, by diver when
+//! the manifest says whose each clip is (`split`); normalisation fitted on the training side only, model
+//! selection (best validation accuracy) and the calibration temperature on the validation side.
+//! Everything is seeded.
 
+pub mod checks;
 pub mod data;
 pub mod fit;
+pub mod split;
 #[cfg(test)]
 mod tests;
 
@@ -34,12 +38,18 @@ use crate::sdg11::augment::Augment;
 use crate::sdg11::{Clip, Dataset, Recording};
 use data::{Samples, idle_windows};
 pub use fit::{EpochLog, FitOptions, FitResult, OptimiserKind, Schedule, Trainable};
+pub use split::{Grouping, SplitPolicy};
 
 /// Why training could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     #[error("no training data: {0}")]
     NoData(String),
+    #[error(
+        "too few clips to train on: {classes} (class and clips); every class needs at least {min}, one each for \
+         the held-out test and validation sides and some to learn from"
+    )]
+    TooFewClips { classes: String, min: usize },
     #[error("clips of {found} frames cannot train a {expected}-frame window model (clip {clip})")]
     ClipLength {
         clip: String,
@@ -72,6 +82,8 @@ pub struct TrainOptions {
     pub holdout: f64,
     /// Share of the remaining clips used for validation.
     pub val_frac: f64,
+    /// Whether the held-out and validation sides follow the manifest's divers.
+    pub split: SplitPolicy,
     pub augment: Augment,
     /// Coordinate frame the normaliser standardises in (image: the paper's; body: diver-centred).
     pub coords: Coords,
@@ -82,6 +94,16 @@ pub struct TrainOptions {
     /// Describes the data on the command line, for the bundle's summary.
     pub source: String,
     pub created_by: String,
+}
+
+/// What `train` did: the figures per model, how validation was separated, and what a user should know
+/// before trusting them.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    pub models: Vec<ModelReport>,
+    pub grouping: Grouping,
+    /// From [`checks::check`]: few clips, one diver, no manifest.
+    pub warnings: Vec<String>,
 }
 
 /// Held-out figures of one trained model.
@@ -198,8 +220,9 @@ fn evaluate(
     })
 }
 
-/// Train the requested models on `ds` and write the bundle to `out`. Returns the per-model figures.
-pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelReport>, TrainError> {
+/// Train the requested models on `ds` and write the bundle to `out`. Returns the per-model figures, how
+/// validation was split and the data's warnings.
+pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, TrainError> {
     if ds.clips.is_empty() {
         return Err(TrainError::NoData(format!(
             "{} holds no clips",
@@ -214,8 +237,9 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
             expected: window,
         });
     }
+    let warnings = checks::check(&ds.clips)?;
     let seed = opts.fit.seed;
-    let part = data::partition(ds, opts.holdout, opts.val_frac, seed);
+    let part = split::partition(ds, opts.holdout, opts.val_frac, seed, opts.split);
     let pick = |idx: &[usize]| -> Vec<&Clip> { idx.iter().map(|&i| &ds.clips[i]).collect() };
     let pick_rec = |idx: &[usize]| -> Vec<&Recording> { idx.iter().map(|&i| &ds.recordings[i]).collect() };
     let (train_c, val_c, test_c) = (pick(&part.train), pick(&part.val), pick(&part.test));
@@ -248,8 +272,13 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
         clips: ds.clips.len(),
         recordings: ds.recordings.len(),
         split: format!(
-            "stratified: test {:.0}% (held out, seed {seed}), validation {:.0}% of the rest (seed {}); recordings shuffled \
+            "{}test {:.0}% (held out, seed {seed}), validation {:.0}% of the rest (seed {}); recordings shuffled \
              (seed {}) and cut in the same shares; train/val/test clips {}/{}/{}, recordings {}/{}/{}",
+            match opts.split {
+                // Worded as before grouping existed, so a bundle trained this way is written as it was.
+                SplitPolicy::Stratified => "stratified: ".to_string(),
+                SplitPolicy::Auto => format!("{}; ", part.grouping.describe()),
+            },
             opts.holdout * 100.0,
             opts.val_frac * 100.0,
             seed.wrapping_add(1),
@@ -339,9 +368,13 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 let epoch_samples = |_epoch: usize| {
                     let aug: Vec<Clip> = train_c
                         .iter()
-                        .map(|c| Clip {
-                            frames: augment.apply(&c.frames, &mut aug_rng),
-                            ..(*c).clone()
+                        .map(|c| {
+                            let (frames, label) = augment.apply_labelled(&c.frames, c.label, &mut aug_rng);
+                            Clip {
+                                frames,
+                                label,
+                                ..(*c).clone()
+                            }
                         })
                         .collect();
                     let refs: Vec<&Clip> = aug.iter().collect();
@@ -397,7 +430,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
                 )
                 .to_lowercase(),
                 label_smoothing: fit_opts.label_smoothing,
-                augment: format!("{:?}", opts.augment),
+                augment: opts.augment.describe(),
                 seconds: result.seconds,
                 log: Some(log),
             }),
@@ -415,7 +448,11 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Vec<ModelR
     Bundle::write(out, &meta, &weights)?;
     // Read it back through the validating loader: a bundle that does not load is not written silently.
     Bundle::load(out)?;
-    Ok(reports)
+    Ok(Trained {
+        models: reports,
+        grouping: part.grouping,
+        warnings,
+    })
 }
 
 /// Frames of a clip set, for callers that fit their own statistics.

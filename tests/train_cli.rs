@@ -1,0 +1,105 @@
+//! `diverlink train` as a new user runs it: with no options on a small generated set, and refusing data
+//! too small to train on.
+
+use std::process::{Command, Output};
+
+use diverlink::synth::{self, SynthOptions};
+use serde_json::Value;
+
+fn train(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_diverlink"))
+        .arg("train")
+        .args(args)
+        .output()
+        .expect("run diverlink train")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_validation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let opts = SynthOptions {
+        seed: 5,
+        clips_per_class: 8,
+        divers: 4,
+        streams: 0,
+        ..SynthOptions::default()
+    };
+    synth::generate(&data, &opts).unwrap();
+    let out = tmp.path().join("bundle");
+    // Only what keeps a debug build quick; coordinates, augmentation and split are the defaults.
+    let run = train(&[
+        "--data",
+        data.join("hands").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--preset",
+        "authors-demo",
+        "--epochs",
+        "1",
+        "--mlp-epochs",
+        "1",
+        "--quiet",
+    ]);
+    let said = text(&run);
+    assert!(run.status.success(), "{said}");
+    assert!(
+        said.contains(
+            "validation grouped by diver (4 divers in manifest.csv: 2 train, 1 validation, 1 held-out test)"
+        ),
+        "{said}"
+    );
+    assert!(said.contains("warning: few clips per class (ASCEND 8"), "{said}");
+    let meta: Value = serde_json::from_slice(&std::fs::read(out.join("bundle.json")).unwrap()).unwrap();
+    assert_eq!(meta["normaliser"]["coords"], "body", "{}", meta["normaliser"]);
+    assert!(
+        meta["data"]["split"]
+            .as_str()
+            .unwrap()
+            .starts_with("validation grouped by diver"),
+        "{}",
+        meta["data"]["split"]
+    );
+    let augment = meta["sttr"]["training"]["augment"].as_str().unwrap();
+    assert!(
+        augment.contains("mirror_prob: 0.5") && augment.contains("max_roll_deg: 20.0"),
+        "{augment}"
+    );
+}
+
+#[test]
+fn a_class_with_too_few_clips_is_refused_before_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let opts = SynthOptions {
+        seed: 6,
+        clips_per_class: 3,
+        divers: 3,
+        streams: 0,
+        ..SynthOptions::default()
+    };
+    synth::generate(&data, &opts).unwrap();
+    let out = tmp.path().join("bundle");
+    let run = train(&[
+        "--data",
+        data.join("hands").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let said = text(&run);
+    assert!(!run.status.success(), "{said}");
+    assert!(
+        said.contains("too few clips to train on: ASCEND 3, DESCEND 3") && said.contains("at least 5"),
+        "{said}"
+    );
+    assert!(!out.join("bundle.json").exists(), "nothing is written");
+}
