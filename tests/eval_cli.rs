@@ -175,6 +175,54 @@ fn eval_trains_tests_and_reports() {
 }
 
 #[test]
+fn one_diver_is_split_stratified_and_the_report_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let opts = SynthOptions {
+        seed: 12,
+        clips_per_class: 7,
+        divers: 1,
+        streams: 0,
+        ..SynthOptions::default()
+    };
+    synth::generate(&data, &opts).unwrap();
+    let out = tmp.path().join("report");
+    diverlink(&[
+        "eval",
+        "--data",
+        data.join("hands").to_str().unwrap(),
+        "--runs",
+        "1",
+        "--epochs",
+        "1",
+        "--mlp-epochs",
+        "1",
+        "--preset",
+        "authors-demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    // A grouped split of one diver would put every clip on one side and test nothing.
+    assert!(
+        v["split"].as_str().unwrap().starts_with("stratified"),
+        "{}",
+        v["split"]
+    );
+    assert_eq!(v["test_clips"], 11);
+    assert!(
+        v["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n.as_str().unwrap().starts_with("manifest.csv names one diver")),
+        "{}",
+        v["notes"]
+    );
+}
+
+#[test]
 fn eval_names_a_missing_data_root() {
     let out = Command::new(env!("CARGO_BIN_EXE_diverlink"))
         .args(["eval", "--data", "/nonexistent/sdg11", "--runs", "1", "--quiet"])
