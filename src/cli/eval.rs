@@ -6,8 +6,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::eval::protocol::{self, EvalOptions};
+use diverlink::eval::transfer::{self, TransferOptions};
 use diverlink::keypoints::Coords;
 use diverlink::recognisers::SttrPreset;
+use diverlink::synth::Families;
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum CoordsArg {
@@ -15,8 +17,45 @@ enum CoordsArg {
     Body,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ProtocolArg {
+    /// The training protocol with --data, the bundle protocol with --bundle or without data.
+    Standard,
+    /// Train on some synthetic families, test on families never used in training (or test --bundle).
+    Transfer,
+}
+
+fn parse_families(s: &str) -> Result<Families, String> {
+    Families::parse(s).map_err(|e| e.to_string())
+}
+
 #[derive(clap::Args)]
 pub struct Args {
+    /// standard, or transfer: held-out synthetic families (docs/evaluation.md, "Held-out families").
+    #[arg(long, value_enum, default_value = "standard")]
+    protocol: ProtocolArg,
+    /// Transfer: families of the training set (with --bundle: those the bundle was trained on).
+    /// Default: train, or classic with --bundle. Spec syntax as `diverlink synth --families`.
+    #[arg(long, value_name = "SPEC", value_parser = parse_families)]
+    train_families: Option<Families>,
+    /// Transfer: families of the held-out test set.
+    #[arg(long, value_name = "SPEC", default_value = "holdout", value_parser = parse_families)]
+    holdout_families: Families,
+    /// Transfer: training clips per class.
+    #[arg(long, default_value_t = 24)]
+    train_clips_per_class: usize,
+    /// Transfer: training divers.
+    #[arg(long, default_value_t = 8)]
+    train_divers: usize,
+    /// Transfer: training recordings (40-60 s).
+    #[arg(long, default_value_t = 6)]
+    train_streams: usize,
+    /// Transfer: divers of every test set.
+    #[arg(long, default_value_t = 4)]
+    test_divers: usize,
+    /// Transfer: test only in-family and held-out, not each held-out axis on its own.
+    #[arg(long)]
+    no_per_axis: bool,
     /// SDG11-layout data root (class folders, optional streams/ and manifest.csv). Without it: the
     /// default bundle on a small synthetic test set generated in memory.
     #[arg(long)]
@@ -59,10 +98,11 @@ pub struct Args {
     /// Skip defective clips instead of failing.
     #[arg(long)]
     lenient: bool,
-    /// Synthetic test set only: clips per class (no --data).
+    /// Synthetic test set only: clips per class (no --data; transfer: per test set, default 12).
     #[arg(long)]
     synth_clips_per_class: Option<usize>,
-    /// Synthetic test set only: continuous recordings (no --data).
+    /// Synthetic test set only: continuous recordings (no --data; transfer: per test set of 60-90 s,
+    /// default 6).
     #[arg(long)]
     synth_streams: Option<usize>,
     /// Hide the progress bar.
@@ -108,6 +148,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     opts.progress = !args.quiet && std::io::stderr().is_terminal();
     opts.command = std::env::args().collect::<Vec<_>>().join(" ");
+    if args.protocol == ProtocolArg::Transfer {
+        return run_transfer(&args, &opts);
+    }
 
     let what = match (&args.data, &args.bundle) {
         (Some(d), Some(b)) => format!("bundle {} on {}", b.display(), d.display()),
@@ -158,5 +201,68 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(p) = &args.predictions {
         println!("predictions: {}", p.display());
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_transfer(args: &Args, opts: &EvalOptions) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.data.is_none(),
+        "--protocol transfer generates its own data; drop --data"
+    );
+    anyhow::ensure!(
+        args.train_clips_per_class > 0 && args.train_divers > 0 && args.test_divers > 0,
+        "--train-clips-per-class, --train-divers and --test-divers must be positive"
+    );
+    let defaults = TransferOptions::default();
+    let t = TransferOptions {
+        train: args.train_families.clone().unwrap_or_else(|| {
+            if args.bundle.is_some() {
+                Families::default()
+            } else {
+                Families::train()
+            }
+        }),
+        holdout: args.holdout_families.clone(),
+        clips_per_class: args.train_clips_per_class,
+        divers: args.train_divers,
+        streams: args.train_streams,
+        test_clips_per_class: args
+            .synth_clips_per_class
+            .unwrap_or(defaults.test_clips_per_class),
+        test_divers: args.test_divers,
+        test_streams: args.synth_streams.unwrap_or(defaults.test_streams),
+        per_axis: !args.no_per_axis,
+        ..defaults
+    };
+    let what = match &args.bundle {
+        Some(b) => format!("bundle {} on held-out families", b.display()),
+        None => "the transfer protocol".to_string(),
+    };
+    let report = transfer::run(opts, &t).with_context(|| format!("evaluating {what}"))?;
+    println!("training families: {}", report.train_families);
+    println!("held-out families: {}", report.holdout_families);
+    println!(
+        "bundle: {} (sha256 {}){}",
+        report.bundle.dir,
+        &report.bundle.hash[..report.bundle.hash.len().min(16)],
+        if report.trained { ", trained here" } else { "" }
+    );
+    println!(
+        "seeds:  test data {}{}\n",
+        report.test_data_seed,
+        match (report.train_data_seed, report.training_seed) {
+            (Some(d), Some(t)) => format!(", training data {d}, training {t}"),
+            _ => String::new(),
+        }
+    );
+    print!("{}", report.summary_table());
+    for n in &report.notes {
+        println!("note: {n}");
+    }
+    println!(
+        "\nreport: {} ({:.1} s)",
+        args.out.join("report.md").display(),
+        report.seconds
+    );
     Ok(ExitCode::SUCCESS)
 }

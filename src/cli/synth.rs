@@ -5,14 +5,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use diverlink::synth::{self, Degrade, SynthOptions};
+use diverlink::synth::{self, Degrade, Families, SynthOptions};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Generate synthetic divers in the SDG11 layout (holistic and hands variants of the same clips).
 ///
 /// Writes DIR/holistic/<CLASS>/<seq>/<frame>.npy (225 float64 values per frame) and DIR/hands/... (126),
 /// each with manifest.csv (clip,group = diver) and streams/<name>.npy + <name>.csv (continuous recordings
-/// with ground-truth segments). The data is synthetic: see docs/synthetic-divers.md.
+/// with ground-truth segments), and DIR/families.json (the families, sign forms and activities each clip
+/// and recording drew). The data is synthetic: see docs/synthetic-divers.md.
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
@@ -28,9 +29,18 @@ pub struct Args {
     /// Distinct divers the clips are dealt to (the manifest's groups)
     #[arg(long, default_value_t = 12, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     divers: u64,
-    /// Degradation: clean (perfect detections), tank (the paper's ~75% / ~35% hand coverage), murky
+    /// Degradation: clean (perfect detections), tank (the paper's ~75% / ~35% hand coverage), murky,
+    /// flicker, silt (used when --families names no noise model)
     #[arg(long, default_value = "tank", value_parser = parse_degrade)]
     degrade: Degrade,
+    /// Families to draw from: a preset (classic, train, holdout, all) and/or axis=family,... parts
+    /// joined by '/', axes perf (classic, a, b), camera (standard, near, far, above), noise (clean,
+    /// tank, murky, flicker, silt), activity (none, gear, social, lookalike)
+    #[arg(long, default_value = "classic", value_name = "SPEC", value_parser = parse_families)]
+    families: Families,
+    /// Negative clips written as NONE/<seq>: hovering, then non-command activity instead of a sign
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    negatives: u64,
     /// Continuous recordings per variant (60 to 120 s each)
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(0..=1000))]
     streams: u64,
@@ -49,7 +59,11 @@ pub struct Args {
 }
 
 fn parse_degrade(s: &str) -> Result<Degrade, String> {
-    Degrade::parse(s).ok_or_else(|| format!("expected clean, tank or murky, found {s:?}"))
+    Degrade::parse(s).ok_or_else(|| format!("expected clean, tank, murky, flicker or silt, found {s:?}"))
+}
+
+fn parse_families(s: &str) -> Result<Families, String> {
+    Families::parse(s).map_err(|e| e.to_string())
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -62,6 +76,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         stream_secs: (args.stream_secs[0], args.stream_secs[1]),
         clip_len: args.clip_len as usize,
         overwrite: args.force,
+        families: args.families,
+        negatives: args.negatives as usize,
         ..SynthOptions::default()
     };
     let bar = ProgressBar::with_draw_target(Some(synth::work_units(&opts)), ProgressDrawTarget::stderr());
@@ -103,6 +119,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     println!(
         "  {} clips at 15 FPS (duplicated frames); {} stream frames",
         summary.fps15_clips, summary.stream_frames
+    );
+    println!(
+        "  families {}; {} negative clips; per-clip families in {}",
+        summary.families,
+        summary.negatives,
+        args.out.join("families.json").display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -1,4 +1,5 @@
-//! Evaluation on SDG11-layout data: metrics, clip and stream protocols, robustness sweeps, reports and plots.
+//! Evaluation on SDG11-layout data: metrics, clip and stream protocols, the transfer protocol on held-out
+//! synthetic families, robustness sweeps, reports and plots.
 //! `diverlink eval`.
 
 pub mod clips;
@@ -8,6 +9,7 @@ pub mod protocol;
 pub mod report;
 pub mod streams;
 pub mod sweep;
+pub mod transfer;
 pub mod tune;
 
 /// Why an evaluation could not run.

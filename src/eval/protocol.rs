@@ -15,6 +15,8 @@
 mod bundle_eval;
 mod train_runs;
 
+pub(crate) use train_runs::train_options;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -112,7 +114,7 @@ pub struct Evaluation {
     pub outcomes: Vec<ClipOutcome>,
 }
 
-fn bar(len: u64, msg: &str, show: bool) -> ProgressBar {
+pub(crate) fn bar(len: u64, msg: &str, show: bool) -> ProgressBar {
     let pb = ProgressBar::with_draw_target(
         Some(len),
         if show {
@@ -132,7 +134,10 @@ fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
-fn load_config(explicit: Option<&Path>, bundle_dir: &Path) -> Result<(Config, String, String), EvalError> {
+pub(crate) fn load_config(
+    explicit: Option<&Path>,
+    bundle_dir: &Path,
+) -> Result<(Config, String, String), EvalError> {
     let (config, source) = match explicit {
         Some(p) => (Config::from_file(p)?, p.display().to_string()),
         None => {

@@ -40,6 +40,13 @@ pub struct ViewRanges {
     pub yaw: f64,
     pub pitch: f64,
     pub roll: f64,
+    /// Camera pitch added to the drawn one (rad, + = the camera above the diver looking down).
+    pub pitch_offset: f64,
+    /// Horizontal field of view of the lens (degrees).
+    pub hfov_deg: (f64, f64),
+    /// Where the chest lands in the image (shares of the width and of the height).
+    pub centre_x: (f64, f64),
+    pub centre_y: (f64, f64),
 }
 
 impl Default for ViewRanges {
@@ -49,6 +56,10 @@ impl Default for ViewRanges {
             yaw: 0.6,
             pitch: 0.25,
             roll: 0.15,
+            pitch_offset: 0.0,
+            hfov_deg: (65.0, 85.0),
+            centre_x: (0.36, 0.64),
+            centre_y: (0.40, 0.58),
         }
     }
 }
@@ -56,18 +67,20 @@ impl Default for ViewRanges {
 impl View {
     /// Draw a view that puts the diver's chest (`chest`, diver world) at a random place near the centre.
     pub fn sample(rng: &mut impl Rng, ranges: &ViewRanges, chest: V3) -> View {
-        let hfov: f64 = rng.random_range(65f64..85.0).to_radians();
+        let hfov: f64 = rng
+            .random_range(ranges.hfov_deg.0..ranges.hfov_deg.1)
+            .to_radians();
         let fx = 0.5 / (hfov / 2.0).tan();
         let fy = fx * 16.0 / 9.0;
         let distance = rng.random_range(ranges.distance.0..ranges.distance.1);
         let yaw = rng.random_range(-ranges.yaw..ranges.yaw) * rng.random_range(0.3..1.0);
-        let pitch = rng.random_range(-ranges.pitch..ranges.pitch);
+        let pitch = rng.random_range(-ranges.pitch..ranges.pitch) + ranges.pitch_offset;
         let roll = rng.random_range(-ranges.roll..ranges.roll) * rng.random_range(0.0..1.0);
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), pitch)
             * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), yaw);
-        let u = rng.random_range(0.36..0.64);
-        let v = rng.random_range(0.40..0.58);
+        let u = rng.random_range(ranges.centre_x.0..ranges.centre_x.1);
+        let v = rng.random_range(ranges.centre_y.0..ranges.centre_y.1);
         let trans = V3::new((u - 0.5) / fx, (v - 0.5) / fy, 1.0) * distance - rot * chest;
         let wobble = [
             rng.random_range(0.0..0.02),

@@ -21,16 +21,31 @@ pub enum Degrade {
     Tank,
     /// Low visibility: fewer detections, more noise, swaps and mis-fits.
     Murky,
+    /// Another failure structure: hands lost for a frame or two very often (a detector on the edge of
+    /// its confidence threshold), noisier landmarks, frequent short handedness swaps.
+    Flicker,
+    /// Stirred-up silt: long outages of the pose and both hands, slow tracking drift, long mis-fits,
+    /// most footage at 15 FPS.
+    Silt,
 }
 
 impl Degrade {
-    pub const ALL: [Degrade; 3] = [Degrade::Clean, Degrade::Tank, Degrade::Murky];
+    /// Every noise model: the severity ladder (clean, tank, murky), then the two of another structure.
+    pub const ALL: [Degrade; 5] = [
+        Degrade::Clean,
+        Degrade::Tank,
+        Degrade::Murky,
+        Degrade::Flicker,
+        Degrade::Silt,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Degrade::Clean => "clean",
             Degrade::Tank => "tank",
             Degrade::Murky => "murky",
+            Degrade::Flicker => "flicker",
+            Degrade::Silt => "silt",
         }
     }
 
@@ -115,6 +130,36 @@ impl Profile {
                 misfit_len: (6, 24),
                 fps15: 0.5,
                 missing_files: 0.06,
+            },
+            Degrade::Flicker => Profile {
+                pose_jitter: 0.004,
+                hand_jitter: 0.006,
+                wobble: 0.002,
+                pose_coverage: 0.95,
+                pose_burst: 2.0,
+                hand_coverage: if hands { 0.4 } else { 0.65 },
+                hand_burst: 2.5,
+                swap_rate: if hands { 0.03 } else { 0.02 },
+                swap_len: (1, 4),
+                misfit_rate: if hands { 0.0 } else { 0.004 },
+                misfit_len: (3, 8),
+                fps15: 0.0,
+                missing_files: 0.02,
+            },
+            Degrade::Silt => Profile {
+                pose_jitter: 0.004,
+                hand_jitter: 0.004,
+                wobble: 0.012,
+                pose_coverage: 0.8,
+                pose_burst: 25.0,
+                hand_coverage: if hands { 0.25 } else { 0.5 },
+                hand_burst: if hands { 35.0 } else { 28.0 },
+                swap_rate: if hands { 0.004 } else { 0.003 },
+                swap_len: (5, 20),
+                misfit_rate: if hands { 0.0 } else { 0.015 },
+                misfit_len: (10, 30),
+                fps15: 0.6,
+                missing_files: 0.05,
             },
         }
     }

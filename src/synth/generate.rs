@@ -7,7 +7,10 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{SynthError, SynthOptions, divers, group_name, stream};
+use super::families::Drawn;
+use super::stream::ActionSpan;
+use super::variants::Performance;
+use super::{SynthError, SynthOptions, clip_jobs, divers, group_name, stream};
 use crate::gesture::Gesture;
 use crate::keypoints::{Coverage, Layout};
 use crate::sdg11::{Recording, write};
@@ -30,12 +33,42 @@ pub struct SynthSummary {
     pub stream_frames: usize,
     /// Detection coverage of the clips per variant (holistic, hands).
     pub coverage: [Coverage; 2],
+    /// The family selection, as a spec string (`synth::Families::parse` reads it back).
+    pub families: String,
+    /// Negative (`NONE`) clips among `clips`.
+    pub negatives: usize,
     pub seconds: f64,
+}
+
+/// `<out>/families.json`: which families, forms and activities every clip and recording drew.
+#[derive(Serialize)]
+struct FamiliesFile<'a> {
+    families: String,
+    clips: Vec<ClipFamilies>,
+    recordings: Vec<RecordingFamilies<'a>>,
+}
+
+#[derive(Serialize)]
+struct ClipFamilies {
+    clip: String,
+    #[serde(flatten)]
+    drawn: Drawn,
+    form: Option<String>,
+    performance: Option<Performance>,
+    activity: Option<&'static str>,
+}
+
+#[derive(Serialize)]
+struct RecordingFamilies<'a> {
+    name: String,
+    camera: &'a str,
+    noise: &'a str,
+    actions: Vec<ActionSpan>,
 }
 
 /// Items of work [`generate_with_progress`] reports (clips plus recordings), for a progress bar.
 pub fn work_units(opts: &SynthOptions) -> u64 {
-    (opts.classes.len() * opts.clips_per_class + opts.streams) as u64
+    (opts.classes.len() * opts.clips_per_class + opts.negatives + opts.streams) as u64
 }
 
 const VARIANTS: [Layout; 2] = [Layout::Holistic, Layout::Hands];
@@ -68,7 +101,9 @@ pub fn generate(out: &Path, opts: &SynthOptions) -> Result<SynthSummary, SynthEr
 
 /// Write `<out>/holistic/` and `<out>/hands/`, each with `<CLASS>/<seq>/<frame>.npy` (float64, sequences
 /// from 1, frames from 0), `manifest.csv` (`clip,group`) and `streams/<name>.npy` + `.csv`.
-/// `progress` is called with the number of finished items (see [`work_units`]).
+/// Negative clips go to `NONE/<seq>/`. `<out>/families.json` says which families, forms and activities
+/// every clip and recording drew. `progress` is called with the number of finished items (see
+/// [`work_units`]).
 pub fn generate_with_progress(
     out: &Path,
     opts: &SynthOptions,
@@ -79,11 +114,7 @@ pub fn generate_with_progress(
     prepare(out, opts.overwrite)?;
     let divers = divers(opts);
 
-    let jobs: Vec<(Gesture, usize)> = opts
-        .classes
-        .iter()
-        .flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s)))
-        .collect();
+    let jobs: Vec<(Gesture, usize)> = clip_jobs(opts);
     struct Done {
         rel: String,
         group: String,
@@ -92,7 +123,7 @@ pub fn generate_with_progress(
         fps15: bool,
         coverage: [Coverage; 2],
     }
-    let done: Vec<Done> = jobs
+    let done: Vec<(Done, ClipFamilies)> = jobs
         .par_iter()
         .map(|(g, seq)| {
             let clip = super::clip_with(opts, &divers, *g, *seq);
@@ -113,16 +144,25 @@ pub fn generate_with_progress(
                 coverage[v] = Coverage::of(frames);
             }
             progress(1);
-            Ok(Done {
+            let families = ClipFamilies {
+                clip: clip.rel_path(),
+                drawn: clip.families,
+                form: clip.form.map(|f| f.id(clip.gesture)),
+                performance: clip.performance,
+                activity: clip.activity.map(|a| a.name()),
+            };
+            let done = Done {
                 rel: clip.rel_path(),
                 group: group_name(clip.diver),
                 written,
                 missing: [clip.missing[0].len(), clip.missing[1].len()],
                 fps15: clip.fps15,
                 coverage,
-            })
+            };
+            Ok((done, families))
         })
         .collect::<Result<_, SynthError>>()?;
+    let (done, clip_families): (Vec<Done>, Vec<ClipFamilies>) = done.into_iter().unzip();
 
     let rows: Vec<(String, String)> = done.iter().map(|d| (d.rel.clone(), d.group.clone())).collect();
     for layout in VARIANTS {
@@ -130,7 +170,7 @@ pub fn generate_with_progress(
             .map_err(SynthError::Write)?;
     }
 
-    let stream_frames: Vec<usize> = (0..opts.streams)
+    let streams: Vec<(usize, RecordingFamilies)> = (0..opts.streams)
         .into_par_iter()
         .map(|i| {
             let rec = stream::recording(opts, &divers, i);
@@ -145,9 +185,28 @@ pub fn generate_with_progress(
                 write::write_recording(&dir, &r).map_err(SynthError::Write)?;
             }
             progress(1);
-            Ok(rec.holistic.len())
+            Ok((
+                rec.holistic.len(),
+                RecordingFamilies {
+                    name: rec.name.clone(),
+                    camera: rec.camera.name(),
+                    noise: rec.noise.name(),
+                    actions: rec.actions,
+                },
+            ))
         })
         .collect::<Result<_, SynthError>>()?;
+    let (stream_frames, recordings): (Vec<usize>, Vec<RecordingFamilies>) = streams.into_iter().unzip();
+    let spec = opts.families.spec(opts.degrade);
+    let path = out.join("families.json");
+    let file = FamiliesFile {
+        families: spec.clone(),
+        clips: clip_families,
+        recordings,
+    };
+    let json =
+        serde_json::to_string_pretty(&file).map_err(|e| SynthError::Write(std::io::Error::other(e)))?;
+    fs::write(&path, json + "\n").map_err(io(&path))?;
 
     let total = done.len().max(1) as f64;
     let mean_cov = |v: usize| {
@@ -170,6 +229,8 @@ pub fn generate_with_progress(
         streams: opts.streams,
         stream_frames: stream_frames.iter().sum(),
         coverage: [mean_cov(0), mean_cov(1)],
+        families: spec,
+        negatives: opts.negatives,
         seconds: started.elapsed().as_secs_f64(),
     })
 }

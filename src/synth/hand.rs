@@ -68,6 +68,47 @@ impl HandShape {
         pinch: 1.0,
     };
 
+    /// Fist, thumb folded over the fingers (STOP's "hold", the "low on air" fist, gripping gear).
+    pub const FIST: HandShape = HandShape {
+        flex: [0.95, 0.97, 0.97, 0.95],
+        spread: 0.0,
+        thumb_abduct: 0.35,
+        thumb_flex: 0.85,
+        pinch: 0.0,
+    };
+    /// All four fingers curled onto the thumb in a closed "O" (OKAY with gloves).
+    pub const CLOSED_O: HandShape = HandShape {
+        flex: [0.52, 0.56, 0.6, 0.64],
+        spread: 0.05,
+        thumb_abduct: 0.75,
+        thumb_flex: 0.35,
+        pinch: 1.0,
+    };
+    /// Fingertips bunched together, slightly curled (touching the chest for ME).
+    pub const FINGERTIPS: HandShape = HandShape {
+        flex: [0.38, 0.4, 0.42, 0.45],
+        spread: 0.0,
+        thumb_abduct: 0.5,
+        thumb_flex: 0.55,
+        pinch: 0.0,
+    };
+    /// Fingers curled in towards the palm: the closing half of a beckoning wave.
+    pub const CURLED: HandShape = HandShape {
+        flex: [0.8, 0.85, 0.85, 0.82],
+        spread: 0.1,
+        thumb_abduct: 0.5,
+        thumb_flex: 0.3,
+        pinch: 0.0,
+    };
+    /// Thumb and index pinched, the other fingers curled (holding the nose to equalise).
+    pub const PINCH: HandShape = HandShape {
+        flex: [0.55, 0.8, 0.85, 0.9],
+        spread: 0.05,
+        thumb_abduct: 0.7,
+        thumb_flex: 0.35,
+        pinch: 1.0,
+    };
+
     /// Linear blend towards `other` (`w` = 0 gives `self`).
     pub fn lerp(&self, other: &HandShape, w: f64) -> HandShape {
         let l = |a: f64, b: f64| a + (b - a) * w;

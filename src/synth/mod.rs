@@ -6,15 +6,21 @@
 //! Every clip and recording is a pure function of the options' seed and its own index, so the set is
 //! the same however many threads generate it, and the kinematics of a clip do not depend on the
 //! degradation level (clean and murky sets show the same movements).
+//!
+//! The variety is split into families (performances, cameras, noise models, non-command activity;
+//! `families`) that a set can be restricted to, so that whole families can be held out of training.
 
+pub mod activity;
 pub mod body;
 pub mod camera;
 pub mod degrade;
+pub mod families;
 mod generate;
 pub mod gestures;
 pub mod hand;
 pub mod stream;
 pub mod timeline;
+pub mod variants;
 
 use std::path::PathBuf;
 
@@ -26,14 +32,18 @@ use crate::keypoints::{Frame, Layout};
 use crate::sdg11::{Clip, Recording};
 
 pub use degrade::{Degrade, Profile};
+pub use families::{Families, SpecError};
 pub use generate::{SynthSummary, generate, generate_with_progress, work_units};
 pub use stream::SynthRecording;
 
+use activity::Activity;
 use body::Diver;
-use camera::{View, ViewRanges};
+use camera::View;
+use families::Drawn;
 use gestures::Style;
 use hand::V3;
 use timeline::{Action, Span, Timeline};
+use variants::Performance;
 
 /// Frame rate of every clip and recording.
 pub const FPS: f64 = 30.0;
@@ -58,6 +68,10 @@ pub struct SynthOptions {
     pub max_onset: f64,
     /// Replace existing `holistic/` and `hands/` folders under the output directory.
     pub overwrite: bool,
+    /// The families clips and recordings are drawn from (default: the original generator's).
+    pub families: Families,
+    /// Negative clips (class `NONE`): hovering, then non-command activity instead of a sign.
+    pub negatives: usize,
 }
 
 impl Default for SynthOptions {
@@ -73,6 +87,8 @@ impl Default for SynthOptions {
             classes: Gesture::SDG11.to_vec(),
             max_onset: 0.9,
             overwrite: false,
+            families: Families::default(),
+            negatives: 0,
         }
     }
 }
@@ -108,6 +124,13 @@ impl SynthOptions {
                 "classes",
                 "one or more SDG11 classes (not NONE)",
                 format!("{:?}", self.classes),
+            );
+        }
+        if let Err(reason) = self.families.validate() {
+            return bad(
+                "families",
+                "a family on every axis but noise and activity",
+                reason,
             );
         }
         if !(0.0..=self.clip_len as f64 / FPS).contains(&self.max_onset) {
@@ -157,6 +180,9 @@ pub(crate) mod tag {
     pub const STREAM_HOLISTIC: u64 = 8;
     pub const STREAM_HANDS: u64 = 9;
     pub const FILES: u64 = 10;
+    pub const FAMILY: u64 = 11;
+    pub const PERFORMANCE: u64 = 12;
+    pub const ACTIVITY: u64 = 13;
 }
 
 fn splitmix(mut x: u64) -> u64 {
@@ -192,6 +218,14 @@ pub struct SynthClip {
     /// First frame of the sign (frames before are idle).
     pub onset: usize,
     pub fps15: bool,
+    /// The families the clip was drawn from.
+    pub families: Drawn,
+    /// The form and modifiers of the sign (`None`: the classic performance, see `form`).
+    pub performance: Option<Performance>,
+    /// The form the sign was performed in (`None` for a negative clip).
+    pub form: Option<variants::Form>,
+    /// What a negative clip does after its onset (`None`: hovers throughout).
+    pub activity: Option<Activity>,
 }
 
 impl SynthClip {
@@ -233,7 +267,9 @@ fn class_index(opts: &SynthOptions, g: Gesture) -> usize {
     opts.classes.iter().position(|c| *c == g).unwrap_or(g.index())
 }
 
-/// Generate clip `seq` (1-based) of `gesture` with the given divers (see [`divers`]).
+/// Generate clip `seq` (1-based) of `gesture` with the given divers (see [`divers`]). `Gesture::None`
+/// gives a negative clip: the sign replaced by an activity of the options' activity families (all of
+/// them when none is selected).
 pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: usize) -> SynthClip {
     let seq = seq.max(1);
     let ci = class_index(opts, gesture);
@@ -241,11 +277,32 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
     let diver_id = opts.diver_for(ci, seq);
     let diver = &divers[diver_id % divers.len()];
     let mut rng = rng_for(opts.seed, tag::CLIP, key.0, key.1);
+    // Families and performances come from streams of their own, so the default selection (one family
+    // per axis, classic performances) leaves every other draw, and so the clip, as it was.
+    let drawn = opts
+        .families
+        .draw(opts.degrade, &mut rng_for(opts.seed, tag::FAMILY, key.0, key.1));
+    let mut perf_rng = rng_for(opts.seed, tag::PERFORMANCE, key.0, key.1);
+    let performance = Performance::sample(drawn.performance, gesture, &mut perf_rng);
+    let activity = (gesture == Gesture::None).then(|| {
+        let fams = if opts.families.activities.is_empty() {
+            activity::ActivityFamily::ALL.to_vec()
+        } else {
+            opts.families.activities.clone()
+        };
+        let pool = Activity::pool(&fams);
+        pool[perf_rng.random_range(0..pool.len())]
+    });
 
     let onset_s = rng.random_range(0.0..=opts.max_onset);
     let idle_style = Style::sample(diver, &mut rng);
-    let mut sign_style = Style::sample(diver, &mut rng);
+    let mut sign_style = Style::sample(diver, &mut rng).with_performance(performance);
     sign_style.lean = idle_style.lean;
+    let action = match activity {
+        Some(a) => Action::Activity(a),
+        None => Action::Sign(gesture),
+    };
+    let form = (gesture != Gesture::None).then(|| sign_style.form(gesture));
     let tl = Timeline {
         spans: vec![
             Span {
@@ -254,7 +311,7 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
                 style: idle_style,
             },
             Span {
-                action: Action::Sign(gesture),
+                action,
                 start: onset_s,
                 style: sign_style,
             },
@@ -262,7 +319,7 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
         phase: std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU)),
     };
     let chest = V3::new(0.0, -0.75 * diver.torso, 0.0);
-    let view = View::sample(&mut rng, &ViewRanges::default(), chest);
+    let view = View::sample(&mut rng, &drawn.camera.clip_ranges(), chest);
     let t0 = rng.random_range(0.0..30.0);
     let rendered: Vec<camera::Rendered> = (0..opts.clip_len)
         .map(|k| {
@@ -273,21 +330,21 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
 
     // Footage-level effects are shared by both extractors; detections are not.
     let mut footage = rng_for(opts.seed, tag::FOOTAGE, key.0, key.1);
-    let p = Profile::new(opts.degrade, Layout::Holistic);
+    let p = Profile::new(drawn.noise, Layout::Holistic);
     let fps15 = footage.random_bool(p.fps15).then(|| footage.random_range(0..2));
     let run = |layout: Layout, t: u64| {
         let mut r = rng_for(opts.seed, t, key.0, key.1);
         degrade::extract(
             &rendered,
             layout,
-            &Profile::new(opts.degrade, layout),
+            &Profile::new(drawn.noise, layout),
             fps15,
             &mut r,
         )
     };
     let mut files = rng_for(opts.seed, tag::FILES, key.0, key.1);
     let mut missing = |layout: Layout| {
-        let p = Profile::new(opts.degrade, layout);
+        let p = Profile::new(drawn.noise, layout);
         let mut m = Vec::new();
         if opts.clip_len > 2 && files.random_bool(p.missing_files) {
             for _ in 0..files.random_range(1..=2) {
@@ -308,6 +365,10 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
         missing,
         onset: (onset_s * FPS).round() as usize,
         fps15: fps15.is_some(),
+        families: drawn,
+        performance,
+        form,
+        activity,
     }
 }
 
@@ -321,15 +382,21 @@ pub fn clip_frames(opts: &SynthOptions, gesture: Gesture, seq: usize, layout: La
     clip(opts, gesture, seq).frames_as_loaded(layout)
 }
 
-/// Every clip of the options' set, generated in parallel, in class then sequence order.
+/// The clips of a set: every class's sequences, then the negatives (`NONE`).
+pub(crate) fn clip_jobs(opts: &SynthOptions) -> Vec<(Gesture, usize)> {
+    opts.classes
+        .iter()
+        .flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s)))
+        .chain((1..=opts.negatives).map(|s| (Gesture::None, s)))
+        .collect()
+}
+
+/// Every clip of the options' set, generated in parallel, in class then sequence order (negatives
+/// last).
 pub fn synth_clips(opts: &SynthOptions) -> Vec<SynthClip> {
     use rayon::prelude::*;
     let divers = divers(opts);
-    let jobs: Vec<(Gesture, usize)> = opts
-        .classes
-        .iter()
-        .flat_map(|g| (1..=opts.clips_per_class).map(move |s| (*g, s)))
-        .collect();
+    let jobs = clip_jobs(opts);
     jobs.par_iter()
         .map(|(g, s)| clip_with(opts, &divers, *g, *s))
         .collect()

@@ -5,6 +5,7 @@ use std::f64::consts::{FRAC_PI_2, TAU};
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::activity::{self, Activity};
 use super::body::{BodyState, Diver};
 use super::gestures::{self, Style, smoothstep};
 use super::hand::V3;
@@ -20,6 +21,8 @@ pub enum Action {
         heading: f64,
     },
     Sign(Gesture),
+    /// Hand activity that is not a command (labelled `NONE`).
+    Activity(Activity),
 }
 
 /// One action from `start` (s) until the next span begins.
@@ -89,6 +92,12 @@ impl Timeline {
             },
             Action::Sign(g) => Eval {
                 arms: gestures::gesture_arms(g, d, st, tau, breath, idle),
+                rot: sway,
+                pos: self.home(k) + drift,
+                kick: 0.0,
+            },
+            Action::Activity(a) => Eval {
+                arms: activity::activity_arms(a, d, st, tau, breath, idle),
                 rot: sway,
                 pos: self.home(k) + drift,
                 kick: 0.0,

@@ -32,7 +32,8 @@ fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usi
     (train, test)
 }
 
-fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
+/// The training options of one run (also the transfer protocol's, so both train alike).
+pub(crate) fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
     TrainOptions {
         models: vec![ModelKind::Sttr, ModelKind::Mlp, ModelKind::Lstm],
         preset: opts.preset,

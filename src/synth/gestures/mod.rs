@@ -2,7 +2,10 @@
 //!
 //! Every target is written for one arm in the canonical arm frame (body frame mirrored so x points
 //! outwards on that arm's side): a gesture is defined once and performed by either arm. The definitions
-//! are documented in docs/synthetic-divers.md.
+//! are documented in docs/synthetic-divers.md. The classic performance of every sign is written here;
+//! the other forms of the performance families are in `forms`.
+
+mod forms;
 
 use std::f64::consts::{PI, TAU};
 
@@ -12,6 +15,7 @@ use rand_distr::StandardNormal;
 
 use super::body::{ArmTarget, Diver, IdleStyle, Side};
 use super::hand::{HandShape, V3};
+use super::variants::{Form, Performance};
 use crate::gesture::Gesture;
 
 /// How one clip's performance differs from the textbook: tempo, size, height, hand tilt, sloppiness.
@@ -43,6 +47,9 @@ pub struct Style {
     /// The off hand goes up to the mask (clearing it, equalising) from `.0` for `.1` seconds into the
     /// span: movement that is not a sign.
     pub fidget: Option<(f64, f64)>,
+    /// The form and modifiers of a performance family; `None` is the classic performance (the sign's
+    /// original form, with `variant` choosing between the two forms LEFT / RIGHT and BUDDY_UP have).
+    pub perf: Option<Performance>,
 }
 
 fn normal(rng: &mut impl Rng) -> f64 {
@@ -78,11 +85,45 @@ impl Style {
             fidget: rng
                 .random_bool(0.3)
                 .then(|| (rng.random_range(0.0..1.4), rng.random_range(0.6..1.3))),
+            perf: None,
+        }
+    }
+
+    /// Perform with `perf`: its form, and its tempo, size and reach on top of the diver's.
+    pub fn with_performance(mut self, perf: Option<Performance>) -> Style {
+        if let Some(p) = perf {
+            self.speed *= p.speed;
+            self.amp *= p.amp;
+            self.reach *= p.reach;
+        }
+        self.perf = perf;
+        self
+    }
+
+    /// The form `g` is performed in.
+    pub fn form(&self, g: Gesture) -> Form {
+        if let Some(p) = self.perf {
+            return p.form;
+        }
+        let alt = self.variant;
+        match g {
+            Gesture::Okay => Form::OkayRing,
+            Gesture::Ascend => Form::AscendStill,
+            Gesture::Descend => Form::DescendStill,
+            Gesture::Stop => Form::StopPalm,
+            Gesture::Level => Form::LevelDrift,
+            Gesture::BuddyUp if alt => Form::BuddyVertical,
+            Gesture::BuddyUp => Form::BuddyPump,
+            Gesture::Left | Gesture::Right if alt => Form::TurnPointSweep,
+            Gesture::Left | Gesture::Right => Form::TurnFlatSweep,
+            Gesture::You => Form::YouPush,
+            Gesture::Me | Gesture::None => Form::MePoint,
+            Gesture::FollowMe => Form::FollowPointBack,
         }
     }
 
     /// Slow wander of a held hand (m), different per axis.
-    fn wander_at(&self, t: f64, size: f64) -> V3 {
+    pub(crate) fn wander_at(&self, t: f64, size: f64) -> V3 {
         let w = &self.wander;
         V3::new(
             (w[3] * TAU * t + w[0]).sin(),
@@ -103,17 +144,17 @@ pub fn smoothstep(x: f64) -> f64 {
 }
 
 /// Repeated out-and-back movement, 0 -> 1 -> 0, starting at 0.
-fn out_and_back(t: f64, period: f64) -> f64 {
+pub(crate) fn out_and_back(t: f64, period: f64) -> f64 {
     0.5 - 0.5 * (TAU * t / period).cos()
 }
 
-fn unit(x: f64, y: f64, z: f64) -> V3 {
+pub(crate) fn unit(x: f64, y: f64, z: f64) -> V3 {
     Vector3::new(x, y, z).normalize()
 }
 
 const DEFAULT_POLE: [f64; 3] = [0.35, 1.0, 0.4];
 
-fn target(wrist: V3, f: V3, n: V3, shape: HandShape) -> ArmTarget {
+pub(crate) fn target(wrist: V3, f: V3, n: V3, shape: HandShape) -> ArmTarget {
     let n = (n - f * n.dot(&f)).normalize();
     ArmTarget {
         wrist,
@@ -210,6 +251,16 @@ pub fn acting_side(g: Gesture, d: &Diver) -> Option<Side> {
     }
 }
 
+/// Which arm signs `g` in this performance: [`acting_side`], or the other arm when the performance
+/// uses the other hand.
+pub fn signing_side(g: Gesture, d: &Diver, st: &Style) -> Option<Side> {
+    let side = acting_side(g, d);
+    match st.perf {
+        Some(p) if p.other_hand => side.map(Side::other),
+        _ => side,
+    }
+}
+
 /// The side a LEFT/RIGHT sign points to.
 fn pointed_side(g: Gesture) -> Side {
     if g == Gesture::Left {
@@ -222,37 +273,43 @@ fn pointed_side(g: Gesture) -> Side {
 /// Target of the signalling arm `tau` seconds after the onset of `g`.
 fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget {
     let sh = shoulder(d, breath) + V3::new(st.side, 0.0, 0.0);
-    let m = tau * st.speed / st.period; // motion time
+    let mut m = tau * st.speed / st.period; // motion time
+    if let Some(p) = st.perf {
+        m = p.motion_time(m);
+    }
     let a = st.amp;
     let h = st.height;
     let r = st.reach;
     let held = st.wander_at(tau, 0.012 * a);
-    let mut t = match g {
-        Gesture::Ascend => target(
+    let form = st.form(g);
+    let across = signing_side(g, d, st) != Some(pointed_side(g));
+    let mut t = match form {
+        _ if g == Gesture::None => return idle_arms(d, st, tau, tau, breath)[d.dominant.slot()],
+        Form::AscendStill => target(
             sh + V3::new(0.08, 0.12 + h, -0.36 * r) + held,
             unit(0.15, 0.0, -1.0),
             unit(-1.0, 0.0, 0.0),
             HandShape::THUMB_OUT,
         ),
-        Gesture::Descend => target(
+        Form::DescendStill => target(
             sh + V3::new(0.08, 0.16 + h, -0.36 * r) + held,
             unit(0.15, 0.05, -1.0),
             unit(1.0, 0.0, 0.0),
             HandShape::THUMB_OUT,
         ),
-        Gesture::Okay => target(
+        Form::OkayRing => target(
             sh + V3::new(0.1, 0.04 + h, -0.3 * r) + held,
             unit(0.05, -1.0, -0.25),
             unit(0.0, -0.25, -1.0),
             HandShape::RING,
         ),
-        Gesture::Stop => target(
+        Form::StopPalm => target(
             sh + V3::new(0.05, 0.02 + h, -0.42 * r) + held,
             unit(0.0, -1.0, -0.1),
             unit(0.0, 0.0, -1.0),
             HandShape::FLAT,
         ),
-        Gesture::Level => {
+        Form::LevelDrift => {
             // Held flat, palm down; a slow, small side-to-side drift of the flat hand.
             let sway = V3::new(0.02 * a * (0.5 * TAU * tau + st.wander[0]).sin(), 0.0, 0.0);
             target(
@@ -262,7 +319,7 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
                 HandShape::FLAT,
             )
         }
-        Gesture::Me => {
+        Form::MePoint => {
             let chest = V3::new(0.03, sh.y + 0.16, -0.14);
             let wrist = chest + V3::new(0.1, 0.07 + 0.5 * h, -0.14) * d.hand + held * 0.5;
             target(
@@ -272,7 +329,7 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
                 HandShape::POINT,
             )
         }
-        Gesture::You => {
+        Form::YouPush => {
             let e = out_and_back(m, 0.8) * a;
             let wrist = sh + V3::new(0.02, 0.12 + h * 0.5, -0.28 - 0.24 * e) + held * 0.5;
             target(
@@ -282,7 +339,7 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
                 HandShape::POINT,
             )
         }
-        Gesture::FollowMe => {
+        Form::FollowPointBack => {
             // Point at the buddy, then swing the pointing hand back over the shoulder, repeatedly.
             let period = 1.1;
             let w = out_and_back(m, period);
@@ -300,12 +357,11 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
             );
             out.lerp(&back, w)
         }
-        Gesture::Left | Gesture::Right => {
+        Form::TurnFlatSweep | Form::TurnPointSweep => {
             // Sweep the hand from in front of the chest (flat, palm down, fingers forward) out to the side
             // being indicated, turning the fingers to point that way.
             let e = out_and_back(m, 1.0);
-            let across = acting_side(g, d) != Some(pointed_side(g));
-            let shape = if st.variant {
+            let shape = if form == Form::TurnPointSweep {
                 HandShape::POINT
             } else {
                 HandShape::FLAT
@@ -336,10 +392,10 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
             tg.pole = V3::new(0.1, 0.6, 1.0);
             tg
         }
-        Gesture::BuddyUp => {
+        Form::BuddyPump | Form::BuddyVertical => {
             // Both index fingers side by side, the pair moved together back and forth.
             let osc = (TAU * m / 0.6).sin() * a;
-            let along = if st.variant {
+            let along = if form == Form::BuddyVertical {
                 V3::new(0.0, 0.05 * osc, 0.0)
             } else {
                 V3::new(0.0, 0.02 * osc, -0.06 * osc)
@@ -352,7 +408,19 @@ fn signal(g: Gesture, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
                 HandShape::POINT,
             )
         }
-        Gesture::None => return idle_arms(d, st, tau, tau, breath)[d.dominant.slot()],
+        other => forms::target_of(
+            other,
+            &forms::Pose {
+                d,
+                sh,
+                m,
+                a,
+                h,
+                r,
+                held,
+                across,
+            },
+        ),
     };
     let habit = d.habits.get(g.index()).copied().unwrap_or_default();
     t.wrist += V3::new(habit[0], habit[1], habit[2]) * if g == Gesture::Me { 0.3 } else { 1.0 };
@@ -372,7 +440,7 @@ pub fn gesture_arms(
     breath: f64,
     idle: [ArmTarget; 2],
 ) -> [ArmTarget; 2] {
-    match acting_side(g, d) {
+    match signing_side(g, d, st) {
         Some(side) => {
             let mut arms = idle;
             arms[side.slot()] = signal(g, d, st, tau, breath);
