@@ -180,7 +180,7 @@ fn arm(act: Activity, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
             )
         }
         Activity::Equalise => target(
-            V3::new(0.03, face + 0.2, -0.24) + wobble,
+            V3::new(0.03, face + 0.05, -0.24) + wobble,
             unit(-0.35, -1.0, 0.45),
             unit(0.0, 0.3, 1.0),
             HandShape::PINCH,
@@ -285,7 +285,7 @@ fn arm(act: Activity, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
         Activity::OutOfAir => {
             let cut = out_and_back(m, 0.7);
             target(
-                V3::new(0.13 - 0.14 * cut, throat + 0.12, -0.14),
+                V3::new(0.13 - 0.14 * cut, throat + 0.03, -0.13),
                 unit(-1.0, -0.15, 0.0),
                 unit(0.0, 1.0, 0.0),
                 HandShape::FLAT,
@@ -294,7 +294,7 @@ fn arm(act: Activity, d: &Diver, st: &Style, tau: f64, breath: f64) -> ArmTarget
         Activity::ShareAir => {
             let e = out_and_back(m, 1.2);
             let mouth = target(
-                V3::new(0.03, face + 0.22, -0.22),
+                V3::new(0.03, face + 0.09, -0.22),
                 unit(0.0, -0.4, -1.0),
                 unit(0.0, 1.0, 0.0),
                 HandShape::FLAT,
