@@ -98,12 +98,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "wrote {} clips ({} classes x {}, {} divers, degrade {}, seed {}) and {} recordings under {} in {:.1} s",
+        "wrote {} clips ({} classes x {}, {} divers, noise {}, seed {}) and {} recordings under {} in {:.1} s",
         summary.clips,
         opts.classes.len(),
         opts.clips_per_class,
         summary.divers,
-        summary.degrade,
+        opts.families
+            .noise_models(opts.degrade)
+            .iter()
+            .map(|d| d.name())
+            .collect::<Vec<_>>()
+            .join(", "),
         summary.seed,
         summary.streams,
         args.out.display(),

@@ -61,7 +61,7 @@ pub enum Activity {
     Equalise,
     /// Left hand raising the inflator hose, thumb on its buttons.
     Inflator,
-    /// Right hand pulling the dump valve cord at the shoulder.
+    /// Left hand pulling the dump valve cord at the left shoulder.
     DumpValve,
     /// Left hand holding the gauge console in front of the chest.
     Gauge,
@@ -138,8 +138,7 @@ impl Activity {
     /// The arm that acts: gear on its usual side, everything else with the dominant hand.
     pub fn side(self, d: &Diver) -> Side {
         match self {
-            Activity::Inflator | Activity::Gauge | Activity::Computer => Side::Left,
-            Activity::DumpValve => Side::Right,
+            Activity::Inflator | Activity::Gauge | Activity::Computer | Activity::DumpValve => Side::Left,
             _ => d.dominant,
         }
     }
