@@ -170,3 +170,17 @@ fn the_command_line_runs_transfer_on_a_given_bundle() {
         ]
     );
 }
+
+#[test]
+fn transfer_options_are_refused_without_the_transfer_protocol() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_diverlink"))
+        .args(["eval", "--holdout-families", "perf=b", "--out"])
+        .arg(tmp.path().join("rep"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("only apply with --protocol transfer"), "{stderr}");
+    assert!(!tmp.path().join("rep/report.json").exists());
+}

@@ -38,21 +38,21 @@ pub struct Args {
     /// Default: train, or classic with --bundle. Spec syntax as `diverlink synth --families`.
     #[arg(long, value_name = "SPEC", value_parser = parse_families)]
     train_families: Option<Families>,
-    /// Transfer: families of the held-out test set.
-    #[arg(long, value_name = "SPEC", default_value = "holdout", value_parser = parse_families)]
-    holdout_families: Families,
-    /// Transfer: training clips per class.
-    #[arg(long, default_value_t = 24)]
-    train_clips_per_class: usize,
-    /// Transfer: training divers.
-    #[arg(long, default_value_t = 8)]
-    train_divers: usize,
-    /// Transfer: training recordings (40-60 s).
-    #[arg(long, default_value_t = 6)]
-    train_streams: usize,
-    /// Transfer: divers of every test set.
-    #[arg(long, default_value_t = 4)]
-    test_divers: usize,
+    /// Transfer: families of the held-out test set (default: holdout).
+    #[arg(long, value_name = "SPEC", value_parser = parse_families)]
+    holdout_families: Option<Families>,
+    /// Transfer: training clips per class (default 24).
+    #[arg(long)]
+    train_clips_per_class: Option<usize>,
+    /// Transfer: training divers (default 8).
+    #[arg(long)]
+    train_divers: Option<usize>,
+    /// Transfer: training recordings of 40-60 s (default 6).
+    #[arg(long)]
+    train_streams: Option<usize>,
+    /// Transfer: divers of every test set (default 4).
+    #[arg(long)]
+    test_divers: Option<usize>,
     /// Transfer: test only in-family and held-out, not each held-out axis on its own.
     #[arg(long)]
     no_per_axis: bool,
@@ -151,6 +151,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.protocol == ProtocolArg::Transfer {
         return run_transfer(&args, &opts);
     }
+    let transfer_only = args.train_families.is_some()
+        || args.holdout_families.is_some()
+        || args.train_clips_per_class.is_some()
+        || args.train_divers.is_some()
+        || args.train_streams.is_some()
+        || args.test_divers.is_some()
+        || args.no_per_axis;
+    anyhow::ensure!(
+        !transfer_only,
+        "--train-families, --holdout-families, --train-*, --test-divers and --no-per-axis only apply with \
+         --protocol transfer"
+    );
 
     let what = match (&args.data, &args.bundle) {
         (Some(d), Some(b)) => format!("bundle {} on {}", b.display(), d.display()),
@@ -209,11 +221,14 @@ fn run_transfer(args: &Args, opts: &EvalOptions) -> anyhow::Result<ExitCode> {
         args.data.is_none(),
         "--protocol transfer generates its own data; drop --data"
     );
+    let defaults = TransferOptions::default();
+    let clips_per_class = args.train_clips_per_class.unwrap_or(defaults.clips_per_class);
+    let divers = args.train_divers.unwrap_or(defaults.divers);
+    let test_divers = args.test_divers.unwrap_or(defaults.test_divers);
     anyhow::ensure!(
-        args.train_clips_per_class > 0 && args.train_divers > 0 && args.test_divers > 0,
+        clips_per_class > 0 && divers > 0 && test_divers > 0,
         "--train-clips-per-class, --train-divers and --test-divers must be positive"
     );
-    let defaults = TransferOptions::default();
     let t = TransferOptions {
         train: args.train_families.clone().unwrap_or_else(|| {
             if args.bundle.is_some() {
@@ -222,14 +237,14 @@ fn run_transfer(args: &Args, opts: &EvalOptions) -> anyhow::Result<ExitCode> {
                 Families::train()
             }
         }),
-        holdout: args.holdout_families.clone(),
-        clips_per_class: args.train_clips_per_class,
-        divers: args.train_divers,
-        streams: args.train_streams,
+        holdout: args.holdout_families.clone().unwrap_or_else(Families::holdout),
+        clips_per_class,
+        divers,
+        streams: args.train_streams.unwrap_or(defaults.streams),
         test_clips_per_class: args
             .synth_clips_per_class
             .unwrap_or(defaults.test_clips_per_class),
-        test_divers: args.test_divers,
+        test_divers,
         test_streams: args.synth_streams.unwrap_or(defaults.test_streams),
         per_axis: !args.no_per_axis,
         ..defaults
