@@ -6,6 +6,7 @@
 pub mod arbiter;
 pub mod ardusub;
 pub mod config;
+pub mod decision_file;
 pub mod engine;
 pub mod eval;
 pub mod gesture;

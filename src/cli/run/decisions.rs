@@ -2,13 +2,14 @@
 
 use std::path::Path;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use diverlink::config::Config;
+use diverlink::decision_file::DecisionFile;
 use diverlink::engine::{Decision, Engine};
 use diverlink::keypoints::Layout;
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 use diverlink::{Frame, Gesture};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 /// One decision as the run loop uses it and logs it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,84 +45,32 @@ pub trait Decider {
     }
 }
 
-/// A line of a decision file: `{"t": 2.0, "gesture": "OKAY", "confidence": 0.9}` (`confidence` defaults
-/// to 1, `stalled` to false).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Line {
-    t: f64,
-    gesture: String,
-    #[serde(default = "one")]
-    confidence: f32,
-    #[serde(default)]
-    stalled: bool,
-}
-
-fn one() -> f32 {
-    1.0
-}
-
-/// Decisions from a JSON-lines file. Each line holds from its `t` until the next line's: it is repeated
-/// on every frame in between, as the engine decides on every frame.
+/// Decisions from a decision file ([`DecisionFile`]), repeated on every frame between one line's `t`
+/// and the next, as the engine decides on every frame.
 pub struct FileDecider {
-    lines: Vec<Decided>,
+    file: DecisionFile,
     path: String,
 }
 
 impl FileDecider {
     pub fn open(path: &Path) -> anyhow::Result<FileDecider> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let mut lines: Vec<Decided> = Vec::new();
-        for (i, raw) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let at = || format!("{} line {}", path.display(), i + 1);
-            let l: Line = serde_json::from_str(raw).with_context(|| {
-                format!(
-                    "{}: expected {{\"t\": SECONDS, \"gesture\": NAME, \"confidence\": 0..1}}",
-                    at()
-                )
-            })?;
-            let gesture = Gesture::parse_name(&l.gesture).with_context(|| {
-                format!(
-                    "{}: unknown gesture {:?}; known: {}",
-                    at(),
-                    l.gesture,
-                    Gesture::known_names()
-                )
-            })?;
-            if !l.t.is_finite() || l.t < 0.0 || lines.last().is_some_and(|p| l.t < p.t) {
-                bail!(
-                    "{}: t = {} must be finite, >= 0 and not before the previous line",
-                    at(),
-                    l.t
-                );
-            }
-            if !(0.0..=1.0).contains(&l.confidence) {
-                bail!("{}: confidence {} must be in [0, 1]", at(), l.confidence);
-            }
-            lines.push(Decided {
-                t: l.t,
-                gesture,
-                confidence: l.confidence,
-                fired: false,
-                stalled: l.stalled,
-                detail: None,
-                votes: None,
-            });
-        }
-        if lines.is_empty() {
-            bail!("{}: no decisions in the file", path.display());
-        }
         Ok(FileDecider {
-            lines,
+            file: DecisionFile::read(path)?,
             path: path.display().to_string(),
         })
     }
 
     fn at(&self, t: f64) -> Option<Decided> {
-        let i = self.lines.partition_point(|d| d.t <= t);
-        let d = self.lines.get(i.checked_sub(1)?)?;
-        Some(Decided { t, ..d.clone() })
+        let d = self.file.at(t)?;
+        Some(Decided {
+            t,
+            gesture: d.gesture,
+            confidence: d.confidence,
+            fired: false,
+            stalled: d.stalled,
+            detail: None,
+            votes: None,
+        })
     }
 }
 
