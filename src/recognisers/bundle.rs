@@ -4,14 +4,15 @@
 //! (format version 2) an ONNX graph run by ONNX Runtime (feature `onnx`). Loading validates all of it;
 //! callers get trait objects and never see which backend runs a model.
 //!
-//! The metadata types and their format versions are in `bundle/meta.rs`, re-exported here.
+//! The metadata types and their format versions are in `bundle/meta.rs`, re-exported here; the checks on
+//! the metadata that need no model file are in `bundle/check.rs` ([`BundleMeta::parse`]).
 
+mod check;
 mod meta;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
 pub use self::meta::{
@@ -201,25 +202,7 @@ impl Bundle {
             file: META_FILE,
             source,
         })?;
-        // The version first, so that a newer format is reported as such rather than as a parse error.
-        #[derive(Deserialize)]
-        struct Version {
-            format_version: u32,
-        }
-        let version: Version = serde_json::from_slice(&text).map_err(|source| BundleError::Meta {
-            path: meta_path.clone(),
-            source,
-        })?;
-        if !(1..=FORMAT_VERSION).contains(&version.format_version) {
-            return Err(BundleError::UnknownVersion {
-                path: meta_path,
-                found: version.format_version,
-            });
-        }
-        let meta: BundleMeta = serde_json::from_slice(&text).map_err(|source| BundleError::Meta {
-            path: meta_path.clone(),
-            source,
-        })?;
+        let meta = BundleMeta::parse(&text, &meta_path)?;
         let mut hasher = Sha256::new();
         hasher.update(&text);
         let mut weights = BTreeMap::new();
@@ -237,13 +220,6 @@ impl Bundle {
                     weights.insert(kind, Weights::from_bytes(&bytes, &path)?);
                 }
                 Some(ModelRef::Onnx(entry)) => {
-                    if meta.format_version < ONNX_FORMAT_VERSION {
-                        return Err(BundleError::OnnxVersion {
-                            path: meta_path,
-                            model: kind,
-                            found: meta.format_version,
-                        });
-                    }
                     let path = dir.join(&entry.file);
                     if !cfg!(feature = "onnx") {
                         return Err(BundleError::OnnxDisabled { path, model: kind });
@@ -270,22 +246,6 @@ impl Bundle {
         hash: String,
         meta_path: &Path,
     ) -> Result<Bundle, BundleError> {
-        let path = meta_path.to_path_buf();
-        let expected = meta.layout.len();
-        if let Some(n) = &meta.normaliser {
-            if n.layout != meta.layout {
-                return Err(BundleError::NormaliserLayout {
-                    path,
-                    found: n.layout.name(),
-                    expected: meta.layout.name(),
-                });
-            }
-            n.validate().map_err(|source| BundleError::Normaliser {
-                path: path.clone(),
-                source,
-            })?;
-        }
-        let mut classes: Vec<Gesture> = Vec::new();
         let mut bundle = Bundle {
             dir: dir.to_path_buf(),
             meta: meta.clone(),
@@ -304,29 +264,6 @@ impl Bundle {
         let mut graphs = graphs;
         for kind in ModelKind::ALL {
             let Some(model) = meta.model(kind) else { continue };
-            let model_classes = model.classes();
-            if model_classes.len() > Gesture::ALL.len()
-                || model_classes[..] != Gesture::ALL[..model_classes.len()]
-            {
-                let names = |g: &[Gesture]| g.iter().map(|g| g.name()).collect::<Vec<_>>().join(",");
-                return Err(BundleError::ClassOrder {
-                    path,
-                    model: kind,
-                    n: model_classes.len(),
-                    order: names(&Gesture::ALL),
-                    found: names(model_classes),
-                });
-            }
-            if !(model.temperature().is_finite() && model.temperature() > 0.0) {
-                return Err(BundleError::Temperature {
-                    path,
-                    model: kind,
-                    value: model.temperature(),
-                });
-            }
-            if model_classes.len() > classes.len() {
-                classes = model_classes.to_vec();
-            }
             let entry = match model {
                 ModelRef::Safetensors(entry) => entry,
                 #[cfg(feature = "onnx")]
@@ -337,7 +274,7 @@ impl Bundle {
                     })?;
                     bundle
                         .onnx
-                        .insert(kind, open_onnx(kind, &meta, &file, bytes, model_classes.len())?);
+                        .insert(kind, open_onnx(kind, &meta, &file, bytes, model.classes().len())?);
                     continue;
                 }
                 #[cfg(not(feature = "onnx"))]
@@ -348,67 +285,16 @@ impl Bundle {
                     });
                 }
             };
-            let features = features_of(&entry.arch);
-            if features != expected {
-                return Err(BundleError::FeatureMismatch {
-                    path,
-                    model: kind,
-                    features,
-                    layout: meta.layout.name(),
-                    expected,
-                });
-            }
-            let outputs = outputs_of(&entry.arch);
-            if entry.classes.len() != outputs {
-                return Err(BundleError::ClassCount {
-                    path,
-                    model: kind,
-                    listed: entry.classes.len(),
-                    outputs,
-                });
-            }
+            // The metadata checks (`check.rs`) ran in `BundleMeta::parse`: only the weights are new here.
             let w = &weights[&kind];
-            let cfg_err = |source| BundleError::Config {
-                path: path.clone(),
-                source,
-            };
-            let window_err = |found| BundleError::WindowMismatch {
-                path: path.clone(),
-                model: kind,
-                found,
-                expected: meta.window,
-            };
             match (&entry.arch, kind) {
-                (Architecture::Sttr(c), ModelKind::Sttr) => {
-                    c.validate().map_err(cfg_err)?;
-                    if c.window != meta.window {
-                        return Err(window_err(c.window));
-                    }
-                    bundle.sttr = Some(SttrRunner::new(c, w)?);
-                }
-                (Architecture::Mlp(c), ModelKind::Mlp) => {
-                    c.validate().map_err(cfg_err)?;
-                    bundle.mlp = Some(MlpRunner::new(c, w)?);
-                }
-                (Architecture::Lstm(c), ModelKind::Lstm) => {
-                    c.validate().map_err(cfg_err)?;
-                    if c.window != meta.window {
-                        return Err(window_err(c.window));
-                    }
-                    bundle.lstm = Some(LstmRunner::new(c, w)?);
-                }
-                _ => {
-                    return Err(cfg_err(ConfigError {
-                        model: "bundle",
-                        reason: format!("the {kind} entry holds an architecture of another model"),
-                    }));
-                }
+                (Architecture::Sttr(c), ModelKind::Sttr) => bundle.sttr = Some(SttrRunner::new(c, w)?),
+                (Architecture::Mlp(c), ModelKind::Mlp) => bundle.mlp = Some(MlpRunner::new(c, w)?),
+                (Architecture::Lstm(c), ModelKind::Lstm) => bundle.lstm = Some(LstmRunner::new(c, w)?),
+                _ => return Err(check::foreign_architecture(meta_path, kind)),
             }
         }
-        if classes.is_empty() {
-            return Err(BundleError::Empty { path });
-        }
-        bundle.classes = classes;
+        bundle.classes = check::bundle_classes(&meta);
         bundle.weights = weights;
         Ok(bundle)
     }
