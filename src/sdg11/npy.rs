@@ -17,6 +17,11 @@ pub struct NpyArray {
 
 const MAGIC: &[u8] = b"\x93NUMPY";
 
+/// The deepest bracket nesting a header may have. A numeric array's header nests two deep (the dict and
+/// the shape's tuple), a structured dtype's four; npyz's parser takes time exponential in the depth (16
+/// levels took 14 s, 36 did not finish), so deeper headers are refused before it sees them.
+const MAX_NESTING: usize = 4;
+
 /// Parsed headers of the last file, reused when the next file's header bytes are identical (as they are
 /// for every frame file of a tree): parsing the header text is most of the cost of a small file.
 #[derive(Default)]
@@ -45,6 +50,19 @@ pub fn parse_npy(bytes: &[u8], rel: &str) -> Result<NpyArray, Sdg11Error> {
 
 fn parse_header(raw: &[u8], rel: &str) -> Result<NpyHeader, Sdg11Error> {
     let path = || rel.to_string();
+    // The text after magic, version and length (2 bytes in version 1, else 4; `check_preamble` read them).
+    let text = raw
+        .get(if raw.get(6) == Some(&1) { 10 } else { 12 }..)
+        .unwrap_or_default();
+    let depth = nesting(text);
+    if depth > MAX_NESTING {
+        return Err(Sdg11Error::BadHeader {
+            path: path(),
+            reason: format!(
+                "its brackets nest {depth} deep; a numeric array's header nests at most {MAX_NESTING}"
+            ),
+        });
+    }
     if shape_overflows(raw) {
         return Err(Sdg11Error::BadHeader {
             path: path(),
@@ -204,6 +222,23 @@ fn check_preamble(bytes: &[u8], rel: &str) -> Result<usize, Sdg11Error> {
     Ok(end)
 }
 
+/// How deep `(`, `[` and `{` nest in the header text (quotes not considered: a numeric array's header
+/// has no brackets inside its strings).
+fn nesting(text: &[u8]) -> usize {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for b in text {
+        match b {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
+}
+
 /// Whether the header's `'shape': (..)` multiplies out past u64, which npyz does not check. Only a guard:
 /// when the text is not found or not plain integers, npyz's own parsing reports the problem.
 fn shape_overflows(header: &[u8]) -> bool {
@@ -346,6 +381,43 @@ mod tests {
             parse_npy_cached(&b[..b.len() - 1], "b", &mut cache),
             Err(Sdg11Error::Truncated { .. })
         ));
+    }
+
+    /// Found by the `npy_frame` fuzz target: npyz's header parser takes time exponential in the bracket
+    /// nesting, and this 193-byte file (36 nested lists) did not finish in minutes.
+    const DEEP_HEADER: &[u8] = b"\x93NUMPY\x03\x00t\x00\x00\x00{'descr':[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[ '<f8', \
+        'fortran_order\x00r }    , 'shape': (225,), }     ]]]]]]]]]]]]]]]]]]                        \x18              \
+        %           \n\xb6\x02\x80\xe7p4\xe9\xa5\xea\x96\xbf";
+
+    #[test]
+    fn deeply_nested_headers_are_refused_before_parsing() {
+        assert_eq!(DEEP_HEADER.len(), 193);
+        let e = parse_npy(DEEP_HEADER, "deep.npy").unwrap_err();
+        assert!(matches!(e, Sdg11Error::BadHeader { .. }), "{e}");
+        assert!(
+            e.to_string().contains("deep.npy") && e.to_string().contains("nest"),
+            "{e}"
+        );
+        let deeper = header_bytes(
+            2,
+            &format!(
+                "{{'descr': {}'<f8'{}, 'shape': (3,), }}",
+                "(".repeat(200),
+                ")".repeat(200)
+            ),
+        );
+        assert!(matches!(
+            parse_npy(&deeper, "d.npy"),
+            Err(Sdg11Error::BadHeader { .. })
+        ));
+        // A structured dtype nests four deep: still parsed, and refused for its dtype.
+        let mut structured = header_bytes(
+            1,
+            "{'descr': [('x', '<f8', (2,))], 'fortran_order': False, 'shape': (1,), }",
+        );
+        structured.extend([0u8; 16]);
+        let e = parse_npy(&structured, "s.npy").unwrap_err();
+        assert!(matches!(e, Sdg11Error::Dtype { .. }), "{e}");
     }
 
     #[test]
