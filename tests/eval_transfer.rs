@@ -25,7 +25,8 @@ fn fast_config(dir: &std::path::Path) -> PathBuf {
 
 fn tiny() -> TransferOptions {
     TransferOptions {
-        clips_per_class: 2,
+        // The fewest clips per class `train` accepts.
+        clips_per_class: 5,
         divers: 2,
         streams: 1,
         stream_secs: (12.0, 12.0),
