@@ -284,13 +284,10 @@ pub fn clip_with(opts: &SynthOptions, divers: &[Diver], gesture: Gesture, seq: u
         .draw(opts.degrade, &mut rng_for(opts.seed, tag::FAMILY, key.0, key.1));
     let mut perf_rng = rng_for(opts.seed, tag::PERFORMANCE, key.0, key.1);
     let performance = Performance::sample(drawn.performance, gesture, &mut perf_rng);
-    let activity = (gesture == Gesture::None).then(|| {
-        let fams = if opts.families.activities.is_empty() {
-            activity::ActivityFamily::ALL.to_vec()
-        } else {
-            opts.families.activities.clone()
-        };
-        let pool = Activity::pool(&fams);
+    // No activity families selected means hovering only, as the generator always made NONE clips (the
+    // engine tests replay them as idle time).
+    let activity = (gesture == Gesture::None && !opts.families.activities.is_empty()).then(|| {
+        let pool = Activity::pool(&opts.families.activities);
         pool[perf_rng.random_range(0..pool.len())]
     });
 
