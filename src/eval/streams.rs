@@ -15,7 +15,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::gesture::Gesture;
-use crate::sdg11::Recording;
+use crate::sdg11::{Recording, Segment};
 
 /// One streaming decision, reduced to what scoring needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -212,6 +212,44 @@ pub fn median(values: &[f64]) -> Option<f64> {
     })
 }
 
+/// A recording's gesture events and the frames they cover: what stream scoring and the attribution of
+/// false idle commands (`eval::transfer`) both measure against.
+pub(crate) struct Events<'a> {
+    /// The gesture segments (not NONE, not empty).
+    pub(crate) list: Vec<&'a Segment>,
+    /// Per frame: inside some gesture segment.
+    pub(crate) in_gesture: Vec<bool>,
+    /// Frames after an event's end in which a command still counts for it (`late_s`).
+    pub(crate) late: usize,
+}
+
+impl<'a> Events<'a> {
+    pub(crate) fn of(rec: &'a Recording, opts: &StreamOptions) -> Events<'a> {
+        let n = rec.frames.len();
+        let list: Vec<&Segment> = rec
+            .segments
+            .iter()
+            .filter(|s| s.label != Gesture::None && s.end > s.start)
+            .collect();
+        let mut in_gesture = vec![false; n];
+        for e in &list {
+            for flag in in_gesture.iter_mut().take(e.end.min(n)).skip(e.start) {
+                *flag = true;
+            }
+        }
+        Events {
+            list,
+            in_gesture,
+            late: (opts.late_s.max(0.0) * rec.frame_rate()).round() as usize,
+        }
+    }
+
+    /// Whether a command at frame `f` falls in some event's window `[start, end + late)`.
+    pub(crate) fn window_at(&self, f: usize) -> bool {
+        self.list.iter().any(|e| f >= e.start && f < e.end + self.late)
+    }
+}
+
 /// Score the engine's decisions on one recording with default options.
 pub fn score(rec: &Recording, decisions: &[crate::engine::Decision]) -> StreamMetrics {
     let steps: Vec<Step> = decisions.iter().map(Step::from).collect();
@@ -222,19 +260,11 @@ pub fn score(rec: &Recording, decisions: &[crate::engine::Decision]) -> StreamMe
 pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> StreamMetrics {
     let fps = rec.frame_rate();
     let n = rec.frames.len();
-    let late = (opts.late_s.max(0.0) * fps).round() as usize;
-    let events: Vec<_> = rec
-        .segments
-        .iter()
-        .filter(|s| s.label != Gesture::None && s.end > s.start)
-        .collect();
-
-    let mut in_gesture = vec![false; n];
-    for e in &events {
-        for flag in in_gesture.iter_mut().take(e.end.min(n)).skip(e.start) {
-            *flag = true;
-        }
-    }
+    let Events {
+        list: events,
+        in_gesture,
+        late,
+    } = Events::of(rec, opts);
     let idle_frames = in_gesture.iter().filter(|g| !**g).count();
 
     let mut m = StreamMetrics {

@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::eval::streams::{Step, StreamOptions};
+use crate::eval::streams::{Events, Step, StreamOptions};
 use crate::gesture::Gesture;
 use crate::sdg11::Recording;
 use crate::synth::SynthRecording;
@@ -35,18 +35,8 @@ pub fn attribute(
 ) -> Vec<IdleTally> {
     let fps = rec.frame_rate();
     let n = rec.frames.len();
-    let late = (opts.late_s.max(0.0) * fps).round() as usize;
-    let events: Vec<_> = rec
-        .segments
-        .iter()
-        .filter(|s| s.label != Gesture::None && s.end > s.start)
-        .collect();
-    let mut in_gesture = vec![false; n];
-    for e in &events {
-        for flag in in_gesture.iter_mut().take(e.end.min(n)).skip(e.start) {
-            *flag = true;
-        }
-    }
+    let events = Events::of(rec, opts);
+    let in_gesture = &events.in_gesture;
     let mut out: Vec<IdleTally> = Vec::new();
     let slot = |span: &crate::synth::stream::ActionSpan, out: &mut Vec<IdleTally>| -> usize {
         let what = if span.kind == "activity" {
@@ -80,7 +70,7 @@ pub fn attribute(
     }
     for step in steps.iter().filter(|s| s.fired && s.gesture != Gesture::None) {
         let f = step.frame;
-        if events.iter().any(|e| f >= e.start && f < e.end + late) {
+        if events.window_at(f) {
             continue;
         }
         let Some(span) = synth.actions.iter().find(|s| f >= s.start && f < s.end) else {
