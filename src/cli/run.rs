@@ -388,17 +388,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => MissionConfig::default(),
     };
     let mission = Mission::new(mission_cfg)?;
-    if args.decisions.is_none() {
-        // Refuse a pair whose mission would drop a STOP the engine fires (docs/config.md).
-        let engine_cfg = Config::for_engine(args.config.as_deref(), args.bundle.as_deref())?;
-        check_chain(&engine_cfg, mission.config())?;
-    }
     let decider: Box<dyn Decider> = match &args.decisions {
         Some(p) => Box::new(FileDecider::open(p)?),
-        None => Box::new(EngineDecider::open(
-            args.bundle.as_deref(),
-            args.config.as_deref(),
-        )?),
+        None => {
+            let engine_cfg = Config::for_engine(args.config.as_deref(), args.bundle.as_deref())?;
+            // Refuse a pair whose mission would drop a STOP the engine fires (docs/config.md), before
+            // the bundle loads.
+            check_chain(&engine_cfg, mission.config())?;
+            Box::new(EngineDecider::open(args.bundle.as_deref(), engine_cfg)?)
+        }
     };
     let opened = match source {
         Some(src) => Some(Feed::replay(src, decider.as_ref(), &args.source)?),

@@ -105,13 +105,10 @@ pub struct EngineDecider {
 
 impl EngineDecider {
     /// The bundle at `bundle` (default `models/default`), with `config` or the bundle's `engine.toml`.
-    pub fn open(bundle: Option<&Path>, config: Option<&Path>) -> anyhow::Result<EngineDecider> {
+    /// The engine on `bundle` (default: the default bundle) with `cfg` (see [`Config::for_engine`]).
+    pub fn open(bundle: Option<&Path>, cfg: Config) -> anyhow::Result<EngineDecider> {
         let dir = bundle.map(Path::to_path_buf).unwrap_or_else(default_bundle_dir);
         let b = Bundle::load(&dir).with_context(|| format!("loading the model bundle {}", dir.display()))?;
-        let cfg = match config {
-            Some(p) => Config::from_file(p)?,
-            None => Config::for_bundle_dir(&dir)?,
-        };
         let engine =
             Engine::new(&b, cfg).with_context(|| format!("building the engine for {}", dir.display()))?;
         let hash = b.hash();
