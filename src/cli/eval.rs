@@ -199,15 +199,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "runs:   {} ({} test clips per run)\n",
         report.runs, report.test_clips
     );
-    print!("{}", report.summary_table());
-    for n in &report.notes {
-        println!("note: {n}");
-    }
-    println!(
-        "\nreport: {} ({:.1} s)",
-        args.out.join("report.md").display(),
-        report.seconds
-    );
+    print_summary(&report.summary_table(), &report.notes, &args.out, report.seconds);
     if let Some(p) = &args.predictions {
         println!("predictions: {}", p.display());
     }
@@ -268,14 +260,15 @@ fn run_transfer(args: &Args, opts: &EvalOptions) -> anyhow::Result<ExitCode> {
             _ => String::new(),
         }
     );
-    print!("{}", report.summary_table());
-    for n in &report.notes {
+    print_summary(&report.summary_table(), &report.notes, &args.out, report.seconds);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What both protocols print last: the summary table, the notes, where the report went.
+fn print_summary(table: &str, notes: &[String], out: &std::path::Path, seconds: f64) {
+    print!("{table}");
+    for n in notes {
         println!("note: {n}");
     }
-    println!(
-        "\nreport: {} ({:.1} s)",
-        args.out.join("report.md").display(),
-        report.seconds
-    );
-    Ok(ExitCode::SUCCESS)
+    println!("\nreport: {} ({seconds:.1} s)", out.join("report.md").display());
 }
