@@ -3,8 +3,9 @@
 //!
 //!   taskset -c 0 cargo run --release --features video --example vision_fps -- VIDEO --mode holistic
 //!
-//! Video mode (tracking), one ONNX Runtime thread per model unless `--threads N`. Frames are decoded
-//! first; only extraction is timed. Prints one JSON line.
+//! Video mode (tracking), one ONNX Runtime thread per model unless `--threads N`; in Holistic the two
+//! hands of a frame run on two threads unless `--sequential-hands`. Frames are decoded first; only
+//! extraction is timed. Prints one JSON line with the rate and the per-frame p50/p99.
 
 use std::time::Instant;
 
@@ -20,6 +21,7 @@ fn main() -> anyhow::Result<()> {
     let mut threads = 1;
     let mut warmup = 5usize;
     let mut static_mode = false;
+    let mut parallel_hands = true;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--mode" => {
@@ -42,6 +44,7 @@ fn main() -> anyhow::Result<()> {
                     .parse()?
             }
             "--static" => static_mode = true,
+            "--sequential-hands" => parallel_hands = false,
             _ => video = Some(a),
         }
     }
@@ -56,6 +59,7 @@ fn main() -> anyhow::Result<()> {
     let opts = PipelineOptions {
         threads,
         static_image_mode: static_mode,
+        parallel_hands,
         ..PipelineOptions::default()
     };
     let mut ex = Extractor::new(mode, opts)?;
@@ -83,10 +87,12 @@ fn main() -> anyhow::Result<()> {
             "video": video,
             "mode": if mode == Mode::Hands { "hands" } else { "holistic" },
             "threads": threads,
+            "parallel_hands": parallel_hands,
             "frames": frames.len(),
             "fps": times.len() as f64 / total,
             "mean_ms": 1000.0 * total / times.len() as f64,
             "median_ms": 1000.0 * sorted[sorted.len() / 2],
+            "p99_ms": 1000.0 * sorted[(sorted.len() * 99 / 100).min(sorted.len() - 1)],
             "found": { "pose": found[0] as f64 / n, "left": found[1] as f64 / n, "right": found[2] as f64 / n },
         })
     );

@@ -204,3 +204,51 @@ fn hands_match_mediapipe() {
         failures.join("\n")
     );
 }
+
+/// The two hands of a Holistic frame run on two threads by default. That must change the time only: in
+/// video mode (tracking, smoothing), over frames of a drifting picture of a man with both hands visible,
+/// the parallel and the one-after-the-other extractor give bit-identical frames.
+#[test]
+fn holistic_parallel_hands_match_sequential_hands() {
+    let case = cases()
+        .into_iter()
+        .find(|c| c.name == "bus_man")
+        .expect("bus_man photograph");
+    let video = |parallel_hands: bool| PipelineOptions {
+        model_dir: model_dir(),
+        smoothing: Some(diverlink::vision::smoothing::OneEuroParams::MEDIAPIPE_POSE),
+        parallel_hands,
+        ..PipelineOptions::default()
+    };
+    let mut parallel = Holistic::new(video(true)).expect("holistic");
+    let mut sequential = Holistic::new(video(false)).expect("holistic");
+    let mut both_hands = 0;
+    for i in 0..12 {
+        // A small drift so that tracking, not detection, finds the hands after the first frame.
+        let shift = opencv::core::Mat::from_slice_2d(&[[1.0f64, 0.0, i as f64], [0.0, 1.0, 0.5 * i as f64]])
+            .expect("matrix");
+        let mut frame = Mat::default();
+        opencv::imgproc::warp_affine(
+            &case.rgb,
+            &mut frame,
+            &shift,
+            case.rgb.size().expect("size"),
+            opencv::imgproc::INTER_LINEAR,
+            opencv::core::BORDER_REPLICATE,
+            opencv::core::Scalar::default(),
+        )
+        .expect("warp");
+        let t = i as f64 / 30.0;
+        let a = parallel.process_rgb(&frame, t).expect("parallel");
+        let b = sequential.process_rgb(&frame, t).expect("sequential");
+        assert_eq!(
+            a.frame, b.frame,
+            "frame {i}: parallel and sequential hands differ"
+        );
+        both_hands += (a.hands[0].is_some() && a.hands[1].is_some()) as usize;
+    }
+    assert!(
+        both_hands >= 10,
+        "both hands found on {both_hands} of 12 frames: the parallel path was hardly exercised"
+    );
+}

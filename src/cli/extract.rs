@@ -85,6 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         smoothing: args.smooth.then_some(OneEuroParams::MEDIAPIPE_POSE),
         threads: args.threads,
         lite_hands: false,
+        parallel_hands: true,
     };
     let opts = ExtractOptions {
         mode,

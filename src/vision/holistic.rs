@@ -29,13 +29,21 @@ pub struct Holistic {
     opts: PipelineOptions,
     detector: PoseDetector,
     pose: PoseLandmarker,
-    recrop: HandRecrop,
-    hand: HandLandmarker,
     pose_roi: Option<NormRect>,
-    prev_hands: [Option<HandLandmarks>; 2],
-    smoothers: [LandmarkSmoother; 3],
+    pose_smoother: LandmarkSmoother,
+    /// The person's left and right hand. Each has its own model sessions, so that the two hands of a
+    /// frame can run at once on two cores (they depend only on the pose, not on each other).
+    hands: [HandBranch; 2],
     /// Frames on which the pose detector ran (the rest were tracked).
     pub detector_runs: u64,
+}
+
+/// One hand of Holistic: pose-guided re-crop, landmarks, tracking and smoothing.
+struct HandBranch {
+    recrop: HandRecrop,
+    hand: HandLandmarker,
+    prev: Option<HandLandmarks>,
+    smoother: LandmarkSmoother,
 }
 
 impl Holistic {
@@ -48,14 +56,11 @@ impl Holistic {
         Ok(Holistic {
             detector: PoseDetector::load(&dir, t, opts.min_detection_confidence)?,
             pose: PoseLandmarker::load(&dir, t)?,
-            recrop: HandRecrop::load(&dir, t)?,
-            hand: HandLandmarker::load(&dir, false, t)?,
             pose_roi: None,
-            prev_hands: [None, None],
-            smoothers: [
-                LandmarkSmoother::new(smooth),
-                LandmarkSmoother::new(smooth),
-                LandmarkSmoother::new(smooth),
+            pose_smoother: LandmarkSmoother::new(smooth),
+            hands: [
+                HandBranch::load(&dir, t, smooth)?,
+                HandBranch::load(&dir, t, smooth)?,
             ],
             detector_runs: 0,
             opts,
@@ -65,9 +70,9 @@ impl Holistic {
     /// Forget tracking (a new video starts).
     pub fn reset(&mut self) {
         self.pose_roi = None;
-        self.prev_hands = [None, None];
-        for s in &mut self.smoothers {
-            s.reset();
+        self.pose_smoother.reset();
+        for h in &mut self.hands {
+            h.reset();
         }
     }
 
@@ -102,7 +107,7 @@ impl Holistic {
         let mut body: Vec<Landmark> = pose.landmarks[..POSE_LANDMARKS].to_vec();
         if tracking && self.opts.smoothing.is_some() {
             let mut pts: Vec<[f32; 3]> = body.iter().map(|l| [l.x, l.y, l.z]).collect();
-            self.smoothers[0].apply(&mut pts, t);
+            self.pose_smoother.apply(&mut pts, t);
             for (l, p) in body.iter_mut().zip(pts) {
                 (l.x, l.y, l.z) = (p[0], p[1], p[2]);
             }
@@ -110,22 +115,34 @@ impl Holistic {
         let values: Vec<f32> = body.iter().flat_map(|l| [l.x, l.y, l.z]).collect();
         result.frame.set_part(Part::Pose, &values);
 
-        for (side, idx) in HAND_POSE_POINTS.iter().enumerate() {
-            let hand = self.hand_from_pose(rgb, &body, idx, side, image)?;
-            let hand = match hand {
-                Some(mut h) => {
-                    self.prev_hands[side] = Some(h.clone());
-                    if tracking && self.opts.smoothing.is_some() {
-                        self.smoothers[1 + side].apply(&mut h.landmarks, t);
-                    }
-                    Some(h)
-                }
-                None => {
-                    self.prev_hands[side] = None;
-                    self.smoothers[1 + side].reset();
-                    None
-                }
-            };
+        let hand_opts = HandOptions {
+            tracking,
+            smoothing: self.opts.smoothing.is_some(),
+            image,
+            t,
+        };
+        let [left, right] = &mut self.hands;
+        let both_wrists = HAND_POSE_POINTS
+            .iter()
+            .all(|idx| body[idx[0]].visibility >= WRIST_VISIBILITY);
+        let (left, right) = if self.opts.parallel_hands && both_wrists {
+            // A hand whose wrist is hidden costs nothing, so a second thread only pays when both run.
+            std::thread::scope(|s| {
+                let l = s.spawn(|| left.run(rgb, &body, &HAND_POSE_POINTS[0], &hand_opts));
+                let r = right.run(rgb, &body, &HAND_POSE_POINTS[1], &hand_opts);
+                (
+                    l.join()
+                        .unwrap_or_else(|_| Err(VisionError::Runtime("left-hand thread panicked".into()))),
+                    r,
+                )
+            })
+        } else {
+            (
+                left.run(rgb, &body, &HAND_POSE_POINTS[0], &hand_opts),
+                right.run(rgb, &body, &HAND_POSE_POINTS[1], &hand_opts),
+            )
+        };
+        for (side, hand) in [left?, right?].into_iter().enumerate() {
             if let Some(h) = &hand {
                 let part = if side == 0 {
                     Part::LeftHand
@@ -140,24 +157,72 @@ impl Holistic {
         result.pose = Some(body);
         Ok(result)
     }
+}
 
-    fn hand_from_pose(
+/// What a hand branch needs to know about the frame.
+struct HandOptions {
+    tracking: bool,
+    smoothing: bool,
+    image: ImageSize,
+    t: f64,
+}
+
+impl HandBranch {
+    fn load(
+        dir: &std::path::Path,
+        threads: usize,
+        smooth: super::smoothing::OneEuroParams,
+    ) -> Result<HandBranch, VisionError> {
+        Ok(HandBranch {
+            recrop: HandRecrop::load(dir, threads)?,
+            hand: HandLandmarker::load(dir, false, threads)?,
+            prev: None,
+            smoother: LandmarkSmoother::new(smooth),
+        })
+    }
+
+    fn reset(&mut self) {
+        self.prev = None;
+        self.smoother.reset();
+    }
+
+    /// This hand in one frame: landmarks (smoothed when asked) or None, with the tracking state updated.
+    fn run(
         &mut self,
         rgb: &Mat,
         body: &[Landmark],
         idx: &[usize; 3],
-        side: usize,
-        image: ImageSize,
+        o: &HandOptions,
+    ) -> Result<Option<HandLandmarks>, VisionError> {
+        match self.find(rgb, body, idx, o)? {
+            Some(mut h) => {
+                self.prev = Some(h.clone());
+                if o.tracking && o.smoothing {
+                    self.smoother.apply(&mut h.landmarks, o.t);
+                }
+                Ok(Some(h))
+            }
+            None => {
+                self.reset();
+                Ok(None)
+            }
+        }
+    }
+
+    fn find(
+        &mut self,
+        rgb: &Mat,
+        body: &[Landmark],
+        idx: &[usize; 3],
+        o: &HandOptions,
     ) -> Result<Option<HandLandmarks>, VisionError> {
         let (wrist, pinky, index) = (&body[idx[0]], &body[idx[1]], &body[idx[2]]);
         if wrist.visibility < WRIST_VISIBILITY {
             return Ok(None);
         }
+        let image = o.image;
         let recrop_roi = self.recrop.run(rgb, pose_hand_roi(wrist, pinky, index, image))?;
-        let roi = match self.prev_hands[side]
-            .as_ref()
-            .filter(|_| !self.opts.static_image_mode)
-        {
+        let roi = match self.prev.as_ref().filter(|_| o.tracking) {
             Some(prev) => {
                 let prev_roi = prev.tracking_roi(image);
                 if keep_tracking(prev, &prev_roi, &recrop_roi, image) {

@@ -102,6 +102,9 @@ pub struct PipelineOptions {
     pub threads: usize,
     /// Hand landmark model variant for Hands mode (Holistic uses the full one, as MediaPipe does).
     pub lite_hands: bool,
+    /// Holistic: run the two hands of a frame at once, on two threads (same models and results as one
+    /// after the other; only the time changes).
+    pub parallel_hands: bool,
 }
 
 impl Default for PipelineOptions {
@@ -114,6 +117,7 @@ impl Default for PipelineOptions {
             smoothing: None,
             threads: 1,
             lite_hands: false,
+            parallel_hands: true,
         }
     }
 }
