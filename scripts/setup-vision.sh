@@ -3,8 +3,10 @@
 # the parity-test photographs. Everything comes from Debian and PyPI at set-up time; nothing downloads at
 # run time. Idempotent: each step is skipped when its result is present and valid.
 #
-#   1. Debian packages clang, libclang-dev, libopencv-dev, gstreamer1.0-plugins-base (installed when root
-#      and missing; the last has the GStreamer elements the live-source test uses).
+#   1. Debian packages clang, libclang-dev, libopencv-dev and GStreamer's plugins and tools (installed
+#      when root and missing): -plugins-base (appsrc, appsink, videoconvert), -plugins-good (udpsrc,
+#      udpsink, rtph264depay, rtph264pay), -plugins-ugly (x264enc, for --stream-out), gstreamer1.0-libav
+#      (avdec_h264) and gstreamer1.0-tools (gst-launch-1.0, the tests' sender and receiver).
 #   2. .venv-vision/mediapipe: mediapipe==0.10.18 with protobuf<5 (the models' source, and the reference).
 #   3. .venv-vision/convert: tensorflow-cpu 2.22 + tf2onnx 1.17 + onnxruntime 1.31.1 + ai-edge-litert 2.3
 #      (a separate venv: tf2onnx needs a newer protobuf than mediapipe accepts). Only when a model needs
@@ -33,7 +35,8 @@ free_disk() { df -h --output=avail . 2>/dev/null | tail -1 | tr -d ' '; }
 
 # 1. System packages (the opencv crate needs libclang to generate its bindings).
 missing=()
-for pkg in clang libclang-dev libopencv-dev gstreamer1.0-plugins-base; do
+for pkg in clang libclang-dev libopencv-dev gstreamer1.0-plugins-base gstreamer1.0-plugins-good \
+  gstreamer1.0-plugins-ugly gstreamer1.0-libav gstreamer1.0-tools; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
 done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -31,7 +31,8 @@ use vehicle::Vehicle;
 pub struct Args {
     /// Keypoints: a recording `streams/<name>.npy` of shape (N, F) (its `.csv` beside it is read when
     /// present) or a clip directory of `<frame>.npy` files. With `--features video` also a video file
-    /// (.mp4/.avi/.mkv/.mov), a camera (`camera:0` or `0`), an image folder or a GStreamer pipeline
+    /// (.mp4/.avi/.mkv/.mov), a camera (`camera:0` or `0`), an image folder, the BlueROV2's RTP H.264
+    /// stream (`rtp` for UDP port 5600, `rtp:PORT`, `rtp://ADDRESS:PORT`) or a GStreamer pipeline
     /// (`gst:...` or anything with ` ! `), turned into keypoints by the MediaPipe extractor
     #[arg(long)]
     source: PathBuf,
@@ -39,6 +40,10 @@ pub struct Args {
     /// command, to this MP4 (feature `video`)
     #[arg(long)]
     annotate: Option<PathBuf>,
+    /// Send the annotated frames live as RTP H.264 to rtp://HOST:PORT (e.g. QGroundControl's video
+    /// port), besides or instead of --annotate (feature `video`)
+    #[arg(long, value_name = "rtp://HOST:PORT")]
+    stream_out: Option<String>,
     /// Folder with the converted MediaPipe models for video sources [default: models/mediapipe]
     #[arg(long)]
     models: Option<PathBuf>,
@@ -453,6 +458,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Err(e) => Err(e),
     };
     let capture = feed.capture_stats();
+    let capture_line = feed.capture_summary();
     let annotated = feed.finish();
 
     let t_end = wall0.elapsed().as_secs_f64() * args.speed;
@@ -479,6 +485,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     )?;
     run.journal.finish()?;
     drop(run);
+    if let Some(line) = capture_line {
+        eprintln!("run: camera: {line}");
+    }
     let outcome = outcome?;
     annotated?;
     shut.context("shutting down: the vehicle may still be armed")?;

@@ -244,7 +244,8 @@ mod tests {
         let spec = SourceSpec::parse(
             "gst:videotestsrc num-buffers=30 ! video/x-raw,width=64,height=48,framerate=300/1 ! \
              videoconvert ! appsink sync=false",
-        );
+        )
+        .expect("a pipeline");
         let epoch = Instant::now();
         let mut cap = Capture::start(spec, epoch).expect("start");
         assert!(cap.wait_open(Duration::from_secs(20)).expect("opens"));

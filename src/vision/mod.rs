@@ -1,6 +1,6 @@
 //! Video in and out (feature `video`): OpenCV frame sources, MediaPipe 0.10.18's pose and hand models on
 //! ONNX Runtime (converted by `scripts/setup-vision.sh`), keypoint frames in the 225 / 126 layouts, and
-//! annotated output.
+//! annotated output (a file, or RTP H.264 sent live).
 //!
 //! Two extractors rebuild MediaPipe's graphs around the models (see `docs/vision.md`):
 //! - [`Holistic`]: pose detector -> pose landmarks (full model, heatmap refinement) -> hand regions
@@ -18,12 +18,14 @@ pub mod extract;
 pub mod hand;
 pub mod hands;
 pub mod holistic;
+pub mod latency;
 pub mod ort_model;
 pub mod overlay;
 pub mod pose;
 pub mod roi;
 pub mod smoothing;
 pub mod source;
+pub mod stream_out;
 pub mod tensor;
 
 use std::path::PathBuf;
@@ -32,9 +34,11 @@ pub use capture::{Capture, CaptureStats, Captured};
 pub use extract::{ExtractOptions, ExtractReport, Extractor, extract_folder, extract_video};
 pub use hands::Hands;
 pub use holistic::Holistic;
+pub use latency::{Latency, LatencySummary};
 pub use ort_model::default_model_dir;
 pub use overlay::{AnnotatedWriter, Annotation, draw_annotation, draw_skeleton};
 pub use source::{FrameSource, SourceSpec};
+pub use stream_out::{RtpWriter, StreamTarget};
 
 /// Why video input or keypoint extraction failed.
 #[derive(Debug, thiserror::Error)]
@@ -56,12 +60,18 @@ pub enum VisionError {
     },
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    #[error("source {spec}: expected {expected}")]
+    BadSource { spec: String, expected: String },
     #[error("cannot open {what}: {reason}")]
     Open { what: String, reason: String },
     #[error("frame is {found}; expected an 8-bit 3-channel (BGR) image")]
     BadFrame { found: String },
     #[error("a region of interest collapsed to zero size")]
     DegenerateRoi,
+    #[error("stream target {target}: expected rtp://HOST:PORT or udp://HOST:PORT, HOST an IP address")]
+    BadStreamTarget { target: String },
+    #[error("cannot stream to {target}: {reason}")]
+    StreamOut { target: String, reason: String },
     #[error("cannot write {path}: {reason}")]
     Write { path: PathBuf, reason: String },
 }

@@ -79,7 +79,16 @@ impl Feed {
         match self {
             Feed::Replay { .. } => None,
             #[cfg(feature = "video")]
-            Feed::Video(v) => v.capture_stats().and_then(|s| serde_json::to_value(s).ok()),
+            Feed::Video(v) => v.capture_stats(),
+        }
+    }
+
+    /// The live capture's counters and latency, one line for the pilot.
+    pub fn capture_summary(&self) -> Option<String> {
+        match self {
+            Feed::Replay { .. } => None,
+            #[cfg(feature = "video")]
+            Feed::Video(v) => v.capture_summary(),
         }
     }
 
@@ -143,21 +152,28 @@ impl Feed {
 pub fn check_video_args(args: &Args) -> anyhow::Result<bool> {
     let video = source::is_video(&args.source);
     #[cfg(not(feature = "video"))]
-    if video || args.annotate.is_some() {
+    if video || args.annotate.is_some() || args.stream_out.is_some() {
         bail!(
             "{} needs video support, and this diverlink was built without it; rebuild with \
              `cargo build --features video`",
             if video {
                 format!("--source {} (a video source)", args.source.display())
-            } else {
+            } else if args.annotate.is_some() {
                 "--annotate".to_string()
+            } else {
+                "--stream-out".to_string()
             }
         );
     }
-    if args.annotate.is_some() && !video {
+    if (args.annotate.is_some() || args.stream_out.is_some()) && !video {
         bail!(
-            "--annotate needs a video --source (video file, camera, image folder or GStreamer pipeline); \
-             {} is not one (keypoint recordings have no images to draw on)",
+            "{} needs a video --source (video file, camera, image folder, RTP stream or GStreamer \
+             pipeline); {} is not one (keypoint recordings have no images to draw on)",
+            if args.annotate.is_some() {
+                "--annotate"
+            } else {
+                "--stream-out"
+            },
             args.source.display()
         );
     }
@@ -182,6 +198,7 @@ pub fn open_video(
         layout,
         args.models.as_deref(),
         args.annotate.as_deref(),
+        args.stream_out.as_deref(),
         stop,
     )?
     else {

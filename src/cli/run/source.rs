@@ -133,11 +133,17 @@ fn has_extension(path: &Path, list: &[&str]) -> bool {
         .is_some_and(|e| list.iter().any(|x| e.eq_ignore_ascii_case(x)))
 }
 
-/// Is `--source` a video source (video file, camera, GStreamer pipeline, image folder) rather than
+/// Is `--source` a video source (video file, camera, RTP stream, GStreamer pipeline, image folder) rather than
 /// keypoints? Decided without OpenCV, so that a build without video support can say so.
 pub fn is_video(path: &Path) -> bool {
     let s = path.to_string_lossy();
-    if s.starts_with("camera:") || s.starts_with("gst:") || s.contains(" ! ") || s.parse::<i32>().is_ok() {
+    let rtp = s == "rtp" || s.starts_with("rtp:") || s.starts_with("udp://");
+    if rtp
+        || s.starts_with("camera:")
+        || s.starts_with("gst:")
+        || s.contains(" ! ")
+        || s.parse::<i32>().is_ok()
+    {
         return true;
     }
     if path.is_dir() {

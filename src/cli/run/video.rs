@@ -1,5 +1,6 @@
-//! Live keypoints for `diverlink run` (feature `video`): frames from a video file, camera, image folder
-//! or GStreamer pipeline through the MediaPipe extractor, and the annotated video out.
+//! Live keypoints for `diverlink run` (feature `video`): frames from a video file, camera, image folder,
+//! RTP stream or GStreamer pipeline through the MediaPipe extractor, and the annotated video out (a file,
+//! an RTP stream, or both).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -8,8 +9,8 @@ use anyhow::Context;
 use diverlink::keypoints::Layout;
 use diverlink::vision::capture::Next as Captured;
 use diverlink::vision::{
-    self, AnnotatedWriter, Annotation, Capture, CaptureStats, Extractor, FrameSource, Mode, PipelineOptions,
-    SourceSpec,
+    self, AnnotatedWriter, Annotation, Capture, Extractor, FrameSource, Latency, Mode, PipelineOptions,
+    RtpWriter, SourceSpec, StreamTarget,
 };
 use opencv::core::Mat;
 
@@ -28,6 +29,11 @@ pub struct VideoFeed {
     bgr: Mat,
     annotate: Option<PathBuf>,
     writer: Option<AnnotatedWriter>,
+    stream_out: Option<StreamTarget>,
+    rtp: Option<RtpWriter>,
+    /// The capture time of the live frame being decided on, and the capture-to-decision latencies.
+    captured_at: Option<f64>,
+    latency: Latency,
 }
 
 enum Input {
@@ -45,9 +51,14 @@ impl VideoFeed {
         layout: Layout,
         models: Option<&Path>,
         annotate: Option<&Path>,
+        stream_out: Option<&str>,
         stop: &Stop,
     ) -> anyhow::Result<Option<VideoFeed>> {
-        let spec = SourceSpec::parse(spec);
+        let spec = SourceSpec::parse(spec).context("--source")?;
+        let stream_out = stream_out
+            .map(StreamTarget::parse)
+            .transpose()
+            .context("--stream-out")?;
         let mode = match layout {
             Layout::Holistic => Mode::Holistic,
             Layout::Hands => Mode::Hands,
@@ -86,6 +97,10 @@ impl VideoFeed {
             bgr: Mat::default(),
             annotate: annotate.map(Path::to_path_buf),
             writer: None,
+            stream_out,
+            rtp: None,
+            captured_at: None,
+            latency: Latency::default(),
         }))
     }
 
@@ -118,12 +133,34 @@ impl VideoFeed {
         }
     }
 
-    /// The capture's counters (live sources).
-    pub fn capture_stats(&self) -> Option<CaptureStats> {
+    /// The capture's counters and the capture-to-decision latency (live sources), for the log's `end`.
+    pub fn capture_stats(&self) -> Option<serde_json::Value> {
         match &self.input {
             Input::Recorded(_) => None,
-            Input::Live { capture, .. } => Some(capture.stats()),
+            Input::Live { capture, .. } => {
+                let mut v = serde_json::to_value(capture.stats()).ok()?;
+                v["latency"] = serde_json::to_value(self.latency.summary()).ok()?;
+                Some(v)
+            }
         }
+    }
+
+    /// The same for the pilot, one line.
+    pub fn capture_summary(&self) -> Option<String> {
+        let Input::Live { capture, .. } = &self.input else {
+            return None;
+        };
+        let s = capture.stats();
+        let latency = self.latency.summary().map_or("no frame decided".into(), |l| {
+            format!(
+                "capture to decision p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+                l.p50_ms, l.p99_ms, l.max_ms
+            )
+        });
+        Some(format!(
+            "{} frames captured, {} decided, {} dropped (the newest frame wins); {latency}",
+            s.captured, s.taken, s.dropped
+        ))
     }
 
     /// The next frame's time and keypoints; from a live source, waiting at most `wait` for it.
@@ -142,6 +179,7 @@ impl VideoFeed {
                 match capture.next(wait).context("reading the next video frame")? {
                     Captured::Frame(f) => {
                         self.bgr = f.image;
+                        self.captured_at = Some(f.t);
                         f.t
                     }
                     Captured::Timeout => return Ok(Next::Idle(epoch.elapsed().as_secs_f64())),
@@ -156,8 +194,9 @@ impl VideoFeed {
         Ok(Next::Frame(t, ex.frame))
     }
 
-    /// Draw the last frame read with its keypoints, the latest decision and votes, the mission state and
-    /// the command, and append it to `--annotate`.
+    /// After the run's step on the last frame read: its capture-to-decision latency (live sources), then
+    /// the frame drawn with its keypoints, the latest decision and votes, the mission state and the
+    /// command, into `--annotate` and `--stream-out`.
     pub fn annotate(
         &mut self,
         frame: &diverlink::Frame,
@@ -165,7 +204,10 @@ impl VideoFeed {
         state: &str,
         status: &str,
     ) -> anyhow::Result<()> {
-        if self.annotate.is_none() {
+        if let (Some(t), Input::Live { epoch, .. }) = (self.captured_at.take(), &self.input) {
+            self.latency.record(epoch.elapsed().as_secs_f64() - t);
+        }
+        if self.annotate.is_none() && self.stream_out.is_none() {
             return Ok(());
         }
         let labels: Vec<(String, f32)> = decided
@@ -197,25 +239,34 @@ impl VideoFeed {
     }
 
     fn draw(&mut self, a: &Annotation) -> anyhow::Result<()> {
-        let Some(path) = &self.annotate else {
-            return Ok(());
-        };
-        if self.writer.is_none() {
-            let (w, h) = (self.bgr.cols(), self.bgr.rows());
+        let (w, h) = (self.bgr.cols(), self.bgr.rows());
+        if let (Some(path), None) = (&self.annotate, &self.writer) {
             let writer = AnnotatedWriter::create(path, self.fps(), w, h)
                 .with_context(|| format!("--annotate {}", path.display()))?;
             self.writer = Some(writer);
         }
+        if let (Some(target), None) = (&self.stream_out, &self.rtp) {
+            self.rtp = Some(RtpWriter::create(target, self.fps(), w, h).context("--stream-out")?);
+        }
         vision::draw_annotation(&mut self.bgr, a).context("drawing the annotation")?;
-        if let Some(w) = self.writer.as_mut() {
+        if let (Some(w), Some(path)) = (self.writer.as_mut(), &self.annotate) {
             w.write(&self.bgr)
                 .with_context(|| format!("writing {}", path.display()))?;
+        }
+        if let Some(rtp) = self.rtp.as_mut() {
+            rtp.write(&self.bgr)
+                .with_context(|| format!("streaming to {}", rtp.target()))?;
         }
         Ok(())
     }
 
-    /// Close the annotated video; returns the frames written.
+    /// Close the annotated video and stream; returns the frames written to the video.
     pub fn finish(self) -> anyhow::Result<Option<u64>> {
+        if let Some(rtp) = self.rtp {
+            let target = rtp.target().to_string();
+            let n = rtp.finish().context("closing the RTP stream")?;
+            eprintln!("run: streamed {n} annotated frames to {target}");
+        }
         match self.writer {
             Some(w) => Ok(Some(w.finish().context("closing the annotated video")?)),
             None => Ok(None),
