@@ -29,9 +29,14 @@ pub struct VideoFeed {
     bgr: Mat,
     annotate: Option<PathBuf>,
     writer: Option<AnnotatedWriter>,
-    stream_out: Option<StreamTarget>,
-    rtp: Option<RtpWriter>,
-    /// The capture time of the live frame being decided on, and the capture-to-decision latencies.
+    /// `--stream-out` and its sender, opened on the first frame (boxed: the feed is moved about).
+    stream: Option<Box<(StreamTarget, Option<RtpWriter>)>>,
+    timing: Box<Timing>,
+}
+
+/// The capture time of the live frame being decided on, and the capture-to-decision latencies.
+#[derive(Default)]
+struct Timing {
     captured_at: Option<f64>,
     latency: Latency,
 }
@@ -97,10 +102,8 @@ impl VideoFeed {
             bgr: Mat::default(),
             annotate: annotate.map(Path::to_path_buf),
             writer: None,
-            stream_out,
-            rtp: None,
-            captured_at: None,
-            latency: Latency::default(),
+            stream: stream_out.map(|t| Box::new((t, None))),
+            timing: Box::default(),
         }))
     }
 
@@ -139,7 +142,7 @@ impl VideoFeed {
             Input::Recorded(_) => None,
             Input::Live { capture, .. } => {
                 let mut v = serde_json::to_value(capture.stats()).ok()?;
-                v["latency"] = serde_json::to_value(self.latency.summary()).ok()?;
+                v["latency"] = serde_json::to_value(self.timing.latency.summary()).ok()?;
                 Some(v)
             }
         }
@@ -151,7 +154,7 @@ impl VideoFeed {
             return None;
         };
         let s = capture.stats();
-        let latency = self.latency.summary().map_or("no frame decided".into(), |l| {
+        let latency = self.timing.latency.summary().map_or("no frame decided".into(), |l| {
             format!(
                 "capture to decision p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
                 l.p50_ms, l.p99_ms, l.max_ms
@@ -179,7 +182,7 @@ impl VideoFeed {
                 match capture.next(wait).context("reading the next video frame")? {
                     Captured::Frame(f) => {
                         self.bgr = f.image;
-                        self.captured_at = Some(f.t);
+                        self.timing.captured_at = Some(f.t);
                         f.t
                     }
                     Captured::Timeout => return Ok(Next::Idle(epoch.elapsed().as_secs_f64())),
@@ -204,10 +207,10 @@ impl VideoFeed {
         state: &str,
         status: &str,
     ) -> anyhow::Result<()> {
-        if let (Some(t), Input::Live { epoch, .. }) = (self.captured_at.take(), &self.input) {
-            self.latency.record(epoch.elapsed().as_secs_f64() - t);
+        if let (Some(t), Input::Live { epoch, .. }) = (self.timing.captured_at.take(), &self.input) {
+            self.timing.latency.record(epoch.elapsed().as_secs_f64() - t);
         }
-        if self.annotate.is_none() && self.stream_out.is_none() {
+        if self.annotate.is_none() && self.stream.is_none() {
             return Ok(());
         }
         let labels: Vec<(String, f32)> = decided
@@ -245,15 +248,16 @@ impl VideoFeed {
                 .with_context(|| format!("--annotate {}", path.display()))?;
             self.writer = Some(writer);
         }
-        if let (Some(target), None) = (&self.stream_out, &self.rtp) {
-            self.rtp = Some(RtpWriter::create(target, self.fps(), w, h).context("--stream-out")?);
+        let fps = self.fps();
+        if let Some((target, writer @ None)) = self.stream.as_deref_mut() {
+            *writer = Some(RtpWriter::create(target, fps, w, h).context("--stream-out")?);
         }
         vision::draw_annotation(&mut self.bgr, a).context("drawing the annotation")?;
         if let (Some(w), Some(path)) = (self.writer.as_mut(), &self.annotate) {
             w.write(&self.bgr)
                 .with_context(|| format!("writing {}", path.display()))?;
         }
-        if let Some(rtp) = self.rtp.as_mut() {
+        if let Some((_, Some(rtp))) = self.stream.as_deref_mut() {
             rtp.write(&self.bgr)
                 .with_context(|| format!("streaming to {}", rtp.target()))?;
         }
@@ -262,7 +266,7 @@ impl VideoFeed {
 
     /// Close the annotated video and stream; returns the frames written to the video.
     pub fn finish(self) -> anyhow::Result<Option<u64>> {
-        if let Some(rtp) = self.rtp {
+        if let Some((_, Some(rtp))) = self.stream.map(|b| *b) {
             let target = rtp.target().to_string();
             let n = rtp.finish().context("closing the RTP stream")?;
             eprintln!("run: streamed {n} annotated frames to {target}");
