@@ -154,12 +154,16 @@ impl VideoFeed {
             return None;
         };
         let s = capture.stats();
-        let latency = self.timing.latency.summary().map_or("no frame decided".into(), |l| {
-            format!(
-                "capture to decision p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
-                l.p50_ms, l.p99_ms, l.max_ms
-            )
-        });
+        let latency = self
+            .timing
+            .latency
+            .summary()
+            .map_or("no frame decided".into(), |l| {
+                format!(
+                    "capture to decision p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+                    l.p50_ms, l.p99_ms, l.max_ms
+                )
+            });
         Some(format!(
             "{} frames captured, {} decided, {} dropped (the newest frame wins); {latency}",
             s.captured, s.taken, s.dropped
