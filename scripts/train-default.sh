@@ -1,21 +1,28 @@
 #!/usr/bin/env bash
-# Rebuild models/default: synthetic divers (seed 42, tank degradation, holistic layout; 200 clips per class
-# from 100 divers, 12 recordings), then the paper's ST-TR and the per-frame MLP trained on them (seed 0)
-# with body-centred normalisation and the paper's augmentation. Run from anywhere; takes about 15 minutes
-# on 2 cores.
+# Rebuild models/default: synthetic divers from the transfer protocol's training families with the
+# held-out ones left out (perf a, cameras standard + far, noise clean + tank + murky, no activity between
+# signals: every activity family is held out), seed 42, 160 clips per class from 80 divers, clips only (no
+# recordings, as SDG11 gives none); then the paper's ST-TR and the per-frame MLP trained by `train`'s
+# defaults (body coordinates, the transfer augmentation, diver-grouped validation, None from windows built
+# out of the clips), seed 0; then the engine config tuned on other divers (seed 101, the same families,
+# with recordings: tuning the thresholds needs idle time). Judged on the held-out families
+# (docs/evaluation.md, "Held-out families"). About 40 minutes on a contended 2-core machine.
 #   bash scripts/train-default.sh [EXTRA TRAIN ARGS...]
-# Environment: EPOCHS, MLP_EPOCHS, OUT (default models/default), DATA (where the synthetic set goes),
-# DIVERLINK_BIN (a prebuilt binary; otherwise the release binary is built).
+# Environment: EPOCHS, MLP_EPOCHS, OUT (default models/default), DATA and VAL (where the synthetic sets
+# go), DIVERLINK_BIN (a prebuilt binary; otherwise the release binary is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-target/synth-default}
+VAL=${VAL:-target/synth-default-val}
 OUT=${OUT:-models/default}
 BIN=${DIVERLINK_BIN:-target/release/diverlink}
+FAMILIES=train/activity=none
 if [ -z "${DIVERLINK_BIN:-}" ]; then
   cargo build --release --bin diverlink
 fi
-"$BIN" synth --out "$DATA" --seed 42 --degrade tank --clips-per-class 200 --divers 100 --streams 12 --force
-# --augment paper and --split stratified: the recipe and split the committed bundle was trained with (the
-# defaults of `train` have changed since).
-"$BIN" train --data "$DATA/holistic" --out "$OUT" --coords body --augment paper --split stratified \
-  --preset paper --epochs "${EPOCHS:-40}" --mlp-epochs "${MLP_EPOCHS:-15}" --seed 0 "$@"
+"$BIN" synth --out "$DATA" --families "$FAMILIES" --seed 42 --clips-per-class 160 --divers 80 --streams 0 --force
+"$BIN" train --data "$DATA/holistic" --out "$OUT" --epochs "${EPOCHS:-60}" --mlp-epochs "${MLP_EPOCHS:-20}" \
+  --patience 15 --seed 0 "$@"
+"$BIN" synth --out "$VAL" --families "$FAMILIES" --seed 101 --clips-per-class 12 --divers 8 --streams 16 \
+  --stream-secs 90 120 --force
+"$BIN" tune --data "$VAL/holistic" --bundle "$OUT" --holdout 0 --val-frac 0.9 --out "$OUT/engine.toml"

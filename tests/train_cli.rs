@@ -73,6 +73,54 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
         augment.contains("mirror_prob: 0.5") && augment.contains("max_roll_deg: 20.0"),
         "{augment}"
     );
+    // Clips alone (no recordings): the ST-TR still has a None class, learnt from clip-built windows, and
+    // the summary says how many.
+    assert_eq!(
+        meta["sttr"]["classes"].as_array().unwrap().len(),
+        12,
+        "{}",
+        meta["sttr"]["classes"]
+    );
+    assert_eq!(meta["sttr"]["classes"][11], "NONE");
+    let negatives = meta["sttr"]["training"]["negatives"].as_str().unwrap_or_default();
+    assert!(
+        negatives.contains("onset") && negatives.contains("camera-motion"),
+        "{negatives}"
+    );
+    assert!(said.contains("clip-built None:"), "{said}");
+}
+
+#[test]
+fn no_clip_negatives_leaves_a_clips_only_sttr_without_none() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let opts = SynthOptions {
+        seed: 6,
+        clips_per_class: 6,
+        divers: 3,
+        streams: 0,
+        ..SynthOptions::default()
+    };
+    synth::generate(&data, &opts).unwrap();
+    let out = tmp.path().join("bundle");
+    let run = train(&[
+        "--data",
+        data.join("hands").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--preset",
+        "authors-demo",
+        "--epochs",
+        "1",
+        "--mlp-epochs",
+        "1",
+        "--no-clip-negatives",
+        "--quiet",
+    ]);
+    assert!(run.status.success(), "{}", text(&run));
+    let meta: Value = serde_json::from_slice(&std::fs::read(out.join("bundle.json")).unwrap()).unwrap();
+    assert_eq!(meta["sttr"]["classes"].as_array().unwrap().len(), 11);
+    assert!(meta["sttr"]["training"].get("negatives").is_none());
 }
 
 #[test]

@@ -129,9 +129,17 @@ pub struct Args {
     /// setting; see docs/models.md).
     #[arg(long, value_enum, default_value = "body")]
     coords: CoordsArg,
-    /// Keep the sequence models at the 11 SDG11 classes even when recordings offer idle windows.
+    /// Keep the sequence models at the 11 SDG11 classes (no None class, so no clip-built negatives for
+    /// them either).
     #[arg(long)]
     no_sequence_none: bool,
+    /// Build no None samples from the clips: None is then learnt only from the recordings' idle time
+    /// (without recordings the ST-TR has no None class). See docs/models.md.
+    #[arg(long)]
+    no_clip_negatives: bool,
+    /// Clip-built None windows per clip for the sequence models (each epoch draws new ones).
+    #[arg(long, default_value_t = 0.5)]
+    negative_share: f64,
     /// Train on this layout (holistic data can be reduced to hands).
     #[arg(long, value_enum)]
     layout: Option<LayoutArg>,
@@ -148,6 +156,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for (name, v) in [("--holdout", args.holdout), ("--val-frac", args.val_frac)] {
         anyhow::ensure!((0.0..0.9).contains(&v), "{name} must be in [0, 0.9), got {v}");
     }
+    anyhow::ensure!(
+        (0.0..=4.0).contains(&args.negative_share),
+        "--negative-share must be in [0, 4], got {}",
+        args.negative_share
+    );
     anyhow::ensure!(
         args.batch > 0 && args.epochs > 0,
         "--batch and --epochs must be positive"
@@ -210,6 +223,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         augment,
         coords: args.coords.coords(),
         sequence_none: !args.no_sequence_none,
+        negatives: (!args.no_clip_negatives).then(|| train::ClipNegatives {
+            window_share: args.negative_share,
+            ..train::ClipNegatives::default()
+        }),
         mlp_idle_share: 0.25,
         source: args.data.display().to_string(),
         created_by,
@@ -254,6 +271,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             r.seconds,
             r.seconds_per_epoch
         );
+        if r.clip_negatives > 0 {
+            println!(
+                "      clip-built None: {} samples, {:.0}% of the last epoch's",
+                r.clip_negatives,
+                r.none_share * 100.0
+            );
+        }
     }
     println!("{}", trained.grouping.describe());
     for w in &trained.warnings {

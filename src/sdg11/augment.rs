@@ -16,6 +16,7 @@
 //! function of its settings, the clip and the seed.
 
 pub mod geometry;
+pub mod negative;
 
 use rand::Rng;
 use rand::seq::IndexedRandom;

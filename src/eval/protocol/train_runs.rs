@@ -58,6 +58,7 @@ pub(crate) fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> Trai
         augment: opts.augment.clone(),
         coords: opts.coords,
         sequence_none: true,
+        negatives: Some(train::ClipNegatives::default()),
         mlp_idle_share: 0.25,
         source: source.to_string(),
         created_by: opts.command.clone(),

@@ -54,6 +54,10 @@ pub struct Training {
     pub seconds: f64,
     /// Per-epoch log file inside the bundle (CSV), if kept.
     pub log: Option<String>,
+    /// The None samples built from the clips (`train::data::ClipNegatives`) and their share of the
+    /// last epoch's samples; absent when none were built.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub negatives: Option<String>,
 }
 
 /// One model of a bundle.

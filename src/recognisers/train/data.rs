@@ -1,14 +1,128 @@
 //! Training samples from a loaded data set: normalised windows for the sequence models and labelled
-//! frames for the per-frame MLP (the split into sides is `split`'s).
+//! frames for the per-frame MLP (the split into sides is `split`'s), with the None samples built from
+//! the clips themselves (`sdg11::augment::negative`) beside the idle time of recordings.
 
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::gesture::Gesture;
-use crate::keypoints::{Frame, Normaliser};
+use crate::keypoints::{Frame, Normaliser, Part};
 use crate::sdg11::augment::Augment;
+use crate::sdg11::augment::geometry::jitter_relative;
+use crate::sdg11::augment::negative::{self, NegativeKind};
 use crate::sdg11::{Clip, Recording};
+
+/// None samples built from the gesture clips, so that a data set without idle recordings (SDG11)
+/// still teaches the models to say None between signals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipNegatives {
+    /// None windows per gesture clip (sequence models): drawn afresh every epoch on the training side,
+    /// once (from their own seeds) on the validation and test sides.
+    pub window_share: f64,
+    /// None frames with the hands at rest per clip frame with a hand (the MLP).
+    pub frame_share: f64,
+    /// The kinds drawn from, uniformly among those a clip's sign allows.
+    pub kinds: Vec<NegativeKind>,
+}
+
+impl Default for ClipNegatives {
+    /// One None window for every two clips (a third of the sequence samples) and one rest frame for
+    /// every seven hand frames: enough None that it is learnt, not so much that signs turn quiet.
+    fn default() -> Self {
+        ClipNegatives {
+            window_share: 0.5,
+            frame_share: 0.15,
+            kinds: NegativeKind::ALL.to_vec(),
+        }
+    }
+}
+
+impl ClipNegatives {
+    pub fn describe(&self) -> String {
+        format!(
+            "{:.2} None windows per clip ({}), {:.2} rest frames per hand frame",
+            self.window_share,
+            self.kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(", "),
+            self.frame_share
+        )
+    }
+}
+
+/// Share of detector-like noise (of each part's size) on a built negative, so that a held frame is
+/// not held to the last bit as no detector holds it.
+const STILL_JITTER: f32 = 0.01;
+
+/// `share` x (gesture clips) None windows, each from a clip drawn at random (augmented first when
+/// `aug` is given, as a positive would be) and a kind drawn among those its sign allows.
+pub fn negative_windows(
+    clips: &[&Clip],
+    opts: &ClipNegatives,
+    aug: Option<&Augment>,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Vec<Frame>> {
+    let sources: Vec<&Clip> = clips
+        .iter()
+        .copied()
+        .filter(|c| c.label != Gesture::None)
+        .collect();
+    let n = (sources.len() as f64 * opts.window_share.max(0.0)).round() as usize;
+    let mut out = Vec::with_capacity(n);
+    if sources.is_empty() || opts.kinds.is_empty() {
+        return out;
+    }
+    let mut attempts = 0;
+    while out.len() < n && attempts < 4 * n + 16 {
+        attempts += 1;
+        let clip = sources[rng.random_range(0..sources.len())];
+        let sign = clip.label.default_kind();
+        let allowed: Vec<NegativeKind> = opts
+            .kinds
+            .iter()
+            .copied()
+            .filter(|k| k.applies_to(sign))
+            .collect();
+        if allowed.is_empty() {
+            continue;
+        }
+        let kind = allowed[rng.random_range(0..allowed.len())];
+        let frames = match aug {
+            Some(a) => a.apply_labelled(&clip.frames, clip.label, rng).0,
+            None => clip.frames.clone(),
+        };
+        if let Some(mut neg) = negative::build(kind, &frames, sign, rng) {
+            neg.frames
+                .iter_mut()
+                .for_each(|f| jitter_relative(f, STILL_JITTER, rng));
+            out.push(neg.frames);
+        }
+    }
+    out
+}
+
+/// `share` x (clip frames with a hand) frames with the hands brought to rest, each from a random clip
+/// frame with a hand and a pose (the MLP's None beside frames without a hand).
+pub fn rest_frames(clips: &[&Clip], share: f64, rng: &mut ChaCha8Rng) -> Vec<Frame> {
+    let hand = |f: &Frame| f.is_present(Part::LeftHand) || f.is_present(Part::RightHand);
+    let pool: Vec<&Frame> = clips
+        .iter()
+        .filter(|c| c.label != Gesture::None)
+        .flat_map(|c| c.frames.iter())
+        .filter(|f| hand(f) && f.is_present(Part::Pose))
+        .collect();
+    let n = (pool.len() as f64 * share.max(0.0)).round() as usize;
+    if pool.is_empty() {
+        return Vec::new();
+    }
+    (0..n)
+        .map(|_| {
+            let f = pool[rng.random_range(0..pool.len())];
+            let mut r = negative::at_rest(f, rng.random_range(0.1..0.4), rng.random_range(0.0..0.15));
+            jitter_relative(&mut r, STILL_JITTER, rng);
+            r
+        })
+        .collect()
+}
 
 /// A dense batch source: `n` samples of `len` values each, labels as class indices.
 #[derive(Debug, Clone, Default)]
@@ -63,10 +177,12 @@ pub fn idle_windows<'a>(recs: impl IntoIterator<Item = &'a Recording>, window: u
 }
 
 /// Sequence samples: one window per clip (augmented when `aug` is given, with the label the augmented
-/// clip shows), plus idle windows as `None` when the model has a None class.
+/// clip shows), plus idle windows (augmented likewise) and clip-built negatives (built from augmented
+/// clips already) as `None` when the model has a None class.
 pub fn windows(
     clips: &[&Clip],
     idle: &[&[Frame]],
+    negatives: &[Vec<Frame>],
     norm: &Normaliser,
     aug: Option<(&Augment, &mut ChaCha8Rng)>,
 ) -> Samples {
@@ -100,6 +216,11 @@ pub fn windows(
     for w in idle {
         push(w, Gesture::None, &mut s);
     }
+    for w in negatives {
+        debug_assert_eq!(w.len() * f, s.len);
+        normalise_into(norm, w, &mut s.x);
+        s.y.push(Gesture::None.index() as u32);
+    }
     s
 }
 
@@ -111,11 +232,13 @@ pub fn frame_label(frame: &Frame, gesture: Gesture) -> Gesture {
 }
 
 /// Per-frame samples: every clip frame (labelled by [`frame_label`]) and every recording frame,
-/// labelled by the segment it lies in (None outside gestures). `max_idle_share` caps recording None
-/// frames relative to the gesture frames so that None does not swamp the rest.
+/// labelled by the segment it lies in (None outside gestures), then the clip-built `rest` frames as
+/// None. `max_idle_share` caps recording None frames relative to the gesture frames so that None does
+/// not swamp the rest.
 pub fn frames(
     clips: &[&Clip],
     recs: &[&Recording],
+    rest: &[Frame],
     norm: &Normaliser,
     max_idle_share: f64,
     seed: u64,
@@ -153,7 +276,7 @@ pub fn frames(
     }
     let cap = ((s.n() as f64) * max_idle_share).ceil() as usize;
     idle.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    for fr in idle.into_iter().take(cap) {
+    for fr in idle.into_iter().take(cap).chain(rest) {
         norm.apply_into(fr, &mut buf);
         s.push(&buf, Gesture::None.index() as u32);
     }

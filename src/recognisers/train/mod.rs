@@ -4,7 +4,10 @@
 //! test split (never looked at until the end) and a validation split carved from the rest, by diver when
 //! the manifest says whose each clip is (`split`); normalisation fitted on the training side only, model
 //! selection (best validation accuracy) and the calibration temperature on the validation side.
-//! Everything is seeded.
+//! None is learnt from the recordings' idle time where there is any and, by default, from windows and
+//! frames built from the clips themselves (`data::ClipNegatives`): the validation side gets its own,
+//! so that model selection and calibration see None too without any idle recording, and the test side
+//! its own for the figures. Everything is seeded.
 
 pub mod checks;
 pub mod data;
@@ -36,7 +39,8 @@ use crate::gesture::Gesture;
 use crate::keypoints::{Coords, Frame, Normaliser};
 use crate::sdg11::augment::Augment;
 use crate::sdg11::{Clip, Dataset, Recording};
-use data::{Samples, idle_windows};
+pub use data::ClipNegatives;
+use data::{Samples, idle_windows, negative_windows, rest_frames};
 pub use fit::{EpochLog, FitOptions, FitResult, OptimiserKind, Schedule, Trainable};
 pub use split::{Grouping, SplitPolicy};
 
@@ -87,8 +91,11 @@ pub struct TrainOptions {
     pub augment: Augment,
     /// Coordinate frame the normaliser standardises in (image: the paper's; body: diver-centred).
     pub coords: Coords,
-    /// Give the sequence models a None class trained on idle windows of the recordings (when any).
+    /// Give the sequence models a None class, trained on the clip-built negatives and idle windows of
+    /// the recordings (when there is either).
     pub sequence_none: bool,
+    /// None samples built from the clips (`None`: only recordings' idle time teaches None).
+    pub negatives: Option<ClipNegatives>,
     /// Cap on recording None frames for the MLP, relative to its gesture frames.
     pub mlp_idle_share: f64,
     /// Describes the data on the command line, for the bundle's summary.
@@ -116,6 +123,10 @@ pub struct ModelReport {
     pub temperature: f32,
     pub seconds: f64,
     pub seconds_per_epoch: f64,
+    /// Share of clip-built None samples among the last epoch's training samples.
+    pub none_share: f64,
+    /// Clip-built None samples of the last epoch, if any were built.
+    pub clip_negatives: usize,
 }
 
 struct SttrT(Sttr);
@@ -304,10 +315,12 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
         let (val_s, test_s);
         let classes: Vec<Gesture>;
         let varmap;
+        let (clip_negatives, negatives_used): (usize, Option<ClipNegatives>);
         match kind {
             ModelKind::Sttr | ModelKind::Lstm => {
                 let idle_train = idle_windows(train_r.iter().copied(), window);
-                let use_none = opts.sequence_none && !idle_train.is_empty();
+                let negs = opts.negatives.as_ref().filter(|_| opts.sequence_none);
+                let use_none = opts.sequence_none && (!idle_train.is_empty() || negs.is_some());
                 let n_classes = if use_none { 12 } else { 11 };
                 classes = Gesture::ALL[..n_classes].to_vec();
                 let (idle_val, idle_test) = if use_none {
@@ -319,6 +332,17 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                     (Vec::new(), Vec::new())
                 };
                 let idle_train = if use_none { idle_train } else { Vec::new() };
+                // Validation and test negatives are built once, unaugmented, from seeds of their own.
+                let side = |clips: &[&Clip], offset: u64| match negs {
+                    Some(n) => negative_windows(
+                        clips,
+                        n,
+                        None,
+                        &mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(offset)),
+                    ),
+                    None => Vec::new(),
+                };
+                let (neg_val, neg_test) = (side(&val_c, 300), side(&test_c, 400));
                 let (arch, p) = if kind == ModelKind::Sttr {
                     let c: SttrConfig = opts.preset.config(layout.len(), window, n_classes);
                     let p = c.params();
@@ -337,12 +361,25 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                     Architecture::Mlp(_) => unreachable!("sequence branch"),
                 };
                 entry_arch = arch;
-                val_s = data::windows(&val_c, &idle_val, &norm, None);
-                test_s = data::windows(&test_c, &idle_test, &norm, None);
+                val_s = data::windows(&val_c, &idle_val, &neg_val, &norm, None);
+                test_s = data::windows(&test_c, &idle_test, &neg_test, &norm, None);
                 let mut aug_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(100));
+                let mut neg_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(500));
                 let augment = opts.augment.clone();
+                let mut last_negatives = 0usize;
                 let epoch_samples = |_epoch: usize| {
-                    data::windows(&train_c, &idle_train, &norm, Some((&augment, &mut aug_rng)))
+                    let built = match negs {
+                        Some(n) => negative_windows(&train_c, n, Some(&augment), &mut neg_rng),
+                        None => Vec::new(),
+                    };
+                    last_negatives = built.len();
+                    data::windows(
+                        &train_c,
+                        &idle_train,
+                        &built,
+                        &norm,
+                        Some((&augment, &mut aug_rng)),
+                    )
                 };
                 result = fit::fit(
                     model.as_ref(),
@@ -352,6 +389,8 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                     &fit_opts,
                     kind.name(),
                 )?;
+                clip_negatives = last_negatives;
+                negatives_used = negs.cloned();
             }
             ModelKind::Mlp => {
                 classes = Gesture::ALL.to_vec();
@@ -361,10 +400,19 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                 let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
                 model = Box::new(MlpT(Mlp::new(&c, vb)?));
                 entry_arch = Architecture::Mlp(c);
-                val_s = data::frames(&val_c, &val_r, &norm, opts.mlp_idle_share, seed);
-                test_s = data::frames(&test_c, &test_r, &norm, opts.mlp_idle_share, seed);
+                let negs = opts.negatives.as_ref();
+                let rest = |clips: &[&Clip], rng: &mut ChaCha8Rng| match negs {
+                    Some(n) => rest_frames(clips, n.frame_share, rng),
+                    None => Vec::new(),
+                };
+                let rest_val = rest(&val_c, &mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(600)));
+                let rest_test = rest(&test_c, &mut ChaCha8Rng::seed_from_u64(seed.wrapping_add(700)));
+                val_s = data::frames(&val_c, &val_r, &rest_val, &norm, opts.mlp_idle_share, seed);
+                test_s = data::frames(&test_c, &test_r, &rest_test, &norm, opts.mlp_idle_share, seed);
                 let mut aug_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(200));
+                let mut rest_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(800));
                 let augment = opts.augment.clone();
+                let mut last_negatives = 0usize;
                 let epoch_samples = |_epoch: usize| {
                     let aug: Vec<Clip> = train_c
                         .iter()
@@ -378,7 +426,9 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                         })
                         .collect();
                     let refs: Vec<&Clip> = aug.iter().collect();
-                    data::frames(&refs, &train_r, &norm, opts.mlp_idle_share, seed)
+                    let built = rest(&refs, &mut rest_rng);
+                    last_negatives = built.len();
+                    data::frames(&refs, &train_r, &built, &norm, opts.mlp_idle_share, seed)
                 };
                 fit_opts.epochs = opts.mlp_epochs;
                 fit_opts.batch = fit_opts.batch.max(256);
@@ -390,6 +440,8 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                     &fit_opts,
                     kind.name(),
                 )?;
+                clip_negatives = last_negatives;
+                negatives_used = negs.cloned();
             }
         }
         let val_logits = fit::predict_all(model.as_ref(), &val_s, 256, &dev)?;
@@ -404,6 +456,17 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
         let epochs_run = result.log.len();
         // What one epoch trained on: clips and idle windows for a sequence model, hand frames for the MLP.
         let train_samples = result.log.last().map_or(0, |e| e.samples);
+        let none_share = clip_negatives as f64 / train_samples.max(1) as f64;
+        let negatives_note = negatives_used.map(|n| {
+            format!(
+                "{}; seed {seed}; last epoch: {clip_negatives} clip-built None samples, {:.0}% of its {train_samples} \
+                 samples; validation and test sides built once (seeds {} and {})",
+                n.describe(),
+                none_share * 100.0,
+                seed.wrapping_add(if kind == ModelKind::Mlp { 600 } else { 300 }),
+                seed.wrapping_add(if kind == ModelKind::Mlp { 700 } else { 400 }),
+            )
+        });
         weights.insert(kind, weights_of(&varmap, &file)?);
         *meta.entry_mut(kind) = Some(ModelEntry {
             arch: entry_arch,
@@ -433,6 +496,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                 augment: opts.augment.describe(),
                 seconds: result.seconds,
                 log: Some(log),
+                negatives: negatives_note,
             }),
         });
         reports.push(ModelReport {
@@ -443,6 +507,8 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
             temperature,
             seconds: result.seconds,
             seconds_per_epoch: result.seconds / epochs_run.max(1) as f64,
+            none_share,
+            clip_negatives,
         });
     }
     Bundle::write(out, &meta, &weights)?;

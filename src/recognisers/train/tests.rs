@@ -1,5 +1,7 @@
 //! Training is reproducible: the same seed gives the same log and the same weights, bit for bit, on one
 //! thread and on several (every parallel step of the fused ops splits its work independently of threads).
+//! And clips alone teach None: the clip-built negatives are labelled None, seeded, sized by their share,
+//! and a model trained on nothing else says None on held and resting windows.
 
 use candle_core::{DType, Device};
 use candle_nn::VarBuilder;
@@ -138,4 +140,133 @@ fn training_is_bitwise_reproducible_across_runs_and_thread_counts() {
             "{kind}: training loss did not fall ({first} -> {last})"
         );
     }
+}
+
+/// Clips alone (no recordings, no NONE clips), as SDG11 gives them.
+fn clips_only(seed: u64, clips_per_class: usize, divers: usize) -> Dataset {
+    let opts = crate::synth::SynthOptions {
+        seed,
+        clips_per_class,
+        divers,
+        streams: 0,
+        ..crate::synth::SynthOptions::default()
+    };
+    Dataset {
+        root: std::path::PathBuf::from("<synthetic>"),
+        layout: crate::keypoints::Layout::Holistic,
+        clips: crate::synth::clips(&opts, crate::keypoints::Layout::Holistic),
+        recordings: Vec::new(),
+        report: crate::sdg11::LoadReport::default(),
+    }
+}
+
+#[test]
+fn clip_built_negatives_are_labelled_none_seeded_and_sized_by_their_share() {
+    let ds = clips_only(3, 4, 3);
+    let refs: Vec<&Clip> = ds.clips.iter().collect();
+    let opts = ClipNegatives::default();
+    let build = |seed| {
+        negative_windows(
+            &refs,
+            &opts,
+            Some(&Augment::transfer()),
+            &mut ChaCha8Rng::seed_from_u64(seed),
+        )
+    };
+    let a = build(1);
+    assert_eq!(a.len(), (refs.len() as f64 * opts.window_share).round() as usize);
+    assert_eq!(a, build(1));
+    assert_ne!(a, build(2));
+    let norm = Normaliser::fit_in(ds.layout, Coords::Body, all_frames(&refs)).unwrap();
+    let s = data::windows(&refs, &[], &a, &norm, None);
+    assert_eq!(s.n(), refs.len() + a.len());
+    let none = Gesture::None.index() as u32;
+    assert!(s.y[..refs.len()].iter().all(|y| *y != none));
+    assert!(s.y[refs.len()..].iter().all(|y| *y == none));
+    let rest = rest_frames(&refs, opts.frame_share, &mut ChaCha8Rng::seed_from_u64(4));
+    assert!(!rest.is_empty());
+    let f = data::frames(&[], &[], &rest, &norm, 0.25, 0);
+    assert_eq!(f.n(), rest.len());
+    assert!(f.y.iter().all(|y| *y == none));
+}
+
+fn probs(bundle: &Bundle, window: &[Frame]) -> Vec<f32> {
+    let norm = bundle.normaliser().unwrap();
+    let mut x = Vec::new();
+    data::normalise_into(norm, window, &mut x);
+    let mut m = bundle.sttr().unwrap();
+    let mut logits = vec![0f32; m.num_classes()];
+    m.logits_into(&x, &mut logits).unwrap();
+    let t = bundle.temperature(ModelKind::Sttr);
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let e: Vec<f32> = logits.iter().map(|l| ((l - max) / t).exp()).collect();
+    let sum: f32 = e.iter().sum();
+    e.into_iter().map(|v| v / sum).collect()
+}
+
+#[test]
+fn training_on_clips_alone_says_none_on_held_and_resting_windows_and_signs_on_signs() {
+    use crate::sdg11::augment::negative::{at_rest, still};
+    let ds = clips_only(21, 10, 5);
+    let opts = TrainOptions {
+        models: vec![ModelKind::Sttr],
+        preset: SttrPreset::AuthorsDemo,
+        fit: FitOptions {
+            epochs: 20,
+            lr: 2e-3,
+            ..options()
+        },
+        mlp_epochs: 1,
+        holdout: 0.0,
+        val_frac: 0.15,
+        split: SplitPolicy::Auto,
+        augment: Augment::paper(),
+        coords: Coords::Body,
+        sequence_none: true,
+        negatives: Some(ClipNegatives::default()),
+        mlp_idle_share: 0.25,
+        source: "test".into(),
+        created_by: "test".into(),
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    train(&ds, &opts, tmp.path()).unwrap();
+    let bundle = Bundle::load(tmp.path()).unwrap();
+    assert_eq!(
+        bundle.model_classes(ModelKind::Sttr).unwrap().len(),
+        12,
+        "a None class from clips alone"
+    );
+    // Other divers, never trained on.
+    let test = clips_only(99, 3, 3);
+    let none = Gesture::None.index();
+    let argmax = |p: &[f32]| (0..p.len()).max_by(|a, b| p[*a].total_cmp(&p[*b])).unwrap();
+    let (mut quiet, mut n_still, mut signs, mut n_signs) = (0, 0, 0, 0);
+    let mut p_none = Vec::new();
+    for c in &test.clips {
+        let kind = c.label.default_kind();
+        let mid = &c.frames[c.frames.len() / 2];
+        let held = vec![still(mid, kind, &mut ChaCha8Rng::seed_from_u64(1)); c.frames.len()];
+        let resting: Vec<Frame> = c.frames.iter().map(|f| at_rest(f, 0.25, 0.05)).collect();
+        for w in [held, resting] {
+            let p = probs(&bundle, &w);
+            p_none.push(p[none]);
+            quiet += usize::from(argmax(&p) == none);
+            n_still += 1;
+        }
+        signs += usize::from(argmax(&probs(&bundle, &c.frames)) != none);
+        n_signs += 1;
+    }
+    let mean_none = p_none.iter().sum::<f32>() / p_none.len() as f32;
+    eprintln!(
+        "None on {quiet} of {n_still} held or resting windows, mean P(None) {mean_none:.2}; {signs} of {n_signs} signs"
+    );
+    assert!(
+        quiet * 10 >= n_still * 7 && mean_none > 0.6,
+        "None on {quiet} of {n_still} held or resting windows, mean P(None) {mean_none:.2}"
+    );
+    // Not by saying None to everything: the signs themselves are mostly not None.
+    assert!(
+        signs * 10 >= n_signs * 7,
+        "{signs} of {n_signs} signs said as a sign"
+    );
 }

@@ -1,0 +1,363 @@
+//! None windows built from gesture clips alone, for data sets (SDG11) that have no idle recordings.
+//!
+//! A model trained only on full signs has never seen a window that is not one, so it names a sign for
+//! whatever it is shown between signals: a diver hovering with the hands at rest, the first second of a
+//! stream (padding, then a body), a camera that pans over someone standing still. Each builder here
+//! takes one clip and makes a window of the same length that shows no full sign of the set:
+//!
+//! - [`NegativeKind::Onset`] and [`NegativeKind::Offset`]: a still body, then (or after) at most
+//!   [`MAX_FRAGMENT`] of the clip's first (last) frames: the sign just starting or just over;
+//! - [`NegativeKind::Frozen`]: one frame held for the whole window (a held frame is no movement);
+//! - [`NegativeKind::StreamStart`]: empty padding, then a still body: the window as it fills at the
+//!   start of a stream, or after a gap, while nobody signals;
+//! - [`NegativeKind::CameraMotion`]: a still body under a moving camera (pan, zoom, roll, shake),
+//!   hands hidden on half of them (a person the hand detector does not find);
+//! - [`NegativeKind::Scrambled`]: a dynamic sign cut into pieces of at most [`MAX_FRAGMENT`] of the
+//!   window put back in another order: the hand shapes of the sign without its movement;
+//! - [`NegativeKind::Rest`]: the clip with both hands brought down to the hips (the hand shapes and
+//!   fidgeting stay, the sign's place in front of the body goes).
+//!
+//! A still frame of a *static* sign is that sign (a static sign is a held hand shape), so every still
+//! body made from a static clip has its hands hidden or brought to rest ([`still`]); a dynamic sign's
+//! frame is kept as it is (a held pointing hand is not YOU). Scrambling needs movement, so it is only
+//! made from dynamic signs.
+//!
+//! Every draw comes from the generator passed in. Each output frame records which clip frame it came
+//! from ([`Negative::source`]), which is what the tests check "no full sign" on.
+
+use rand::Rng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use super::geometry::{View, clip_centre};
+use crate::gesture::Kind;
+use crate::keypoints::layout::pose;
+use crate::keypoints::{Frame, Part};
+
+/// The longest share of a clip's window that a negative may take from the clip unchanged and in order.
+pub const MAX_FRAGMENT: f64 = 1.0 / 6.0;
+
+/// The kinds of clip-built None windows (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NegativeKind {
+    Onset,
+    Offset,
+    Frozen,
+    StreamStart,
+    CameraMotion,
+    Scrambled,
+    Rest,
+}
+
+impl NegativeKind {
+    pub const ALL: [NegativeKind; 7] = [
+        NegativeKind::Onset,
+        NegativeKind::Offset,
+        NegativeKind::Frozen,
+        NegativeKind::StreamStart,
+        NegativeKind::CameraMotion,
+        NegativeKind::Scrambled,
+        NegativeKind::Rest,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            NegativeKind::Onset => "onset",
+            NegativeKind::Offset => "offset",
+            NegativeKind::Frozen => "frozen",
+            NegativeKind::StreamStart => "stream-start",
+            NegativeKind::CameraMotion => "camera-motion",
+            NegativeKind::Scrambled => "scrambled",
+            NegativeKind::Rest => "rest",
+        }
+    }
+
+    /// Whether a clip of a sign of `kind` can give this negative (scrambling needs a movement).
+    pub fn applies_to(self, kind: Kind) -> bool {
+        self != NegativeKind::Scrambled || kind == Kind::Dynamic
+    }
+}
+
+/// A clip-built None window and, per frame, the clip frame it came from (`None` for padding).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Negative {
+    pub kind: NegativeKind,
+    pub frames: Vec<Frame>,
+    pub source: Vec<Option<usize>>,
+}
+
+/// The longest run of output frames that come from consecutive clip frames, in order.
+pub fn longest_run(source: &[Option<usize>]) -> usize {
+    let (mut best, mut run) = (0usize, 0usize);
+    let mut prev: Option<usize> = None;
+    for s in source {
+        run = match (prev, s) {
+            (Some(p), Some(i)) if *i == p + 1 => run + 1,
+            (_, Some(_)) => 1,
+            _ => 0,
+        };
+        best = best.max(run);
+        prev = *s;
+    }
+    best
+}
+
+/// Longest fragment of a `window`-frame clip a negative may keep in order (at least one frame).
+pub fn max_fragment(window: usize) -> usize {
+    ((window as f64 * MAX_FRAGMENT).floor() as usize).max(1)
+}
+
+/// Build one negative of `kind` from a clip of a sign of `sign` kind; `None` where the kind does not
+/// apply (scrambling a static sign, a clip too short to cut) or the clip is empty.
+pub fn build(kind: NegativeKind, frames: &[Frame], sign: Kind, rng: &mut impl Rng) -> Option<Negative> {
+    let w = frames.len();
+    if w < 2 || !kind.applies_to(sign) {
+        return None;
+    }
+    let frag = max_fragment(w);
+    let (out, source): (Vec<Frame>, Vec<Option<usize>>) = match kind {
+        NegativeKind::Onset => {
+            let k = rng.random_range(1..=frag);
+            let body = still(&frames[0], sign, rng);
+            let mut out = vec![body; w - k];
+            out.extend_from_slice(&frames[..k]);
+            let source = std::iter::repeat_n(Some(0), w - k)
+                .chain((0..k).map(Some))
+                .collect();
+            (out, source)
+        }
+        NegativeKind::Offset => {
+            let k = rng.random_range(1..=frag);
+            let body = still(&frames[w - 1], sign, rng);
+            let mut out = frames[w - k..].to_vec();
+            out.extend(std::iter::repeat_n(body, w - k));
+            let source = (w - k..w)
+                .map(Some)
+                .chain(std::iter::repeat_n(Some(w - 1), w - k))
+                .collect();
+            (out, source)
+        }
+        NegativeKind::Frozen => {
+            let i = rng.random_range(0..w);
+            (vec![still(&frames[i], sign, rng); w], vec![Some(i); w])
+        }
+        NegativeKind::StreamStart => {
+            // At least a sixth of the window padded (a full window is Frozen), at most all but one frame.
+            let pad = rng.random_range(frag..w);
+            let i = rng.random_range(0..w);
+            let body = still(&frames[i], sign, rng);
+            let mut out = vec![Frame::empty(frames[i].layout()); pad];
+            out.extend(std::iter::repeat_n(body, w - pad));
+            let source = std::iter::repeat_n(None, pad)
+                .chain(std::iter::repeat_n(Some(i), w - pad))
+                .collect();
+            (out, source)
+        }
+        NegativeKind::CameraMotion => {
+            let i = rng.random_range(0..w);
+            let mut body = still(&frames[i], sign, rng);
+            if rng.random_bool(0.5) {
+                body.clear_part(Part::LeftHand);
+                body.clear_part(Part::RightHand);
+            }
+            (camera_motion(&body, w, rng), vec![Some(i); w])
+        }
+        NegativeKind::Scrambled => {
+            let piece = rng.random_range(2.max(frag / 2)..=frag.max(2));
+            let mut pieces: Vec<std::ops::Range<usize>> =
+                (0..w).step_by(piece).map(|s| s..(s + piece).min(w)).collect();
+            if pieces.len() < 2 {
+                return None;
+            }
+            // Reshuffle until no piece follows the one it followed in the clip: two neighbours kept in
+            // order would be a longer fragment of the sign than MAX_FRAGMENT.
+            let mut tries = 0;
+            loop {
+                pieces.shuffle(rng);
+                let joined = pieces.windows(2).any(|p| p[0].end == p[1].start);
+                tries += 1;
+                if !joined || tries > 100 {
+                    break;
+                }
+            }
+            if pieces.windows(2).any(|p| p[0].end == p[1].start) {
+                return None;
+            }
+            let order: Vec<usize> = pieces.into_iter().flatten().collect();
+            (
+                order.iter().map(|&i| frames[i].clone()).collect(),
+                order.into_iter().map(Some).collect(),
+            )
+        }
+        NegativeKind::Rest => {
+            let outward = rng.random_range(0.1..0.4);
+            let drop = rng.random_range(0.0..0.15);
+            let out: Vec<Frame> = frames.iter().map(|f| at_rest(f, outward, drop)).collect();
+            (out, (0..w).map(Some).collect())
+        }
+    };
+    Some(Negative {
+        kind,
+        frames: out,
+        source,
+    })
+}
+
+/// A frame to hold still: a dynamic sign's frame as it is; a static sign's with the hands brought to
+/// rest (where there is a pose to put them on) or hidden, since a held static hand shape is the sign.
+pub fn still(f: &Frame, sign: Kind, rng: &mut impl Rng) -> Frame {
+    if sign == Kind::Dynamic {
+        return f.clone();
+    }
+    if f.is_present(Part::Pose) && rng.random_bool(0.5) {
+        return at_rest(f, rng.random_range(0.1..0.4), rng.random_range(0.0..0.15));
+    }
+    let mut out = f.clone();
+    out.clear_part(Part::LeftHand);
+    out.clear_part(Part::RightHand);
+    out
+}
+
+/// The pose landmarks of one side that a hand carries along, with the hand part of that side.
+struct Side {
+    shoulder: usize,
+    elbow: usize,
+    wrist: usize,
+    hip: usize,
+    other_hip: usize,
+    knuckles: [usize; 3],
+    hand: Part,
+}
+
+const SIDES: [Side; 2] = [
+    Side {
+        shoulder: pose::LEFT_SHOULDER,
+        elbow: pose::LEFT_ELBOW,
+        wrist: pose::LEFT_WRIST,
+        hip: pose::LEFT_HIP,
+        other_hip: pose::RIGHT_HIP,
+        knuckles: [pose::LEFT_PINKY, pose::LEFT_INDEX, pose::LEFT_THUMB],
+        hand: Part::LeftHand,
+    },
+    Side {
+        shoulder: pose::RIGHT_SHOULDER,
+        elbow: pose::RIGHT_ELBOW,
+        wrist: pose::RIGHT_WRIST,
+        hip: pose::RIGHT_HIP,
+        other_hip: pose::LEFT_HIP,
+        knuckles: [pose::RIGHT_PINKY, pose::RIGHT_INDEX, pose::RIGHT_THUMB],
+        hand: Part::RightHand,
+    },
+];
+
+fn pt(v: &[f32], l: usize) -> [f32; 3] {
+    [v[l * 3], v[l * 3 + 1], v[l * 3 + 2]]
+}
+
+fn set_pt(v: &mut [f32], l: usize, p: [f32; 3]) {
+    v[l * 3..l * 3 + 3].copy_from_slice(&p);
+}
+
+/// Where a side's wrist rests: beside its hip, `outward` of the hip width further out and `drop` of the
+/// shoulder-to-hip height lower.
+pub fn rest_point(pose_values: &[f32], side: usize, outward: f32, drop: f32) -> [f32; 3] {
+    let s = &SIDES[side];
+    let (hip, other, shoulder) = (
+        pt(pose_values, s.hip),
+        pt(pose_values, s.other_hip),
+        pt(pose_values, s.shoulder),
+    );
+    [
+        hip[0] + (hip[0] - other[0]) * outward,
+        hip[1] + (hip[1] - shoulder[1]) * drop,
+        hip[2],
+    ]
+}
+
+/// The frame with each arm hanging: the wrist, the pose's knuckles and the hand moved together to the
+/// side's [`rest_point`], the elbow halfway between shoulder and wrist. Without a pose there is nowhere
+/// to put the hands, so they are hidden.
+pub fn at_rest(f: &Frame, outward: f32, drop: f32) -> Frame {
+    let mut out = f.clone();
+    let Some(p) = f.part(Part::Pose) else {
+        out.clear_part(Part::LeftHand);
+        out.clear_part(Part::RightHand);
+        return out;
+    };
+    let mut pv = p.to_vec();
+    for (k, s) in SIDES.iter().enumerate() {
+        let wrist = pt(p, s.wrist);
+        let rest = rest_point(p, k, outward, drop);
+        let d = [rest[0] - wrist[0], rest[1] - wrist[1], rest[2] - wrist[2]];
+        let moved = |q: [f32; 3]| [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
+        for l in [s.wrist].into_iter().chain(s.knuckles) {
+            set_pt(&mut pv, l, moved(pt(p, l)));
+        }
+        let shoulder = pt(p, s.shoulder);
+        let elbow = [
+            (shoulder[0] + rest[0]) / 2.0 + (rest[0] - pt(p, s.other_hip)[0]) * 0.1,
+            (shoulder[1] + rest[1]) / 2.0,
+            (shoulder[2] + rest[2]) / 2.0,
+        ];
+        set_pt(&mut pv, s.elbow, elbow);
+        if let Some(h) = f.part(s.hand) {
+            let hv: Vec<f32> = h
+                .chunks_exact(3)
+                .flat_map(|q| moved([q[0], q[1], q[2]]))
+                .collect();
+            out.set_part(s.hand, &hv);
+        }
+    }
+    out.set_part(Part::Pose, &pv);
+    out
+}
+
+/// `frames` copies of `body` seen by a camera that moves the whole picture rigidly: a pan of up to a
+/// fifth of the picture, a zoom of up to 1.4x either way and a roll of up to 25 degrees over the
+/// window, each on or off, plus a shake (a random walk of up to 1% of the picture per frame) on half.
+pub fn camera_motion(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
+    let centre = clip_centre(std::slice::from_ref(body));
+    fn on(rng: &mut impl Rng, max: f32) -> f32 {
+        if rng.random_bool(0.6) {
+            rng.random_range(-max..max)
+        } else {
+            0.0
+        }
+    }
+    let pan = [on(rng, 0.2), on(rng, 0.2)];
+    let zoom = on(rng, 1.4f32.ln());
+    let roll = on(rng, 25f32.to_radians());
+    let shake = if rng.random_bool(0.5) {
+        rng.random_range(0.002..0.01)
+    } else {
+        0.0
+    };
+    let mut walk = [0f32; 2];
+    (0..frames)
+        .map(|i| {
+            let t = if frames > 1 {
+                i as f32 / (frames - 1) as f32
+            } else {
+                0.0
+            };
+            if shake > 0.0 {
+                walk[0] += rng.random_range(-shake..shake);
+                walk[1] += rng.random_range(-shake..shake);
+            }
+            let view = View {
+                centre,
+                scale: (zoom * t).exp(),
+                stretch: 1.0,
+                roll: roll * t,
+                shift: [pan[0] * t + walk[0], pan[1] * t + walk[1]],
+            };
+            let mut f = body.clone();
+            view.apply(&mut f);
+            f
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;
