@@ -227,7 +227,8 @@ struct StoredMeta {
 
 /// A model entry in the file: `"format"` absent or `"safetensors"`, or `"onnx"`.
 enum StoredEntry {
-    Safetensors(ModelEntry),
+    // Boxed: the entry's training record dwarfs the ONNX variant.
+    Safetensors(Box<ModelEntry>),
     Onnx(OnnxEntry),
 }
 
@@ -264,8 +265,8 @@ impl<'de> Deserialize<'de> for StoredEntry {
             })?,
         };
         match format {
-            ModelFormat::Safetensors => serde_json::from_value(v)
-                .map(StoredEntry::Safetensors)
+            ModelFormat::Safetensors => serde_json::from_value::<ModelEntry>(v)
+                .map(|e| StoredEntry::Safetensors(Box::new(e)))
                 .map_err(|e| D::Error::custom(format!("safetensors model entry: {e}"))),
             ModelFormat::Onnx => serde_json::from_value(v)
                 .map(StoredEntry::Onnx)
@@ -278,7 +279,7 @@ impl From<StoredMeta> for BundleMeta {
     fn from(s: StoredMeta) -> BundleMeta {
         let mut onnx = BTreeMap::new();
         let mut split = |kind: ModelKind, e: Option<StoredEntry>| match e {
-            Some(StoredEntry::Safetensors(e)) => Some(e),
+            Some(StoredEntry::Safetensors(e)) => Some(*e),
             Some(StoredEntry::Onnx(e)) => {
                 onnx.insert(kind, e);
                 None
@@ -308,7 +309,7 @@ impl From<BundleMeta> for StoredMeta {
     fn from(mut m: BundleMeta) -> StoredMeta {
         // A kind with both entries is refused by `Bundle::write`; here the safetensors one wins.
         let mut join = |kind: ModelKind, e: Option<ModelEntry>| {
-            e.map(StoredEntry::Safetensors)
+            e.map(|e| StoredEntry::Safetensors(Box::new(e)))
                 .or_else(|| m.onnx.remove(&kind).map(StoredEntry::Onnx))
         };
         let sttr = join(ModelKind::Sttr, m.sttr);
