@@ -54,6 +54,10 @@ pub struct Training {
     pub seconds: f64,
     /// Per-epoch log file inside the bundle (CSV), if kept.
     pub log: Option<String>,
+    /// The None samples built from the clips (`train::data::ClipNegatives`) and their share of the
+    /// last epoch's samples; absent when none were built.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub negatives: Option<String>,
 }
 
 /// One model of a bundle.
@@ -223,7 +227,8 @@ struct StoredMeta {
 
 /// A model entry in the file: `"format"` absent or `"safetensors"`, or `"onnx"`.
 enum StoredEntry {
-    Safetensors(ModelEntry),
+    // Boxed: the entry's training record dwarfs the ONNX variant.
+    Safetensors(Box<ModelEntry>),
     Onnx(OnnxEntry),
 }
 
@@ -260,8 +265,8 @@ impl<'de> Deserialize<'de> for StoredEntry {
             })?,
         };
         match format {
-            ModelFormat::Safetensors => serde_json::from_value(v)
-                .map(StoredEntry::Safetensors)
+            ModelFormat::Safetensors => serde_json::from_value::<ModelEntry>(v)
+                .map(|e| StoredEntry::Safetensors(Box::new(e)))
                 .map_err(|e| D::Error::custom(format!("safetensors model entry: {e}"))),
             ModelFormat::Onnx => serde_json::from_value(v)
                 .map(StoredEntry::Onnx)
@@ -274,7 +279,7 @@ impl From<StoredMeta> for BundleMeta {
     fn from(s: StoredMeta) -> BundleMeta {
         let mut onnx = BTreeMap::new();
         let mut split = |kind: ModelKind, e: Option<StoredEntry>| match e {
-            Some(StoredEntry::Safetensors(e)) => Some(e),
+            Some(StoredEntry::Safetensors(e)) => Some(*e),
             Some(StoredEntry::Onnx(e)) => {
                 onnx.insert(kind, e);
                 None
@@ -304,7 +309,7 @@ impl From<BundleMeta> for StoredMeta {
     fn from(mut m: BundleMeta) -> StoredMeta {
         // A kind with both entries is refused by `Bundle::write`; here the safetensors one wins.
         let mut join = |kind: ModelKind, e: Option<ModelEntry>| {
-            e.map(StoredEntry::Safetensors)
+            e.map(|e| StoredEntry::Safetensors(Box::new(e)))
                 .or_else(|| m.onnx.remove(&kind).map(StoredEntry::Onnx))
         };
         let sttr = join(ModelKind::Sttr, m.sttr);
