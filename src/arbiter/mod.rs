@@ -1,13 +1,16 @@
-//! Confidence-weighted, kind-aware fusion of the ST-TR and MLP outputs, and the decision policy that turns
-//! fused scores into debounced decisions. Works on probability vectors over `Gesture::ALL`; the streaming
+//! Confidence-weighted, kind-aware fusion of the ST-TR and MLP outputs, the joint rejection that makes
+//! every command but STOP earn the agreement of both, and the decision policy that turns fused scores
+//! into debounced decisions. Works on probability vectors over `Gesture::ALL`; the streaming
 //! engine feeds it. The maths is in `docs/arbiter.md`.
 
 pub mod calibration;
 pub mod fusion;
+pub mod gate;
 pub mod policy;
 
 pub use calibration::{confidence, fit_temperature, softmax_into};
 pub use fusion::{Evidence, Fuser, Weights};
+pub use gate::{Gate, Joint};
 pub use policy::{Policy, Step};
 
 /// Classes every arbiter vector holds: the eleven SDG11 gestures and `None`, in `Gesture::ALL` order.

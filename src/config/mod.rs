@@ -83,6 +83,7 @@ pub struct Config {
     pub stream: StreamConfig,
     pub calibration: CalibrationConfig,
     pub fusion: FusionConfig,
+    pub gate: GateConfig,
     pub policy: PolicyConfig,
     /// Class name -> `static` | `dynamic`. Classes left out keep their default kind.
     pub kinds: BTreeMap<String, Kind>,
@@ -198,6 +199,29 @@ pub struct FusionConfig {
     pub mlp_pool: Pool,
 }
 
+/// What the two recognisers must show together before a gesture other than STOP may become a
+/// candidate, besides its fused probability (docs/arbiter.md, "Joint rejection"). A gesture that fails
+/// is held back: its fused probability goes to `None` before the policy sees it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GateConfig {
+    /// Share of the window's frames that must be real (with any keypoints; not the padding of a window
+    /// still filling after a start or a reset, not detection gaps) before the ST-TR has a say. Until
+    /// then the MLP decides alone. Applies to every class.
+    pub sttr_min_fill: f32,
+    /// Body-centred wrist motion over the window (root mean square spread, in body lengths) a dynamic
+    /// gesture needs; camera motion and a diver drifting as a whole do not count. 0 turns it off.
+    pub dynamic_min_motion: f32,
+    /// A dynamic gesture needs the ST-TR to have spoken and to rank it first.
+    pub dynamic_needs_sttr: bool,
+    /// A static gesture other than STOP needs the MLP to have had its say (`fusion.mlp_min_usable`
+    /// frames with a hand in its span) and to rank it first: the hand shape.
+    pub static_needs_mlp: bool,
+    /// A static gesture other than STOP is held back when the ST-TR puts more than this on `None` and
+    /// the dynamic classes together: the window says no held sign. 1 turns it off.
+    pub static_sttr_veto: f32,
+}
+
 /// Decision thresholds for one class.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -286,6 +310,18 @@ impl Default for FusionConfig {
     }
 }
 
+impl Default for GateConfig {
+    fn default() -> Self {
+        GateConfig {
+            sttr_min_fill: 0.75,
+            dynamic_min_motion: 0.1,
+            dynamic_needs_sttr: true,
+            static_needs_mlp: true,
+            static_sttr_veto: 0.95,
+        }
+    }
+}
+
 impl Default for ClassPolicy {
     fn default() -> Self {
         ClassPolicy {
@@ -320,6 +356,7 @@ impl Default for Config {
             stream: StreamConfig::default(),
             calibration: CalibrationConfig::default(),
             fusion: FusionConfig::default(),
+            gate: GateConfig::default(),
             policy: PolicyConfig::default(),
             kinds: Gesture::SDG11
                 .iter()

@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use crate::arbiter::{CLASSES, Evidence, Fuser, Policy, softmax_into, top2};
+use crate::arbiter::{CLASSES, Evidence, Fuser, Gate, Joint, Policy, softmax_into, top2};
 use crate::config::{Config, FusionMethod, Pool, Resolved};
 use crate::gesture::Gesture;
 use crate::keypoints::Coverage;
@@ -20,6 +20,7 @@ pub struct Decider {
     sttr_classes: usize,
     mlp_classes: usize,
     fuser: Fuser,
+    gate: Gate,
     policy: Policy,
     mlp: LogitRing,
 }
@@ -30,6 +31,10 @@ pub struct StepInput<'a> {
     pub sttr_logits: Option<&'a [f32]>,
     /// Share of the window with any keypoints.
     pub sttr_coverage: f32,
+    /// Frames of the window with any keypoints (not padding, not detection gaps).
+    pub real_frames: usize,
+    /// Body-centred wrist motion over the window (`engine::motion`, body lengths).
+    pub motion: f32,
     pub coverage: Coverage,
     pub frames: Range<u64>,
     pub t: f64,
@@ -61,6 +66,7 @@ impl Decider {
             sttr_classes,
             mlp_classes,
             fuser: Fuser::new(&config.fusion, &resolved.kinds),
+            gate: Gate::new(&config.gate, &resolved.kinds),
             policy: Policy::new(resolved),
             mlp: LogitRing::new(config.fusion.mlp_span, mlp_classes),
         }
@@ -74,6 +80,7 @@ impl Decider {
             c.mlp_temperature.unwrap_or(self.bundle_temps.1),
         );
         self.fuser = Fuser::new(&config.fusion, &resolved.kinds);
+        self.gate = Gate::new(&config.gate, &resolved.kinds);
         self.policy.set_table(resolved);
         if config.fusion.mlp_span != self.mlp.capacity() {
             self.mlp = self.mlp.resized(config.fusion.mlp_span);
@@ -174,14 +181,31 @@ impl Decider {
         out
     }
 
+    /// Whether a window with `real_frames` real frames is full enough for the ST-TR to have a say: a
+    /// window still filling after a start or a reset, or one with long detection gaps, would show the
+    /// model padding followed by a body, which it reads as a movement.
+    pub fn sttr_may_speak(&self, real_frames: usize) -> bool {
+        let need = (self.config.gate.sttr_min_fill * self.config.window.len as f32).ceil() as usize;
+        real_frames >= need.max(1)
+    }
+
     /// One decision step over the MLP history and this step's ST-TR logits.
     pub fn step(&mut self, input: &StepInput) -> Decision {
         let span = self.config.fusion.mlp_span;
         let pooled = self.pool_mlp(self.mlp.recent(span));
         let mlp_cov = pooled.as_ref().map_or(0.0, |(_, n)| *n as f32 / span as f32);
-        let sttr = input.sttr_logits.map(|l| self.sttr_probs(l));
+        let sttr = input
+            .sttr_logits
+            .filter(|_| self.sttr_may_speak(input.real_frames))
+            .map(|l| self.sttr_probs(l));
         let mlp = pooled.map(|(p, _)| p);
-        let fused = self.fuse(sttr.as_ref(), input.sttr_coverage, mlp.as_ref(), mlp_cov);
+        let mut fused = self.fuse(sttr.as_ref(), input.sttr_coverage, mlp.as_ref(), mlp_cov);
+        let joint = Joint {
+            sttr: sttr.as_ref(),
+            mlp: mlp.as_ref(),
+            motion: input.motion,
+        };
+        let held_back = self.gate.apply(&joint, &mut fused);
         let step = self.policy.step(&fused, input.t);
         let shown = if step.gesture == Gesture::None {
             top2(&fused).0
@@ -200,6 +224,8 @@ impl Decider {
             frames: input.frames.clone(),
             fired: step.fired,
             stalled: false,
+            held_back,
+            motion: input.motion,
         }
     }
 
@@ -217,6 +243,8 @@ impl Decider {
             frames,
             fired: false,
             stalled: true,
+            held_back: None,
+            motion: 0.0,
         }
     }
 

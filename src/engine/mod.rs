@@ -10,6 +10,7 @@
 
 pub mod bench;
 mod decide;
+pub mod motion;
 pub mod trace;
 mod window;
 
@@ -24,6 +25,7 @@ use crate::keypoints::{Coverage, Frame, Layout, Normaliser, Part};
 use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, SequenceClassifier};
 
 pub use decide::{Decider, StepInput};
+use motion::MotionRing;
 use window::{FrameRing, Presence};
 
 /// Why the engine could not be built or could not run a step.
@@ -73,6 +75,10 @@ pub struct Decision {
     pub fired: bool,
     /// True when the stream has stalled: no decision can be made, the mission must fail safe.
     pub stalled: bool,
+    /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
+    pub held_back: Option<Gesture>,
+    /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
+    pub motion: f32,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -143,6 +149,7 @@ pub struct Engine {
     resolved: Resolved,
     decider: Decider,
     ring: FrameRing,
+    motion: MotionRing,
     frame_buf: Vec<f32>,
     window_buf: Vec<f32>,
     sttr_logits: Vec<f32>,
@@ -236,6 +243,7 @@ impl Engine {
             resolved,
             decider,
             ring: FrameRing::new(models.window_len, features),
+            motion: MotionRing::new(models.window_len),
             frame_buf: vec![0.0; features],
             window_buf: vec![0.0; models.window_len * features],
             sttr_logits: vec![0.0; sttr_classes],
@@ -337,6 +345,7 @@ impl Engine {
             let gap = t - last;
             if gap > self.config().stream.reset_after_gap_s {
                 self.ring.clear();
+                self.motion.clear();
                 self.decider.reset();
                 self.since_reset = 0;
                 self.stats.gap_resets += 1;
@@ -359,6 +368,9 @@ impl Engine {
         }
         self.ring.next_slot().copy_from_slice(&self.frame_buf);
         self.ring.commit(present);
+        // Measured on the frame as received (image coordinates, every part it has), whatever the
+        // model layout: the motion rule asks where the wrists are relative to the body.
+        self.motion.push(motion::body_wrists(frame));
         self.next_frame += 1;
         self.since_reset += 1;
 
@@ -401,6 +413,8 @@ impl Engine {
         let input = StepInput {
             sttr_logits: sttr_ran.then_some(&self.sttr_logits[..]),
             sttr_coverage: self.ring.any_share(),
+            real_frames: self.ring.real_frames(),
+            motion: self.motion.energy(),
             coverage: self.ring.coverage(),
             frames: self.frame_span(),
             t,
@@ -515,6 +529,7 @@ impl Engine {
     /// Forget the stream: window, MLP history, active gesture, clock. Stats and config stay.
     pub fn reset_stream(&mut self) {
         self.ring.clear();
+        self.motion.clear();
         self.decider.reset();
         self.last_t = None;
         self.stalled = false;

@@ -238,3 +238,186 @@ fn replaying_a_trace_reproduces_the_live_decisions() {
     let mut d = e.decider_for(&config()).unwrap();
     assert_eq!(trace.replay(&mut d, CLASSES), decided);
 }
+
+/// Logits peaked on one class.
+fn logits(g: Gesture) -> Vec<f32> {
+    let mut l = vec![0.0; CLASSES];
+    l[g.index()] = 8.0;
+    l
+}
+
+/// The gate as it was before it existed: every rule off.
+fn ungated(mut c: Config) -> Config {
+    c.gate.sttr_min_fill = 1e-6;
+    c.gate.dynamic_min_motion = 0.0;
+    c.gate.dynamic_needs_sttr = false;
+    c.gate.static_needs_mlp = false;
+    c.gate.static_sttr_veto = 1.0;
+    c
+}
+
+fn decider(c: &Config) -> Decider {
+    Decider::new(c, &c.resolve().unwrap(), (1.0, 1.0), CLASSES, CLASSES)
+}
+
+/// Steps of a trace through `decider`: per step the ST-TR's logits, the MLP's logits for the frame
+/// before it (`None`: no hand), the window's real frames and its motion. Returns the fires (step, class).
+fn fires(d: &mut Decider, steps: &[(Option<Gesture>, Option<Gesture>, usize, f32)]) -> Vec<(usize, Gesture)> {
+    let mut out = Vec::new();
+    for (i, &(sttr, mlp, real_frames, motion)) in steps.iter().enumerate() {
+        let m = mlp.map(logits);
+        d.push_mlp(m.as_deref());
+        let s = sttr.map(logits);
+        let dec = d.step(&StepInput {
+            sttr_logits: s.as_deref(),
+            sttr_coverage: real_frames as f32 / 60.0,
+            real_frames,
+            motion,
+            coverage: Coverage::default(),
+            frames: 0..1,
+            t: i as f64 / 30.0,
+        });
+        if dec.fired {
+            out.push((i, dec.gesture));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
+    // The bench video as the engine saw it: no hand, an ST-TR sure of RIGHT from the first step while
+    // the window fills one real frame a step from 20 (window.min_frames) to 60, the arm moving (so that
+    // only the fill rule is under test).
+    let steps: Vec<_> = (20..=60).map(|n| (Some(Gesture::Right), None, n, 0.5)).collect();
+    let mut c = Config::default();
+    // The shipped config's powers: a model alone speaks at full weight, however little of the window
+    // holds a diver.
+    c.fusion.confidence_power = 0.0;
+    c.fusion.coverage_power = 0.0;
+    let before = fires(&mut decider(&ungated(c.clone())), &steps);
+    assert_eq!(
+        before.first(),
+        Some(&(3, Gesture::Right)),
+        "fired at 23 real frames before"
+    );
+    let mut only_fill = ungated(c.clone());
+    only_fill.gate.sttr_min_fill = c.gate.sttr_min_fill;
+    let after = fires(&mut decider(&only_fill), &steps);
+    let need = (c.gate.sttr_min_fill * 60.0).ceil() as usize;
+    // Muted until `need` real frames, then it must hold for its `hold` steps.
+    let hold = c.resolve().unwrap().policy[Gesture::Right.index()].hold as usize;
+    assert_eq!(after, [(need - 20 + hold - 1, Gesture::Right)]);
+    // Detection gaps inside a full window count as missing too: a window of 40 real frames stays mute.
+    let gappy: Vec<_> = (0..40).map(|_| (Some(Gesture::Right), None, 40, 0.5)).collect();
+    assert!(!fires(&mut decider(&ungated(c.clone())), &gappy).is_empty());
+    assert!(fires(&mut decider(&only_fill), &gappy).is_empty());
+}
+
+#[test]
+fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
+    // LEN 8, fill 0.75: the ST-TR speaks from 6 real frames on.
+    let mut e = engine(config());
+    let sttr_at = |e: &mut Engine, f: &Frame, t: f64| e.push(f, t).unwrap().map(|d| d.sttr.0);
+    let okay = showing(Gesture::Okay);
+    let mut t = 0.0;
+    let mut seen = Vec::new();
+    for _ in 0..8 {
+        t += 1.0 / 30.0;
+        seen.extend(sttr_at(&mut e, &okay, t));
+    }
+    // Steps at 4, 6 and 8 frames: mute, then speaking.
+    assert_eq!(seen, [Gesture::None, Gesture::Okay, Gesture::Okay]);
+    // The diver lost for 3 s (a reset) and found again: mute until the window holds 6 frames again.
+    t += 3.0;
+    let mut seen = Vec::new();
+    for _ in 0..6 {
+        seen.extend(sttr_at(&mut e, &okay, t));
+        t += 1.0 / 30.0;
+    }
+    assert_eq!(e.stats().gap_resets, 1);
+    assert_eq!(seen, [Gesture::None, Gesture::Okay]);
+    // Lost for 3 frames only (no reset): 5 real frames of 8, mute again.
+    let empty = Frame::empty(Layout::Hands);
+    for _ in 0..3 {
+        sttr_at(&mut e, &empty, t);
+        t += 1.0 / 30.0;
+    }
+    let d = e.push(&okay, t).unwrap().expect("a step");
+    assert_eq!(d.sttr, (Gesture::None, 0.0), "{d:?}");
+}
+
+#[test]
+fn a_dynamic_sign_needs_arm_motion_and_the_sttr() {
+    let c = Config::default();
+    // ST-TR sure of RIGHT on a full window, no hand, the body still: fired before, not now.
+    let still: Vec<_> = (0..30).map(|_| (Some(Gesture::Right), None, 60, 0.02)).collect();
+    assert!(!fires(&mut decider(&ungated(c.clone())), &still).is_empty());
+    assert_eq!(fires(&mut decider(&c), &still), []);
+    // The arm moving: fires as before.
+    let moving: Vec<_> = still.iter().map(|s| (s.0, s.1, s.2, 0.4)).collect();
+    assert_eq!(
+        fires(&mut decider(&c), &moving),
+        fires(&mut decider(&ungated(c.clone())), &moving)
+    );
+    assert_eq!(fires(&mut decider(&c), &moving).len(), 1);
+    // The MLP alone naming a dynamic class, the ST-TR saying NONE: no dynamic command, however the arm
+    // moves.
+    let mlp_only: Vec<_> = (0..30)
+        .map(|_| (Some(Gesture::None), Some(Gesture::You), 60, 0.4))
+        .collect();
+    assert_eq!(fires(&mut decider(&c), &mlp_only), []);
+}
+
+#[test]
+fn a_static_sign_needs_the_hand_shape_and_a_window_that_allows_it() {
+    let mut c = Config::default();
+    // Weights that let the MLP carry a static class against an ST-TR sure of NONE (the shipped ones).
+    c.fusion.sttr_weight_static = 0.1;
+    c.fusion.confidence_power = 0.0;
+    c.fusion.coverage_power = 0.0;
+    // Hands at rest: the MLP reads ME, the ST-TR is sure nothing is signed. Fired before, not now.
+    let at_rest: Vec<_> = (0..30)
+        .map(|_| (Some(Gesture::None), Some(Gesture::Me), 60, 0.0))
+        .collect();
+    assert!(!fires(&mut decider(&ungated(c.clone())), &at_rest).is_empty());
+    assert_eq!(fires(&mut decider(&c), &at_rest), []);
+    // The ST-TR agreeing that a held sign is there: fires as before.
+    let shown: Vec<_> = (0..30)
+        .map(|_| (Some(Gesture::Me), Some(Gesture::Me), 60, 0.0))
+        .collect();
+    assert_eq!(fires(&mut decider(&c), &shown).len(), 1);
+    assert_eq!(
+        fires(&mut decider(&c), &shown),
+        fires(&mut decider(&ungated(c.clone())), &shown)
+    );
+    // No hand: the ST-TR alone cannot give a static command.
+    let no_hand: Vec<_> = (0..30).map(|_| (Some(Gesture::Me), None, 60, 0.0)).collect();
+    assert!(!fires(&mut decider(&ungated(c.clone())), &no_hand).is_empty());
+    assert_eq!(fires(&mut decider(&c), &no_hand), []);
+}
+
+#[test]
+fn stop_is_not_slower_while_the_window_fills() {
+    // The ST-TR reading the filling window as RIGHT, the MLP seeing the STOP hand from the start: STOP
+    // fires as early with the gate as without it, and is never held back once the window is full and
+    // the ST-TR sure of NONE.
+    let c = Config::default();
+    let filling: Vec<_> = (20..=60)
+        .map(|n| (Some(Gesture::Right), Some(Gesture::Stop), n, 0.0))
+        .collect();
+    let gated = fires(&mut decider(&c), &filling);
+    let before = fires(&mut decider(&ungated(c.clone())), &filling);
+    assert_eq!(gated.first().map(|f| f.1), Some(Gesture::Stop));
+    assert!(
+        before.first().is_none_or(|b| gated[0].0 <= b.0),
+        "gated {gated:?}, before {before:?}"
+    );
+    let idle_window: Vec<_> = (0..10)
+        .map(|_| (Some(Gesture::None), Some(Gesture::Stop), 60, 0.0))
+        .collect();
+    assert_eq!(
+        fires(&mut decider(&c), &idle_window),
+        fires(&mut decider(&ungated(c.clone())), &idle_window)
+    );
+}

@@ -86,9 +86,14 @@ impl FrameRing {
         }
     }
 
+    /// Frames of the window with any part detected: the real frames, not padding or detection gaps.
+    pub fn real_frames(&self) -> usize {
+        self.presences().filter(|p| p.iter().any(|x| *x)).count()
+    }
+
     /// Share of the whole window (padding counts as empty) with any part detected.
     pub fn any_share(&self) -> f32 {
-        self.presences().filter(|p| p.iter().any(|x| *x)).count() as f32 / self.len as f32
+        self.real_frames() as f32 / self.len as f32
     }
 }
 
@@ -173,7 +178,7 @@ mod tests {
         }
         r.copy_into(&mut out);
         assert_eq!(out, [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
-        assert_eq!(r.any_share(), 0.25);
+        assert_eq!((r.any_share(), r.real_frames()), (0.25, 1));
         for v in 3..=6 {
             r.next_slot().fill(v as f32);
             r.commit([true, false, true]);

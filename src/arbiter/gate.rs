@@ -1,0 +1,223 @@
+//! Joint rejection: the evidence a gesture other than STOP needs from the two recognisers together,
+//! besides its fused probability (docs/arbiter.md, "Joint rejection").
+//!
+//! - A **dynamic** gesture needs the ST-TR to rank it first (the window shows that movement) and the
+//!   window to show the wrists moving against the body (`engine::motion`): a person standing still
+//!   cannot sign RIGHT, however the camera moves.
+//! - A **static** gesture needs the MLP to rank it first (the hand shape is there, in enough recent
+//!   frames) and the ST-TR not to be sure that the window holds no held sign (`None` and the dynamic
+//!   classes together above `static_sttr_veto`).
+//! - **STOP** is exempt: it keeps the fast, level-triggered path of the policy, so that nothing here can
+//!   make the safety command harder to give than `config::check_chain` proves it is.
+//!
+//! A gesture that fails is *held back*: its fused probability moves to `None` before the policy sees
+//! the distribution, so it can neither become a candidate nor keep an active showing engaged.
+
+use crate::config::GateConfig;
+use crate::gesture::{Gesture, Kind};
+
+use super::{CLASSES, top2};
+
+const NONE: usize = Gesture::None as usize;
+const STOP: usize = Gesture::Stop as usize;
+
+/// What the two recognisers showed at one step, besides the fused distribution.
+#[derive(Debug, Clone, Copy)]
+pub struct Joint<'a> {
+    /// The ST-TR's calibrated distribution, when it had its say this step.
+    pub sttr: Option<&'a [f32; CLASSES]>,
+    /// The MLP's pooled distribution, when it had its say this step.
+    pub mlp: Option<&'a [f32; CLASSES]>,
+    /// Body-centred wrist motion over the window (body lengths).
+    pub motion: f32,
+}
+
+/// The joint rule with its config and class kinds resolved.
+#[derive(Debug, Clone)]
+pub struct Gate {
+    cfg: GateConfig,
+    kinds: [Kind; CLASSES],
+}
+
+/// Index of the largest gesture entry (`None` left out): the class a recogniser names.
+fn named(p: &[f32; CLASSES], include_none: bool) -> usize {
+    if include_none {
+        top2(p).0
+    } else {
+        top2(&p[..NONE]).0
+    }
+}
+
+impl Gate {
+    pub fn new(cfg: &GateConfig, kinds: &[Kind; CLASSES]) -> Gate {
+        Gate {
+            cfg: cfg.clone(),
+            kinds: *kinds,
+        }
+    }
+
+    /// Whether class `c` has the joint evidence it needs (always true for STOP and `None`).
+    pub fn allows(&self, c: usize, j: &Joint) -> bool {
+        if c == STOP || c == NONE {
+            return true;
+        }
+        match self.kinds[c] {
+            Kind::Dynamic => {
+                let sttr_names = j.sttr.is_some_and(|s| named(s, true) == c);
+                (!self.cfg.dynamic_needs_sttr || sttr_names) && j.motion >= self.cfg.dynamic_min_motion
+            }
+            Kind::Static => {
+                let mlp_names = j.mlp.is_some_and(|m| named(m, true) == c);
+                let against = j.sttr.map_or(0.0, |s| {
+                    s.iter()
+                        .enumerate()
+                        .filter(|&(k, _)| k == NONE || self.kinds[k] == Kind::Dynamic)
+                        .map(|(_, v)| v)
+                        .sum::<f32>()
+                });
+                (!self.cfg.static_needs_mlp || mlp_names)
+                    && (against <= self.cfg.static_sttr_veto || self.cfg.static_sttr_veto >= 1.0)
+            }
+        }
+    }
+
+    /// Hold back every class of `fused` without its joint evidence (module docs). Returns the fused top
+    /// gesture when it was held back, for the decision's report.
+    pub fn apply(&self, j: &Joint, fused: &mut [f32; CLASSES]) -> Option<Gesture> {
+        let before = named(fused, false);
+        let mut moved = 0.0;
+        for (c, q) in fused.iter_mut().enumerate().take(NONE) {
+            if !self.allows(c, j) {
+                moved += *q;
+                *q = 0.0;
+            }
+        }
+        fused[NONE] += moved;
+        (fused[before] == 0.0 && moved > 0.0).then(|| Gesture::ALL[before])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn peaked(c: Gesture, p: f32) -> [f32; CLASSES] {
+        let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+        v[c.index()] = p;
+        v
+    }
+
+    fn gate() -> Gate {
+        let c = Config::default();
+        Gate::new(&c.gate, &c.resolve().unwrap().kinds)
+    }
+
+    #[test]
+    fn a_dynamic_sign_needs_the_sttr_and_arm_motion() {
+        let g = gate();
+        let right = Gesture::Right.index();
+        let s = peaked(Gesture::Right, 0.98);
+        // The case the bench video showed: ST-TR sure of RIGHT, no hand for the MLP, the body still.
+        let still = Joint {
+            sttr: Some(&s),
+            mlp: None,
+            motion: 0.01,
+        };
+        assert!(!g.allows(right, &still));
+        let mut q = s;
+        assert_eq!(g.apply(&still, &mut q), Some(Gesture::Right));
+        assert_eq!(q[right], 0.0);
+        assert!((q.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert_eq!(top2(&q).0, Gesture::None.index());
+        // The same with the arm moving fires as before.
+        let moving = Joint { motion: 0.4, ..still };
+        assert!(g.allows(right, &moving));
+        let mut q = s;
+        assert_eq!(g.apply(&moving, &mut q), None);
+        // RIGHT keeps its probability; the classes nobody showed evidence for lose theirs to NONE.
+        assert_eq!(q[right], s[right]);
+        assert_eq!(q[Gesture::Left.index()], 0.0);
+        // Motion without the ST-TR naming the sign: the MLP alone cannot give a dynamic command.
+        let m = peaked(Gesture::Right, 0.9);
+        let other = peaked(Gesture::You, 0.6);
+        for sttr in [None, Some(&other)] {
+            let j = Joint {
+                sttr,
+                mlp: Some(&m),
+                motion: 0.4,
+            };
+            assert!(!g.allows(right, &j), "{sttr:?}");
+        }
+    }
+
+    #[test]
+    fn a_static_sign_needs_the_hand_shape_and_a_window_that_does_not_rule_it_out() {
+        let g = gate();
+        let me = Gesture::Me.index();
+        let shape = peaked(Gesture::Me, 0.7);
+        let agree = peaked(Gesture::Me, 0.6);
+        let ok = Joint {
+            sttr: Some(&agree),
+            mlp: Some(&shape),
+            motion: 0.0,
+        };
+        assert!(g.allows(me, &ok));
+        // No hand (the MLP silent) or another hand shape: held back.
+        assert!(!g.allows(me, &Joint { mlp: None, ..ok }));
+        let level = peaked(Gesture::Level, 0.7);
+        assert!(!g.allows(
+            me,
+            &Joint {
+                mlp: Some(&level),
+                ..ok
+            }
+        ));
+        // Hands at rest: the ST-TR sure that nothing is signed.
+        let idle = peaked(Gesture::None, 0.97);
+        assert!(!g.allows(
+            me,
+            &Joint {
+                sttr: Some(&idle),
+                ..ok
+            }
+        ));
+        // An ST-TR that has not spoken yet (window still filling) does not veto.
+        assert!(g.allows(me, &Joint { sttr: None, ..ok }));
+    }
+
+    #[test]
+    fn stop_is_never_held_back() {
+        let g = gate();
+        let idle = peaked(Gesture::None, 0.999);
+        let j = Joint {
+            sttr: Some(&idle),
+            mlp: None,
+            motion: 0.0,
+        };
+        assert!(g.allows(Gesture::Stop.index(), &j));
+        let mut q = peaked(Gesture::Stop, 0.8);
+        let before = q;
+        assert_eq!(g.apply(&j, &mut q), None);
+        assert_eq!(q[Gesture::Stop.index()], before[Gesture::Stop.index()]);
+    }
+
+    #[test]
+    fn the_rules_can_be_turned_off() {
+        let mut c = Config::default();
+        c.gate.dynamic_min_motion = 0.0;
+        c.gate.dynamic_needs_sttr = false;
+        c.gate.static_needs_mlp = false;
+        c.gate.static_sttr_veto = 1.0;
+        let g = Gate::new(&c.gate, &c.resolve().unwrap().kinds);
+        let idle = peaked(Gesture::None, 0.999);
+        let j = Joint {
+            sttr: Some(&idle),
+            mlp: None,
+            motion: 0.0,
+        };
+        for c in Gesture::SDG11 {
+            assert!(g.allows(c.index(), &j), "{c}");
+        }
+    }
+}

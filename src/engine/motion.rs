@@ -1,0 +1,218 @@
+//! Body-centred arm motion over the window: how far the diver's wrists move relative to her own body.
+//!
+//! A dynamic sign is a movement of the hand or arm against the body. Camera motion (pan, zoom, roll,
+//! shake, an orbit around the diver) and the diver drifting or turning in the water move the whole body
+//! in the picture instead; measured in the body's own frame, that motion cancels. Each frame with a pose
+//! places both wrists in a frame centred on the shoulder midpoint, turned so that the body's "down"
+//! (shoulders to hips) is its y axis and scaled by a body length that turning away does not shorten (the
+//! larger of the shoulder width and the torso length in shoulder widths, as `Frame::body_scale` reads
+//! distance). The window's motion is the larger of the two wrists' spread (root mean square distance
+//! from their mean position) over the frames that placed them, in body lengths.
+//!
+//! Frames without a pose carry no evidence and are skipped, so padding and detection gaps never read as
+//! movement; a wrist MediaPipe placed outside the picture is guesswork and is skipped too.
+
+use crate::keypoints::layout::pose;
+use crate::keypoints::normalise::ASPECT;
+use crate::keypoints::{Frame, Part};
+
+/// Mean torso length over mean shoulder width of an adult diver (`keypoints::diver`'s 0.50 m / 0.38 m):
+/// a torso length in shoulder widths.
+const TORSO_IN_SHOULDERS: f32 = 0.38 / 0.50;
+/// Body lengths below this (image widths) are degenerate detections.
+const MIN_SCALE: f32 = 1e-3;
+
+/// The two wrists in the body frame of one frame (`None`: no pose, or the wrist lies outside the image).
+pub type Wrists = [Option<[f32; 2]>; 2];
+
+/// Both wrists of `frame` in its body frame (module docs); `None` without a usable pose.
+pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
+    let at = |l: usize| {
+        frame
+            .landmark(Part::Pose, l)
+            .filter(|p| p[0].is_finite() && p[1].is_finite())
+            .map(|p| [p[0], p[1] * ASPECT])
+    };
+    let inside = |l: usize| {
+        frame
+            .landmark(Part::Pose, l)
+            .filter(|p| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]))
+            .map(|p| [p[0], p[1] * ASPECT])
+    };
+    let (ls, rs) = (at(pose::LEFT_SHOULDER)?, at(pose::RIGHT_SHOULDER)?);
+    let (lh, rh) = (at(pose::LEFT_HIP)?, at(pose::RIGHT_HIP)?);
+    let mid = |a: [f32; 2], b: [f32; 2]| [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+    let (shoulders, hips) = (mid(ls, rs), mid(lh, rh));
+    let across = [ls[0] - rs[0], ls[1] - rs[1]];
+    let torso = [hips[0] - shoulders[0], hips[1] - shoulders[1]];
+    // "Down" from both cues: the shoulder line turned a quarter (sign chosen to agree with the torso),
+    // plus the torso itself, each weighted by its length, so that either alone still orients the frame.
+    let mut perp = [-across[1], across[0]];
+    if perp[0] * torso[0] + perp[1] * torso[1] < 0.0 {
+        perp = [-perp[0], -perp[1]];
+    }
+    let down = [perp[0] + torso[0], perp[1] + torso[1]];
+    let down_len = down[0].hypot(down[1]);
+    let scale = across[0]
+        .hypot(across[1])
+        .max(torso[0].hypot(torso[1]) * TORSO_IN_SHOULDERS);
+    if !(scale.is_finite() && scale >= MIN_SCALE && down_len.is_finite() && down_len >= MIN_SCALE) {
+        return None;
+    }
+    // Rotate so that `down` becomes +y: y' = p . d, x' = p . (d turned back a quarter).
+    let (dx, dy) = (down[0] / down_len, down[1] / down_len);
+    let place = |p: [f32; 2]| {
+        let (x, y) = (p[0] - shoulders[0], p[1] - shoulders[1]);
+        [(x * dy - y * dx) / scale, (x * dx + y * dy) / scale]
+    };
+    Some([
+        inside(pose::LEFT_WRIST).map(place),
+        inside(pose::RIGHT_WRIST).map(place),
+    ])
+}
+
+/// The wrists of the window's frames, oldest first, beside the window's frame ring (same capacity, same
+/// resets). Pushing never allocates.
+#[derive(Debug, Clone)]
+pub struct MotionRing {
+    slots: Vec<Option<Wrists>>,
+    head: usize,
+    filled: usize,
+}
+
+impl MotionRing {
+    pub fn new(len: usize) -> MotionRing {
+        MotionRing {
+            slots: vec![None; len.max(1)],
+            head: 0,
+            filled: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.head = 0;
+        self.filled = 0;
+    }
+
+    pub fn push(&mut self, wrists: Option<Wrists>) {
+        self.slots[self.head] = wrists;
+        self.head = (self.head + 1) % self.slots.len();
+        self.filled = (self.filled + 1).min(self.slots.len());
+    }
+
+    /// The window's body-centred wrist motion in body lengths (module docs); 0 when no wrist was placed
+    /// in two frames.
+    pub fn energy(&self) -> f32 {
+        (0..2).map(|w| self.spread(w)).fold(0.0, f32::max)
+    }
+
+    fn spread(&self, wrist: usize) -> f32 {
+        let points = || {
+            self.slots
+                .iter()
+                .take(self.filled)
+                .filter_map(move |s| s.and_then(|s| s[wrist]))
+        };
+        let n = points().count();
+        if n < 2 {
+            return 0.0;
+        }
+        let (sx, sy) = points().fold((0.0f64, 0.0f64), |(x, y), p| (x + p[0] as f64, y + p[1] as f64));
+        let (mx, my) = (sx / n as f64, sy / n as f64);
+        let ss: f64 = points()
+            .map(|p| (p[0] as f64 - mx).powi(2) + (p[1] as f64 - my).powi(2))
+            .sum();
+        (ss / n as f64).sqrt() as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keypoints::Layout;
+
+    /// A standing diver in image coordinates, wrists at `(lw, rw)` in body lengths from the shoulder
+    /// midpoint (x to the diver's left, y down), seen through a camera that moves her by `(dx, dy)`,
+    /// scales her by `k` and rolls the picture by `roll` radians about her shoulder midpoint.
+    fn diver(lw: [f32; 2], rw: [f32; 2], dx: f32, dy: f32, k: f32, roll: f32) -> Frame {
+        let mut pose = vec![0.0f32; 99];
+        let width = 0.12 * k;
+        let (c, s) = (roll.cos(), roll.sin());
+        let centre = [0.5 + dx, 0.3 * ASPECT + dy];
+        let mut put = |l: usize, body: [f32; 2]| {
+            let (x, y) = (body[0] * width, body[1] * width);
+            let (x, y) = (x * c - y * s, x * s + y * c);
+            pose[l * 3] = centre[0] + x;
+            pose[l * 3 + 1] = (centre[1] + y) / ASPECT;
+        };
+        put(pose::LEFT_SHOULDER, [0.5, 0.0]);
+        put(pose::RIGHT_SHOULDER, [-0.5, 0.0]);
+        put(pose::LEFT_HIP, [0.3, 1.3]);
+        put(pose::RIGHT_HIP, [-0.3, 1.3]);
+        put(pose::LEFT_WRIST, lw);
+        put(pose::RIGHT_WRIST, rw);
+        let mut f = Frame::empty(Layout::Holistic);
+        f.set_part(Part::Pose, &pose);
+        f
+    }
+
+    fn energy(frames: impl Iterator<Item = Frame>) -> f32 {
+        let mut r = MotionRing::new(60);
+        for f in frames {
+            r.push(body_wrists(&f));
+        }
+        r.energy()
+    }
+
+    #[test]
+    fn camera_motion_of_a_still_diver_is_no_motion() {
+        let still = ([0.2, 0.8], [-0.2, 0.8]);
+        let e = energy((0..60).map(|i| {
+            let t = i as f32 / 60.0;
+            // Pan, zoom, roll and shake at once.
+            let shake = ((i * 7919) % 13) as f32 / 13.0 - 0.5;
+            diver(
+                still.0,
+                still.1,
+                0.2 * t + 0.01 * shake,
+                -0.05 * t,
+                1.0 + 0.8 * t,
+                0.5 * (6.0 * t).sin() + 0.05 * shake,
+            )
+        }));
+        assert!(e < 1e-4, "camera motion read as arm motion: {e}");
+    }
+
+    #[test]
+    fn an_arm_sweep_is_motion_whatever_the_camera_does() {
+        let e = energy((0..60).map(|i| {
+            let a = (i as f32 / 60.0 * std::f32::consts::TAU).sin();
+            diver([1.0 + 0.6 * a, 0.0], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.3)
+        }));
+        // A sine of amplitude 0.6 has an RMS spread of 0.6 / sqrt 2.
+        assert!((e - 0.6 / 2f32.sqrt()).abs() < 0.02, "{e}");
+    }
+
+    #[test]
+    fn frames_without_a_pose_and_wrists_outside_the_picture_are_no_evidence() {
+        let mut r = MotionRing::new(10);
+        for i in 0..10 {
+            // A still diver between empty frames (padding, detection gaps).
+            if i % 2 == 0 {
+                r.push(body_wrists(&diver([0.2, 0.8], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.0)));
+            } else {
+                r.push(body_wrists(&Frame::empty(Layout::Holistic)));
+            }
+        }
+        assert!(r.energy() < 1e-5, "{}", r.energy());
+        // A wrist guessed below the picture, jumping about, counts for nothing.
+        let mut r = MotionRing::new(10);
+        for i in 0..10 {
+            let y = if i % 2 == 0 { 40.0 } else { 60.0 };
+            r.push(body_wrists(&diver([0.2, y], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.0)));
+        }
+        assert!(r.energy() < 1e-5, "{}", r.energy());
+        r.clear();
+        assert_eq!(r.energy(), 0.0);
+    }
+}
