@@ -10,8 +10,9 @@
 //! - **STOP** is exempt: it keeps the fast, level-triggered path of the policy, so that nothing here can
 //!   make the safety command harder to give than `config::check_chain` proves it is.
 //!
-//! A gesture that fails is *held back*: its fused probability moves to `None` before the policy sees
-//! the distribution, so it can neither become a candidate nor keep an active showing engaged.
+//! A gesture that fails is *held back*: its fused probability is set to 0 before the policy sees the
+//! distribution, so it can neither become a candidate nor keep an active gesture engaged, and no other
+//! class gains from it (nothing is renormalised, so STOP's lead over its runner-up can only grow).
 
 use crate::config::GateConfig;
 use crate::gesture::{Gesture, Kind};
@@ -81,19 +82,22 @@ impl Gate {
         }
     }
 
-    /// Hold back every class of `fused` without its joint evidence (module docs). Returns the fused top
-    /// gesture when it was held back, for the decision's report.
+    /// Hold back every class of `fused` without its joint evidence (module docs): its probability is set
+    /// to 0. Nothing is renormalised, so no other class gains from it, and the lead of STOP (never held
+    /// back) over its runner-up can only grow. Returns the fused top gesture when it was held back, for
+    /// the decision's report.
     pub fn apply(&self, j: &Joint, fused: &mut [f32; CLASSES]) -> Option<Gesture> {
         let before = named(fused, false);
-        let mut moved = 0.0;
+        let mut held = None;
         for (c, q) in fused.iter_mut().enumerate().take(NONE) {
             if !self.allows(c, j) {
-                moved += *q;
+                if c == before && *q > 0.0 {
+                    held = Some(Gesture::ALL[c]);
+                }
                 *q = 0.0;
             }
         }
-        fused[NONE] += moved;
-        (fused[before] == 0.0 && moved > 0.0).then(|| Gesture::ALL[before])
+        held
     }
 }
 
@@ -128,8 +132,7 @@ mod tests {
         let mut q = s;
         assert_eq!(g.apply(&still, &mut q), Some(Gesture::Right));
         assert_eq!(q[right], 0.0);
-        assert!((q.iter().sum::<f32>() - 1.0).abs() < 1e-5);
-        assert_eq!(top2(&q).0, Gesture::None.index());
+        assert!(q.iter().all(|v| *v < 0.01), "{q:?}");
         // The same with the arm moving fires as before.
         let moving = Joint { motion: 0.4, ..still };
         assert!(g.allows(right, &moving));

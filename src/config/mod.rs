@@ -201,14 +201,17 @@ pub struct FusionConfig {
 
 /// What the two recognisers must show together before a gesture other than STOP may become a
 /// candidate, besides its fused probability (docs/arbiter.md, "Joint rejection"). A gesture that fails
-/// is held back: its fused probability goes to `None` before the policy sees it.
+/// is held back: its fused probability is set to 0 before the policy sees it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GateConfig {
-    /// Share of the window's frames that must be real (with any keypoints; not the padding of a window
-    /// still filling after a start or a reset, not detection gaps) before the ST-TR has a say. Until
-    /// then the MLP decides alone. Applies to every class.
+    /// Share of the window that must have arrived since the stream's start or the last reset (a gap
+    /// longer than `stream.reset_after_gap_s`) before the ST-TR has a say: the rest would be padding.
+    /// Until then the MLP decides alone. Applies to every class.
     pub sttr_min_fill: f32,
+    /// Share of the window's frames that must be real (with any keypoints: not detection gaps) for the
+    /// ST-TR to have a say. Applies to every class.
+    pub sttr_min_real: f32,
     /// Body-centred wrist motion over the window (root mean square spread, in body lengths) a dynamic
     /// gesture needs; camera motion and a diver drifting as a whole do not count. 0 turns it off.
     pub dynamic_min_motion: f32,
@@ -313,7 +316,8 @@ impl Default for FusionConfig {
 impl Default for GateConfig {
     fn default() -> Self {
         GateConfig {
-            sttr_min_fill: 0.75,
+            sttr_min_fill: 1.0,
+            sttr_min_real: 0.75,
             dynamic_min_motion: 0.1,
             dynamic_needs_sttr: true,
             static_needs_mlp: true,

@@ -117,11 +117,16 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("fusion.mlp_min_usable", f.mlp_min_usable, 1, f.mlp_span)?;
 
     let g = &c.gate;
-    if !(g.sttr_min_fill > 0.0 && g.sttr_min_fill <= 1.0) {
-        return Err(ConfigError::invalid(
-            "gate.sttr_min_fill",
-            format!("is {}, expected a share of the window in (0, 1]", g.sttr_min_fill),
-        ));
+    for (key, v) in [
+        ("gate.sttr_min_fill", g.sttr_min_fill),
+        ("gate.sttr_min_real", g.sttr_min_real),
+    ] {
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(ConfigError::invalid(
+                key,
+                format!("is {v}, expected a share of the window in (0, 1]"),
+            ));
+        }
     }
     check("gate.dynamic_min_motion", g.dynamic_min_motion, 0.0, 10.0)?;
     check("gate.static_sttr_veto", g.static_sttr_veto, 0.5, 1.0)?;

@@ -31,6 +31,8 @@ pub struct StepInput<'a> {
     pub sttr_logits: Option<&'a [f32]>,
     /// Share of the window with any keypoints.
     pub sttr_coverage: f32,
+    /// Frames the window holds (received since the start or the last reset; the rest is padding).
+    pub filled: usize,
     /// Frames of the window with any keypoints (not padding, not detection gaps).
     pub real_frames: usize,
     /// Body-centred wrist motion over the window (`engine::motion`, body lengths).
@@ -181,12 +183,13 @@ impl Decider {
         out
     }
 
-    /// Whether a window with `real_frames` real frames is full enough for the ST-TR to have a say: a
-    /// window still filling after a start or a reset, or one with long detection gaps, would show the
-    /// model padding followed by a body, which it reads as a movement.
-    pub fn sttr_may_speak(&self, real_frames: usize) -> bool {
-        let need = (self.config.gate.sttr_min_fill * self.config.window.len as f32).ceil() as usize;
-        real_frames >= need.max(1)
+    /// Whether a window holding `filled` frames, `real_frames` of them with keypoints, is full enough
+    /// for the ST-TR to have a say: a window still filling after a start or a reset, or one with long
+    /// detection gaps, shows the model empty frames and then a body, which it reads as a movement.
+    pub fn sttr_may_speak(&self, filled: usize, real_frames: usize) -> bool {
+        let g = &self.config.gate;
+        let need = |share: f32| ((share * self.config.window.len as f32).ceil() as usize).max(1);
+        filled >= need(g.sttr_min_fill) && real_frames >= need(g.sttr_min_real)
     }
 
     /// One decision step over the MLP history and this step's ST-TR logits.
@@ -196,7 +199,7 @@ impl Decider {
         let mlp_cov = pooled.as_ref().map_or(0.0, |(_, n)| *n as f32 / span as f32);
         let sttr = input
             .sttr_logits
-            .filter(|_| self.sttr_may_speak(input.real_frames))
+            .filter(|_| self.sttr_may_speak(input.filled, input.real_frames))
             .map(|l| self.sttr_probs(l));
         let mlp = pooled.map(|(p, _)| p);
         let mut fused = self.fuse(sttr.as_ref(), input.sttr_coverage, mlp.as_ref(), mlp_cov);

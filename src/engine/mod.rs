@@ -413,6 +413,7 @@ impl Engine {
         let input = StepInput {
             sttr_logits: sttr_ran.then_some(&self.sttr_logits[..]),
             sttr_coverage: self.ring.any_share(),
+            filled: self.ring.filled(),
             real_frames: self.ring.real_frames(),
             motion: self.motion.energy(),
             coverage: self.ring.coverage(),

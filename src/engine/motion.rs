@@ -9,8 +9,11 @@
 //! distance). The window's motion is the larger of the two wrists' spread (root mean square distance
 //! from their mean position) over the frames that placed them, in body lengths.
 //!
-//! Frames without a pose carry no evidence and are skipped, so padding and detection gaps never read as
-//! movement; a wrist MediaPipe placed outside the picture is guesswork and is skipped too.
+//! A wrist is the hand model's wrist landmark, in frames where that hand was detected: the pose model
+//! places wrists it cannot see by guesswork (an arm out of the picture or behind the body), and its
+//! guesses jitter by more than a still arm moves. Frames without a pose or without the hand carry no
+//! evidence and are skipped, so padding and detection gaps never read as movement, and a wrist placed
+//! in fewer than [`MIN_PLACED`] frames of the window counts as still.
 
 use crate::keypoints::layout::pose;
 use crate::keypoints::normalise::ASPECT;
@@ -21,6 +24,9 @@ use crate::keypoints::{Frame, Part};
 const TORSO_IN_SHOULDERS: f32 = 0.38 / 0.50;
 /// Body lengths below this (image widths) are degenerate detections.
 const MIN_SCALE: f32 = 1e-3;
+/// Fewest frames of the window a wrist must be placed in for its spread to mean anything (a quarter
+/// second at 30 FPS).
+pub const MIN_PLACED: usize = 8;
 
 /// The two wrists in the body frame of one frame (`None`: no pose, or the wrist lies outside the image).
 pub type Wrists = [Option<[f32; 2]>; 2];
@@ -33,9 +39,9 @@ pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
             .filter(|p| p[0].is_finite() && p[1].is_finite())
             .map(|p| [p[0], p[1] * ASPECT])
     };
-    let inside = |l: usize| {
+    let wrist = |hand: Part| {
         frame
-            .landmark(Part::Pose, l)
+            .landmark(hand, 0)
             .filter(|p| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]))
             .map(|p| [p[0], p[1] * ASPECT])
     };
@@ -66,8 +72,8 @@ pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
         [(x * dy - y * dx) / scale, (x * dx + y * dy) / scale]
     };
     Some([
-        inside(pose::LEFT_WRIST).map(place),
-        inside(pose::RIGHT_WRIST).map(place),
+        wrist(Part::LeftHand).map(place),
+        wrist(Part::RightHand).map(place),
     ])
 }
 
@@ -101,7 +107,7 @@ impl MotionRing {
     }
 
     /// The window's body-centred wrist motion in body lengths (module docs); 0 when no wrist was placed
-    /// in two frames.
+    /// in [`MIN_PLACED`] frames.
     pub fn energy(&self) -> f32 {
         (0..2).map(|w| self.spread(w)).fold(0.0, f32::max)
     }
@@ -114,7 +120,7 @@ impl MotionRing {
                 .filter_map(move |s| s.and_then(|s| s[wrist]))
         };
         let n = points().count();
-        if n < 2 {
+        if n < MIN_PLACED {
             return 0.0;
         }
         let (sx, sy) = points().fold((0.0f64, 0.0f64), |(x, y), p| (x + p[0] as f64, y + p[1] as f64));
@@ -152,6 +158,17 @@ mod tests {
         put(pose::LEFT_WRIST, lw);
         put(pose::RIGHT_WRIST, rw);
         let mut f = Frame::empty(Layout::Holistic);
+        // Each hand: its wrist where the pose puts it, the rest of the hand beside it.
+        for (part, l) in [
+            (Part::LeftHand, pose::LEFT_WRIST),
+            (Part::RightHand, pose::RIGHT_WRIST),
+        ] {
+            let at = [pose[l * 3], pose[l * 3 + 1], 0.0];
+            let hand: Vec<f32> = (0..21)
+                .flat_map(|k| [at[0] + 0.001 * k as f32, at[1], at[2]])
+                .collect();
+            f.set_part(part, &hand);
+        }
         f.set_part(Part::Pose, &pose);
         f
     }
@@ -195,8 +212,8 @@ mod tests {
 
     #[test]
     fn frames_without_a_pose_and_wrists_outside_the_picture_are_no_evidence() {
-        let mut r = MotionRing::new(10);
-        for i in 0..10 {
+        let mut r = MotionRing::new(20);
+        for i in 0..20 {
             // A still diver between empty frames (padding, detection gaps).
             if i % 2 == 0 {
                 r.push(body_wrists(&diver([0.2, 0.8], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.0)));
@@ -205,13 +222,33 @@ mod tests {
             }
         }
         assert!(r.energy() < 1e-5, "{}", r.energy());
-        // A wrist guessed below the picture, jumping about, counts for nothing.
-        let mut r = MotionRing::new(10);
-        for i in 0..10 {
+        // A wrist below the picture, jumping about, counts for nothing; so does a pose wrist without its
+        // hand (the pose model's guess), and a wrist placed in too few frames.
+        let mut r = MotionRing::new(20);
+        for i in 0..20 {
             let y = if i % 2 == 0 { 40.0 } else { 60.0 };
             r.push(body_wrists(&diver([0.2, y], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.0)));
         }
         assert!(r.energy() < 1e-5, "{}", r.energy());
+        let mut r = MotionRing::new(20);
+        for i in 0..20 {
+            let mut f = diver([0.2 + 0.5 * (i % 2) as f32, 0.8], [-0.2, 0.8], 0.0, 0.0, 1.0, 0.0);
+            f.clear_part(Part::LeftHand);
+            r.push(body_wrists(&f));
+        }
+        assert!(r.energy() < 1e-5, "{}", r.energy());
+        let mut r = MotionRing::new(20);
+        for i in 0..MIN_PLACED - 1 {
+            r.push(body_wrists(&diver(
+                [0.2 + 0.5 * (i % 2) as f32, 0.8],
+                [-0.2, 0.8],
+                0.0,
+                0.0,
+                1.0,
+                0.0,
+            )));
+        }
+        assert_eq!(r.energy(), 0.0);
         r.clear();
         assert_eq!(r.energy(), 0.0);
     }

@@ -109,7 +109,11 @@ fn steps_follow_min_frames_and_stride() {
 
 #[test]
 fn consistent_evidence_fires_once_and_reports_both_models() {
-    let mut e = engine(config());
+    // The ST-TR speaks from the first step (half the window real), so that the fire has both models.
+    let mut c = config();
+    c.gate.sttr_min_fill = 0.5;
+    c.gate.sttr_min_real = 0.5;
+    let mut e = engine(c);
     let decisions: Vec<Decision> = (0..40)
         .filter_map(|i| e.push(&showing(Gesture::Stop), i as f64 / 30.0).unwrap())
         .collect();
@@ -249,6 +253,7 @@ fn logits(g: Gesture) -> Vec<f32> {
 /// The gate as it was before it existed: every rule off.
 fn ungated(mut c: Config) -> Config {
     c.gate.sttr_min_fill = 1e-6;
+    c.gate.sttr_min_real = 1e-6;
     c.gate.dynamic_min_motion = 0.0;
     c.gate.dynamic_needs_sttr = false;
     c.gate.static_needs_mlp = false;
@@ -260,17 +265,21 @@ fn decider(c: &Config) -> Decider {
     Decider::new(c, &c.resolve().unwrap(), (1.0, 1.0), CLASSES, CLASSES)
 }
 
-/// Steps of a trace through `decider`: per step the ST-TR's logits, the MLP's logits for the frame
-/// before it (`None`: no hand), the window's real frames and its motion. Returns the fires (step, class).
-fn fires(d: &mut Decider, steps: &[(Option<Gesture>, Option<Gesture>, usize, f32)]) -> Vec<(usize, Gesture)> {
+/// One step of a trace: the ST-TR's top class, the MLP's for the frame before it (`None`: no hand),
+/// the frames the window holds, how many of them are real, and the window's motion.
+type TraceStep = (Option<Gesture>, Option<Gesture>, usize, usize, f32);
+
+/// The fires (step, class) of a trace through `decider`.
+fn fires(d: &mut Decider, steps: &[TraceStep]) -> Vec<(usize, Gesture)> {
     let mut out = Vec::new();
-    for (i, &(sttr, mlp, real_frames, motion)) in steps.iter().enumerate() {
+    for (i, &(sttr, mlp, filled, real_frames, motion)) in steps.iter().enumerate() {
         let m = mlp.map(logits);
         d.push_mlp(m.as_deref());
         let s = sttr.map(logits);
         let dec = d.step(&StepInput {
             sttr_logits: s.as_deref(),
             sttr_coverage: real_frames as f32 / 60.0,
+            filled,
             real_frames,
             motion,
             coverage: Coverage::default(),
@@ -287,9 +296,11 @@ fn fires(d: &mut Decider, steps: &[(Option<Gesture>, Option<Gesture>, usize, f32
 #[test]
 fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     // The bench video as the engine saw it: no hand, an ST-TR sure of RIGHT from the first step while
-    // the window fills one real frame a step from 20 (window.min_frames) to 60, the arm moving (so that
-    // only the fill rule is under test).
-    let steps: Vec<_> = (20..=60).map(|n| (Some(Gesture::Right), None, n, 0.5)).collect();
+    // the window fills one real frame a step from 20 (window.min_frames) to 60, then stays full, the arm
+    // moving (so that only the fill rule is under test).
+    let steps: Vec<_> = (20..=70)
+        .map(|n: usize| (Some(Gesture::Right), None, n.min(60), n.min(60), 0.5))
+        .collect();
     let mut c = Config::default();
     // The shipped config's powers: a model alone speaks at full weight, however little of the window
     // holds a diver.
@@ -303,20 +314,23 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     );
     let mut only_fill = ungated(c.clone());
     only_fill.gate.sttr_min_fill = c.gate.sttr_min_fill;
+    only_fill.gate.sttr_min_real = c.gate.sttr_min_real;
     let after = fires(&mut decider(&only_fill), &steps);
     let need = (c.gate.sttr_min_fill * 60.0).ceil() as usize;
     // Muted until `need` real frames, then it must hold for its `hold` steps.
     let hold = c.resolve().unwrap().policy[Gesture::Right.index()].hold as usize;
     assert_eq!(after, [(need - 20 + hold - 1, Gesture::Right)]);
     // Detection gaps inside a full window count as missing too: a window of 40 real frames stays mute.
-    let gappy: Vec<_> = (0..40).map(|_| (Some(Gesture::Right), None, 40, 0.5)).collect();
+    let gappy: Vec<_> = (0..40)
+        .map(|_| (Some(Gesture::Right), None, 60, 40, 0.5))
+        .collect();
     assert!(!fires(&mut decider(&ungated(c.clone())), &gappy).is_empty());
     assert!(fires(&mut decider(&only_fill), &gappy).is_empty());
 }
 
 #[test]
 fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
-    // LEN 8, fill 0.75: the ST-TR speaks from 6 real frames on.
+    // LEN 8: the ST-TR speaks once the window holds 8 frames, 6 of them real.
     let mut e = engine(config());
     let sttr_at = |e: &mut Engine, f: &Frame, t: f64| e.push(f, t).unwrap().map(|d| d.sttr.0);
     let okay = showing(Gesture::Okay);
@@ -326,17 +340,17 @@ fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
         t += 1.0 / 30.0;
         seen.extend(sttr_at(&mut e, &okay, t));
     }
-    // Steps at 4, 6 and 8 frames: mute, then speaking.
-    assert_eq!(seen, [Gesture::None, Gesture::Okay, Gesture::Okay]);
-    // The diver lost for 3 s (a reset) and found again: mute until the window holds 6 frames again.
+    // Steps at 4, 6 and 8 frames: mute while the window fills, then speaking.
+    assert_eq!(seen, [Gesture::None, Gesture::None, Gesture::Okay]);
+    // The diver lost for 3 s (a reset) and found again: mute until the window has filled again.
     t += 3.0;
     let mut seen = Vec::new();
-    for _ in 0..6 {
+    for _ in 0..8 {
         seen.extend(sttr_at(&mut e, &okay, t));
         t += 1.0 / 30.0;
     }
     assert_eq!(e.stats().gap_resets, 1);
-    assert_eq!(seen, [Gesture::None, Gesture::Okay]);
+    assert_eq!(seen, [Gesture::None, Gesture::None, Gesture::Okay]);
     // Lost for 3 frames only (no reset): 5 real frames of 8, mute again.
     let empty = Frame::empty(Layout::Hands);
     for _ in 0..3 {
@@ -351,11 +365,13 @@ fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
 fn a_dynamic_sign_needs_arm_motion_and_the_sttr() {
     let c = Config::default();
     // ST-TR sure of RIGHT on a full window, no hand, the body still: fired before, not now.
-    let still: Vec<_> = (0..30).map(|_| (Some(Gesture::Right), None, 60, 0.02)).collect();
+    let still: Vec<_> = (0..30)
+        .map(|_| (Some(Gesture::Right), None, 60, 60, 0.02))
+        .collect();
     assert!(!fires(&mut decider(&ungated(c.clone())), &still).is_empty());
     assert_eq!(fires(&mut decider(&c), &still), []);
     // The arm moving: fires as before.
-    let moving: Vec<_> = still.iter().map(|s| (s.0, s.1, s.2, 0.4)).collect();
+    let moving: Vec<_> = still.iter().map(|s| (s.0, s.1, s.2, s.3, 0.4)).collect();
     assert_eq!(
         fires(&mut decider(&c), &moving),
         fires(&mut decider(&ungated(c.clone())), &moving)
@@ -364,7 +380,7 @@ fn a_dynamic_sign_needs_arm_motion_and_the_sttr() {
     // The MLP alone naming a dynamic class, the ST-TR saying NONE: no dynamic command, however the arm
     // moves.
     let mlp_only: Vec<_> = (0..30)
-        .map(|_| (Some(Gesture::None), Some(Gesture::You), 60, 0.4))
+        .map(|_| (Some(Gesture::None), Some(Gesture::You), 60, 60, 0.4))
         .collect();
     assert_eq!(fires(&mut decider(&c), &mlp_only), []);
 }
@@ -378,21 +394,20 @@ fn a_static_sign_needs_the_hand_shape_and_a_window_that_allows_it() {
     c.fusion.coverage_power = 0.0;
     // Hands at rest: the MLP reads ME, the ST-TR is sure nothing is signed. Fired before, not now.
     let at_rest: Vec<_> = (0..30)
-        .map(|_| (Some(Gesture::None), Some(Gesture::Me), 60, 0.0))
+        .map(|_| (Some(Gesture::None), Some(Gesture::Me), 60, 60, 0.0))
         .collect();
     assert!(!fires(&mut decider(&ungated(c.clone())), &at_rest).is_empty());
     assert_eq!(fires(&mut decider(&c), &at_rest), []);
     // The ST-TR agreeing that a held sign is there: fires as before.
     let shown: Vec<_> = (0..30)
-        .map(|_| (Some(Gesture::Me), Some(Gesture::Me), 60, 0.0))
+        .map(|_| (Some(Gesture::Me), Some(Gesture::Me), 60, 60, 0.0))
         .collect();
-    assert_eq!(fires(&mut decider(&c), &shown).len(), 1);
-    assert_eq!(
-        fires(&mut decider(&c), &shown),
-        fires(&mut decider(&ungated(c.clone())), &shown)
-    );
+    // (Once the MLP has its say: before, the ST-TR alone fired it, two steps sooner.)
+    let gated = fires(&mut decider(&c), &shown);
+    assert_eq!(gated.len(), 1);
+    assert_eq!(gated[0].1, Gesture::Me);
     // No hand: the ST-TR alone cannot give a static command.
-    let no_hand: Vec<_> = (0..30).map(|_| (Some(Gesture::Me), None, 60, 0.0)).collect();
+    let no_hand: Vec<_> = (0..30).map(|_| (Some(Gesture::Me), None, 60, 60, 0.0)).collect();
     assert!(!fires(&mut decider(&ungated(c.clone())), &no_hand).is_empty());
     assert_eq!(fires(&mut decider(&c), &no_hand), []);
 }
@@ -404,7 +419,7 @@ fn stop_is_not_slower_while_the_window_fills() {
     // the ST-TR sure of NONE.
     let c = Config::default();
     let filling: Vec<_> = (20..=60)
-        .map(|n| (Some(Gesture::Right), Some(Gesture::Stop), n, 0.0))
+        .map(|n| (Some(Gesture::Right), Some(Gesture::Stop), n, n, 0.0))
         .collect();
     let gated = fires(&mut decider(&c), &filling);
     let before = fires(&mut decider(&ungated(c.clone())), &filling);
@@ -414,7 +429,7 @@ fn stop_is_not_slower_while_the_window_fills() {
         "gated {gated:?}, before {before:?}"
     );
     let idle_window: Vec<_> = (0..10)
-        .map(|_| (Some(Gesture::None), Some(Gesture::Stop), 60, 0.0))
+        .map(|_| (Some(Gesture::None), Some(Gesture::Stop), 60, 60, 0.0))
         .collect();
     assert_eq!(
         fires(&mut decider(&c), &idle_window),

@@ -13,6 +13,7 @@ struct TraceStep {
     after: usize,
     sttr: Option<Range<usize>>,
     sttr_coverage: f32,
+    filled: usize,
     real_frames: usize,
     motion: f32,
     coverage: Coverage,
@@ -49,6 +50,7 @@ impl Trace {
             after: self.mlp_at.len(),
             sttr,
             sttr_coverage: input.sttr_coverage,
+            filled: input.filled,
             real_frames: input.real_frames,
             motion: input.motion,
             coverage: input.coverage,
@@ -79,6 +81,7 @@ impl Trace {
             let input = StepInput {
                 sttr_logits: s.sttr.clone().map(|r| &self.sttr[r]),
                 sttr_coverage: s.sttr_coverage,
+                filled: s.filled,
                 real_frames: s.real_frames,
                 motion: s.motion,
                 coverage: s.coverage,
