@@ -116,6 +116,21 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("fusion.mlp_span", f.mlp_span, 1, 300)?;
     check("fusion.mlp_min_usable", f.mlp_min_usable, 1, f.mlp_span)?;
 
+    let g = &c.gate;
+    for (key, v) in [
+        ("gate.sttr_min_fill", g.sttr_min_fill),
+        ("gate.sttr_min_real", g.sttr_min_real),
+    ] {
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(ConfigError::invalid(
+                key,
+                format!("is {v}, expected a share of the window in (0, 1]"),
+            ));
+        }
+    }
+    check("gate.dynamic_min_motion", g.dynamic_min_motion, 0.0, 10.0)?;
+    check("gate.static_sttr_veto", g.static_sttr_veto, 0.5, 1.0)?;
+
     check_policy("policy.default", &c.policy.default)?;
     let mut policy = [c.policy.default; CLASSES];
     let mut seen = [None::<&str>; CLASSES];
