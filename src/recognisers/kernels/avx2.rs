@@ -57,9 +57,30 @@ unsafe fn tile<const R: usize, const H: usize>(t: Tile) {
                 }
             }
         }
+        // The epilogue reads the tile from memory: indexing the accumulator array by a loop
+        // variable there made the compiler keep the whole array on the stack and store every
+        // accumulator on every k step (12 stores per 12 FMAs), a third of the kernel's throughput.
+        let mut tile = [[0f32; 8]; 16];
+        for (r, accr) in acc.iter().enumerate() {
+            for (h, x) in accr.iter().enumerate() {
+                _mm256_storeu_ps(tile[r * H + h].as_mut_ptr(), *x);
+            }
+        }
+        epilogue(&t, &tile, R, H);
+    }
+}
+
+/// Bias, residual and ReLU of a finished tile (`rows x halves` groups of 8 values) into C.
+///
+/// # Safety
+/// As for [`tile`].
+#[target_feature(enable = "avx2,fma")]
+unsafe fn epilogue(t: &Tile, tile: &[[f32; 8]; 16], rows: usize, halves: usize) {
+    // SAFETY (whole body): the caller's contract; stores past the live columns are masked off.
+    unsafe {
         let zero = _mm256_setzero_ps();
-        for h in 0..H {
-            let live = if h / 2 + 1 == H / 2 { t.last_cols } else { PANEL };
+        for h in 0..halves {
+            let live = if h / 2 + 1 == halves / 2 { t.last_cols } else { PANEL };
             let live = live.saturating_sub((h % 2) * 8);
             if live == 0 {
                 continue;
@@ -70,9 +91,9 @@ unsafe fn tile<const R: usize, const H: usize>(t: Tile) {
             } else {
                 _mm256_maskload_ps(t.bias.add(h * 8), mask)
             };
-            for (r, accr) in acc.iter().enumerate() {
+            for r in 0..rows {
                 let dst = t.c.add(r * t.ldc + h * 8);
-                let mut x = _mm256_add_ps(accr[h], bias);
+                let mut x = _mm256_add_ps(_mm256_loadu_ps(tile[r * halves + h].as_ptr()), bias);
                 if t.accumulate {
                     x = _mm256_add_ps(x, _mm256_maskload_ps(dst, mask));
                 }
