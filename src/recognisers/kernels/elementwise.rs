@@ -11,9 +11,9 @@ const L: usize = 16;
 /// Generates `pub fn $name(isa, args...)` that runs `$body::<FMA>(args...)` compiled for the path asked
 /// (clamped to the CPU's).
 macro_rules! multiversion {
-    ($(#[$doc:meta])* pub fn $name:ident($($a:ident: $t:ty),* $(,)?) => $body:ident) => {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) => $body:ident) => {
         $(#[$doc])*
-        pub fn $name(isa: Isa, $($a: $t),*) {
+        $vis fn $name(isa: Isa, $($a: $t),*) {
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,avx2,fma")]
             fn v512($($a: $t),*) {
@@ -129,8 +129,17 @@ fn softmax_body<const F: bool>(x: &mut [f32], rows: usize, cols: usize, stride: 
 }
 
 multiversion! {
-    /// Softmax of `rows` rows of `cols` values (`stride` apart), in place.
-    pub fn softmax_rows(x: &mut [f32], rows: usize, cols: usize, stride: usize) => softmax_body
+    fn softmax_rows_generic(x: &mut [f32], rows: usize, cols: usize, stride: usize) => softmax_body
+}
+
+/// Softmax of `rows` rows of `cols` values (`stride` apart), in place.
+pub fn softmax_rows(isa: Isa, x: &mut [f32], rows: usize, cols: usize, stride: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if isa.clamp() == Isa::Avx2 {
+        // SAFETY: `clamp` returned AVX2, so the CPU has AVX2 and FMA; the bounds are checked inside.
+        return unsafe { super::avx2::softmax_rows(x, rows, cols, stride) };
+    }
+    softmax_rows_generic(isa, x, rows, cols, stride)
 }
 
 /// Mean and `1 / sqrt(var + eps)` of one row.
@@ -153,8 +162,19 @@ fn layer_norm_body<const F: bool>(x: &mut [f32], w: &[f32], b: &[f32], eps: f32)
 }
 
 multiversion! {
-    /// LayerNorm over each row of `x` (rows of `w.len()` values), in place.
-    pub fn layer_norm(x: &mut [f32], w: &[f32], b: &[f32], eps: f32) => layer_norm_body
+    fn layer_norm_generic(x: &mut [f32], w: &[f32], b: &[f32], eps: f32) => layer_norm_body
+}
+
+/// LayerNorm over each row of `x` (rows of `w.len()` values), in place.
+pub fn layer_norm(isa: Isa, x: &mut [f32], w: &[f32], b: &[f32], eps: f32) {
+    #[cfg(target_arch = "x86_64")]
+    if isa.clamp() == Isa::Avx2 && !w.is_empty() {
+        let rows = x.len() / w.len();
+        let p = x.as_mut_ptr();
+        // SAFETY: AVX2 and FMA as above; `rows * w.len()` values of `x`, read and written in place.
+        return unsafe { super::avx2::layer_norm(p, p, rows, w, b, eps) };
+    }
+    layer_norm_generic(isa, x, w, b, eps)
 }
 
 #[inline(always)]
@@ -168,8 +188,18 @@ fn layer_norm_into_body<const F: bool>(src: &[f32], dst: &mut [f32], w: &[f32], 
 }
 
 multiversion! {
-    /// LayerNorm of each row of `src` into `dst` (rows of `w.len()` values; as many rows as both hold).
-    pub fn layer_norm_into(src: &[f32], dst: &mut [f32], w: &[f32], b: &[f32], eps: f32) => layer_norm_into_body
+    fn layer_norm_into_generic(src: &[f32], dst: &mut [f32], w: &[f32], b: &[f32], eps: f32) => layer_norm_into_body
+}
+
+/// LayerNorm of each row of `src` into `dst` (rows of `w.len()` values; as many rows as both hold).
+pub fn layer_norm_into(isa: Isa, src: &[f32], dst: &mut [f32], w: &[f32], b: &[f32], eps: f32) {
+    #[cfg(target_arch = "x86_64")]
+    if isa.clamp() == Isa::Avx2 && !w.is_empty() {
+        let rows = (src.len() / w.len()).min(dst.len() / w.len());
+        // SAFETY: AVX2 and FMA as above; `rows * w.len()` values of each slice.
+        return unsafe { super::avx2::layer_norm(src.as_ptr(), dst.as_mut_ptr(), rows, w, b, eps) };
+    }
+    layer_norm_into_generic(isa, src, dst, w, b, eps)
 }
 
 #[inline(always)]

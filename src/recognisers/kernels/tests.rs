@@ -140,11 +140,12 @@ fn softmax_and_norm_on_every_path() {
         softmax_rows(isa, &mut x, 2, 3, 3);
         assert!((x[0..3].iter().sum::<f32>() - 1.0).abs() < 1e-6 && x[2] > x[1]);
         assert!((x[3] - 1.0 / 3.0).abs() < 1e-6);
-        // 61 columns at stride 64: three full lanes and a ragged end; the padding stays untouched.
-        let mut y: Vec<f32> = (0..2 * 64).map(|i| ((i * 7 % 23) as f32 - 11.0) / 3.0).collect();
+        // 61 columns at stride 64: seven full lanes and a ragged end; the padding stays untouched.
+        // Six rows: a block of four and two single rows on the AVX2 path.
+        let mut y: Vec<f32> = (0..6 * 64).map(|i| ((i * 7 % 23) as f32 - 11.0) / 3.0).collect();
         let orig = y.clone();
-        softmax_rows(isa, &mut y, 2, 61, 64);
-        for r in 0..2 {
+        softmax_rows(isa, &mut y, 6, 61, 64);
+        for r in 0..6 {
             let row = &orig[r * 64..][..61];
             let max = row.iter().copied().fold(f32::MIN, f32::max);
             let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
@@ -157,19 +158,26 @@ fn softmax_and_norm_on_every_path() {
         let mut z = vec![1.0, 3.0];
         layer_norm(isa, &mut z, &[1.0, 1.0], &[0.0, 0.5], 0.0);
         assert!((z[0] + 1.0).abs() < 1e-6 && (z[1] - 1.5).abs() < 1e-6);
-        let src: Vec<f32> = (0..3 * 40).map(|i| (i * 11 % 17) as f32).collect();
-        let (w, b) = (values(40, 3, 7), values(40, 5, 9));
-        let mut inplace = src.clone();
-        layer_norm(isa, &mut inplace, &w, &b, 1e-5);
-        let mut into = vec![0f32; src.len()];
-        layer_norm_into(isa, &src, &mut into, &w, &b, 1e-5);
-        for (r, row) in src.chunks(40).enumerate() {
-            let mean = row.iter().sum::<f32>() / 40.0;
-            let var = row.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / 40.0;
-            for c in 0..40 {
-                let want = (row[c] - mean) / (var + 1e-5).sqrt() * w[c] + b[c];
-                assert!((inplace[r * 40 + c] - want).abs() < 1e-4);
-                assert!((into[r * 40 + c] - want).abs() < 1e-4);
+        // 40 columns: five full lanes, and 43: a ragged end, on six rows (blocks of four and single rows).
+        for d in [40, 43] {
+            let src: Vec<f32> = (0..6 * d).map(|i| (i * 11 % 17) as f32).collect();
+            let (w, b) = (values(d, 3, 7), values(d, 5, 9));
+            let mut inplace = src.clone();
+            layer_norm(isa, &mut inplace, &w, &b, 1e-5);
+            let mut into = vec![0f32; src.len()];
+            layer_norm_into(isa, &src, &mut into, &w, &b, 1e-5);
+            for (r, row) in src.chunks(d).enumerate() {
+                let mean = row.iter().sum::<f32>() / d as f32;
+                let var = row.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / d as f32;
+                for c in 0..d {
+                    let want = (row[c] - mean) / (var + 1e-5).sqrt() * w[c] + b[c];
+                    assert!(
+                        (inplace[r * d + c] - want).abs() < 1e-4,
+                        "{} layer norm",
+                        isa.name()
+                    );
+                    assert!((into[r * d + c] - want).abs() < 1e-4, "{} layer norm", isa.name());
+                }
             }
         }
     }
