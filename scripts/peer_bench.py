@@ -9,6 +9,9 @@ machine, in one go.
       (the optimisation loop only: compare with `step_seconds` of DiverLink's train-log-sttr.csv, and pass
       --clips equal to its `samples` column, e.g. 548 for the default synthetic split)
 
+Without torch (ONNX Runtime only, same weights, interleaved in one process):
+  python scripts/peer_onnx.py --out DIR && diverlink bench --peer DIR     # build with --features onnx
+
 Models: every model of the bundle (weights read from its safetensors, PyTorch's names), plus the three
 ST-TR presets and the MLP/LSTM with random weights when --presets is given. Needs torch, safetensors,
 onnxruntime, numpy.

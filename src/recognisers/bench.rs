@@ -204,3 +204,161 @@ pub fn bench_presets(opts: &BenchOptions) -> Result<BTreeMap<String, Latency>, W
     out.insert("mlp_random".to_string(), lat);
     Ok(out)
 }
+
+/// One model timed against ONNX Runtime in the same process: each side's figures and
+/// `onnxruntime median / diverlink median` (above 1: DiverLink is faster).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PeerLatency {
+    pub diverlink: Latency,
+    pub onnxruntime: Latency,
+    pub ratio: f64,
+}
+
+/// Time `a` and `b` interleaved: `rounds` rounds of `calls / rounds` calls each, the side that goes
+/// first alternating, so that both see the same load on a shared machine.
+pub fn time_interleaved(
+    opts: &BenchOptions,
+    rounds: usize,
+    mut a: impl FnMut(),
+    mut b: impl FnMut(),
+) -> (Latency, Latency) {
+    let per = (opts.calls / rounds.max(1)).max(1);
+    let (mut ta, mut tb) = (Vec::with_capacity(opts.calls), Vec::with_capacity(opts.calls));
+    let once = |f: &mut dyn FnMut(), into: &mut Vec<f64>, timed: bool| {
+        for _ in 0..per {
+            let t = Instant::now();
+            f();
+            if timed {
+                into.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+    };
+    for _ in 0..opts.warmup.div_ceil(per).max(1) {
+        once(&mut a, &mut ta, false);
+        once(&mut b, &mut tb, false);
+    }
+    for r in 0..rounds.max(1) {
+        if r % 2 == 0 {
+            once(&mut a, &mut ta, true);
+            once(&mut b, &mut tb, true);
+        } else {
+            once(&mut b, &mut tb, true);
+            once(&mut a, &mut ta, true);
+        }
+    }
+    (summarise(ta), summarise(tb))
+}
+
+/// Why the side-by-side run with ONNX Runtime could not run.
+#[cfg(feature = "onnx")]
+#[derive(Debug, thiserror::Error)]
+pub enum PeerError {
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    #[error(transparent)]
+    Onnx(#[from] super::onnx::OnnxError),
+    #[error(transparent)]
+    Run(#[from] RecogniserError),
+}
+
+/// DiverLink's runtime against ONNX Runtime (one intra-op thread) on the same weights, interleaved
+/// ([`time_interleaved`]), for every model whose graph `dir` holds (as `scripts/peer_onnx.py --out dir`
+/// writes them): `sttr_paper`, `sttr_authors_demo`, `sttr_authors_4enc`, `mlp` (the fixtures'
+/// weights in tests/fixtures/torch, `fixtures`) and `lstm_random` (its weights in `dir`).
+#[cfg(feature = "onnx")]
+pub fn bench_peer(
+    dir: &std::path::Path,
+    fixtures: &std::path::Path,
+    opts: &BenchOptions,
+) -> Result<BTreeMap<String, PeerLatency>, PeerError> {
+    use super::onnx::{OnnxFrame, OnnxSequence};
+    use crate::keypoints::Layout;
+    let mut out = BTreeMap::new();
+    let rounds = 20;
+    let peer = |d: Latency, o: Latency| PeerLatency {
+        diverlink: d,
+        onnxruntime: o,
+        ratio: o.median_us / d.median_us,
+    };
+    let sequence = |native: &mut dyn SequenceClassifier, graph: &std::path::Path| {
+        let (t, f, c) = (native.window_len(), native.layout().len(), native.num_classes());
+        let mut ort = OnnxSequence::open(graph, native.layout(), t, c, 1)?;
+        let window = random(t * f, 1);
+        let (mut l1, mut l2) = (vec![0f32; c], vec![0f32; c]);
+        native.logits_into(&window, &mut l1)?;
+        ort.logits_into(&window, &mut l2)?;
+        let (d, o) = time_interleaved(
+            opts,
+            rounds,
+            || {
+                native
+                    .logits_into(std::hint::black_box(&window), &mut l1)
+                    .expect("ran above")
+            },
+            || {
+                ort.logits_into(std::hint::black_box(&window), &mut l2)
+                    .expect("ran above")
+            },
+        );
+        Ok::<_, PeerError>(peer(d, o))
+    };
+    let presets = [
+        ("sttr_paper", SttrPreset::Paper, "paper", 225, 11),
+        (
+            "sttr_authors_demo",
+            SttrPreset::AuthorsDemo,
+            "authors-demo",
+            126,
+            12,
+        ),
+        (
+            "sttr_authors_4enc",
+            SttrPreset::Authors4enc,
+            "authors-4enc",
+            225,
+            12,
+        ),
+    ];
+    for (key, preset, name, features, classes) in presets {
+        let graph = dir.join(format!("{name}.onnx"));
+        if !graph.exists() {
+            continue;
+        }
+        let cfg = preset.config(features, 60, classes);
+        let w = Weights::read(&fixtures.join(format!("{name}.safetensors")))?;
+        let mut native = SttrRunner::new(&cfg, &w)?;
+        out.insert(key.to_string(), sequence(&mut native, &graph)?);
+    }
+    let graph = dir.join("lstm_random.onnx");
+    if graph.exists() {
+        let cfg = LstmConfig::standard(225, 60, 11);
+        let w = Weights::read(&dir.join("lstm_random.safetensors"))?;
+        let mut native = LstmRunner::new(&cfg, &w)?;
+        out.insert("lstm_random".to_string(), sequence(&mut native, &graph)?);
+    }
+    let graph = dir.join("mlp.onnx");
+    if graph.exists() {
+        let cfg = MlpConfig::standard(225, 12);
+        let mut native = MlpRunner::new(&cfg, &Weights::read(&fixtures.join("mlp.safetensors"))?)?;
+        let mut ort = OnnxFrame::open(&graph, Layout::Holistic, 12, 1)?;
+        let frame = random(225, 2);
+        let (mut l1, mut l2) = ([0f32; 12], [0f32; 12]);
+        native.logits_into(&frame, &mut l1)?;
+        ort.logits_into(&frame, &mut l2)?;
+        let (d, o) = time_interleaved(
+            opts,
+            rounds,
+            || {
+                native
+                    .logits_into(std::hint::black_box(&frame), &mut l1)
+                    .expect("ran above")
+            },
+            || {
+                ort.logits_into(std::hint::black_box(&frame), &mut l2)
+                    .expect("ran above")
+            },
+        );
+        out.insert("mlp".to_string(), peer(d, o));
+    }
+    Ok(out)
+}

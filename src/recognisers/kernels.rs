@@ -41,10 +41,29 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The fastest path this CPU runs (detected once).
+    /// The fastest path this CPU runs (detected once), lowered to what `DIVERLINK_ISA` (`portable`,
+    /// `avx2`, `avx512`) or an earlier [`Isa::limit`] allows.
     pub fn best() -> Isa {
-        static BEST: OnceLock<Isa> = OnceLock::new();
-        *BEST.get_or_init(detect)
+        *BEST.get_or_init(|| {
+            let env = std::env::var("DIVERLINK_ISA").ok().and_then(|v| Isa::parse(&v));
+            env.map_or(detect(), |e| e.min(detect()))
+        })
+    }
+
+    /// Cap every path of this process at `isa` (what `diverlink bench --isa` does). Only possible before
+    /// the first kernel runs; returns the path now in force.
+    pub fn limit(isa: Isa) -> Isa {
+        *BEST.get_or_init(|| isa.min(detect()))
+    }
+
+    /// `portable`, `avx2` (or `avx2+fma`) or `avx512`.
+    pub fn parse(name: &str) -> Option<Isa> {
+        match name.trim() {
+            "portable" => Some(Isa::Portable),
+            "avx2" | "avx2+fma" => Some(Isa::Avx2),
+            "avx512" => Some(Isa::Avx512),
+            _ => None,
+        }
     }
 
     /// Every path this CPU runs, most portable first (for tests and benchmarks).
@@ -68,6 +87,8 @@ impl Isa {
         }
     }
 }
+
+static BEST: OnceLock<Isa> = OnceLock::new();
 
 fn detect() -> Isa {
     #[cfg(target_arch = "x86_64")]

@@ -203,3 +203,15 @@ fn lstm_cell_on_every_path() {
         }
     }
 }
+
+#[test]
+fn isa_names_round_trip_and_unknown_names_are_refused() {
+    for isa in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        assert_eq!(Isa::parse(isa.name()), Some(isa));
+    }
+    assert_eq!(Isa::parse("avx2"), Some(Isa::Avx2));
+    assert_eq!(Isa::parse("sse4"), None);
+    // Capping at the detected path changes nothing, whenever it runs.
+    assert_eq!(Isa::limit(Isa::best()), Isa::best());
+    assert!(Isa::available().iter().all(|i| *i <= Isa::best()));
+}
