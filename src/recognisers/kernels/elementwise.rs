@@ -1,7 +1,8 @@
 //! Row-wise and element-wise kernels (softmax, LayerNorm, the LSTM cell), written once in plain Rust and
 //! compiled three times: with AVX-512, with AVX2+FMA (`#[target_feature]`) and portable. Sums run over 16
 //! independent lanes and `exp` is a branch-free polynomial, so the compiler can vectorise every loop;
-//! libm's scalar `expf` was 14 % of an ST-TR window before.
+//! libm's scalar `expf` was 14 % of an ST-TR window before. On the AVX2 path the softmax and the
+//! LayerNorms go to hand-written kernels in `avx2.rs` (the same formulas, four rows interleaved).
 
 use super::Isa;
 
