@@ -13,6 +13,7 @@ pub mod gesture;
 pub mod keypoints;
 pub mod recognisers;
 pub mod sdg11;
+pub mod session;
 pub mod synth;
 #[cfg(feature = "video")]
 pub mod vision;

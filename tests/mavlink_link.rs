@@ -925,3 +925,41 @@ fn a_failure_between_arming_and_the_first_command_disarms() {
         "neutral before the disarm"
     );
 }
+
+#[test]
+fn a_session_vehicle_dropped_after_arming_leaves_neutral_and_disarms() {
+    use diverlink::decision_file::DecisionFile;
+    use diverlink::session::{FileSource, Input, LinkVehicle, Session};
+    // A control session on the real link: engaged, searching (the sticks turn), then dropped mid-run as
+    // an error or a panic would drop it.
+    let peer = Peer::start(&["--vehicle", "--duration", "10"]);
+    let mut vehicle = LinkVehicle::new(Link::connect(&udpout(&peer), Options::default()).expect("connect"));
+    vehicle.wait_for_vehicle(Duration::from_secs(5)).expect("wait").expect("vehicle");
+    vehicle.engage(Mode::AltHold, true).expect("engage").expect("engaged");
+    let plan = DecisionFile::parse(r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#, "plan").unwrap();
+    let mission = Mission::new(MissionConfig::default()).unwrap();
+    let mut session = Session::new(mission, Box::new(FileSource::new(plan, "plan")), vehicle);
+    session.operator(Operator::Start);
+    let frame = diverlink::Frame::empty(diverlink::Layout::Holistic);
+    let t0 = Instant::now();
+    let mut turning = false;
+    for i in 0..30 {
+        let step = session.step(f64::from(i) * 0.1, Input::Frame(&frame)).expect("step");
+        turning |= step.sticks.is_some_and(|s| s.r != 0);
+        std::thread::sleep((t0 + Duration::from_millis(100 * (i as u64 + 1))).saturating_duration_since(Instant::now()));
+    }
+    assert!(turning, "the session never searched");
+    drop(session);
+    let t = peer.finish();
+    assert_eq!(t.summary["armed"], false, "dropped while armed");
+    let mcs = t.gcs("MANUAL_CONTROL");
+    assert!(mcs.iter().any(|r| r.int("r") != 0), "no turn reached the vehicle");
+    let disarm = t
+        .gcs("COMMAND_LONG")
+        .iter()
+        .find(|r| r.int("command") == 400 && r.float("param1") == 0.0)
+        .map(|r| r.t)
+        .expect("a disarm");
+    let before: Vec<_> = mcs.iter().filter(|r| r.t <= disarm).collect();
+    assert!(before.last().is_some_and(|r| r.is_neutral()), "neutral before the disarm: {before:?}");
+}

@@ -197,3 +197,125 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     let last = mcs.last().unwrap();
     assert!(last.is_neutral(), "{last:?}");
 }
+
+/// Log lines written so far; a line still being written is left out.
+fn log_so_far(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// Wait (up to `secs`) until the log has an entry matching `what`; returns it.
+fn wait_for(path: &Path, secs: f64, what: impl Fn(&Value) -> bool, child: &mut std::process::Child) -> Value {
+    let end = std::time::Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        if let Some(e) = log_so_far(path).into_iter().find(|e| what(e)) {
+            return e;
+        }
+        if std::time::Instant::now() > end || child.try_wait().expect("wait").is_some() {
+            let _ = child.kill();
+            panic!("no such log entry within {secs} s: {:?}", log_so_far(path));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+/// A deployment file whose `[engine]` is `engine`.
+fn write_deployment(path: &Path, engine: &diverlink::config::Config) {
+    let mut t = toml::Table::new();
+    t.insert("engine".into(), toml::Value::try_from(engine).unwrap());
+    std::fs::write(path, toml::to_string(&t).unwrap()).expect("write config");
+}
+
+#[test]
+fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing() {
+    use diverlink::Gesture;
+    use diverlink::config::{ClassPolicyPatch, Config};
+    let bundle = diverlink::recognisers::default_bundle_dir();
+    let dir = tempfile::tempdir().expect("tmp");
+    // STOP three times, with idle between: the first showing under a STOP hold no showing can reach, the
+    // later ones after the edit back to the shipped hold.
+    let clips = [
+        (Gesture::None, 1, 60),
+        (Gesture::Stop, 7, 90),
+        (Gesture::None, 2, 60),
+        (Gesture::Stop, 7, 90),
+        (Gesture::None, 3, 60),
+        (Gesture::Stop, 7, 90),
+        (Gesture::None, 4, 60),
+    ];
+    let (source, segments) = synthetic_recording(dir.path(), &clips);
+    let shipped = Config::for_bundle_dir(&bundle).expect("shipped config");
+    let mut deaf = shipped.clone();
+    let stop = deaf.policy.class.entry("STOP".into()).or_insert_with(ClassPolicyPatch::default);
+    stop.hold = Some(1000);
+    let config = dir.path().join("deploy.toml");
+    write_deployment(&config, &deaf);
+    let log = dir.path().join("run.jsonl");
+    let mut child = std::process::Command::new(run_common::bin())
+        .args(["run", "--dry-run", "--source", source.to_str().unwrap(), "--config"])
+        .arg(&config)
+        .args(["--log", log.to_str().unwrap(), "--speed", "1", "--control-hz", "20"])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start diverlink");
+    wait_for(&log, 60.0, |e| e["kind"] == "start", &mut child);
+
+    // An invalid edit: reported, naming the key; the running config stays.
+    let mut bad = deaf.clone();
+    bad.policy.class.get_mut("STOP").unwrap().hold = Some(0);
+    write_deployment(&config, &bad);
+    let rejected = wait_for(&log, 10.0, |e| e["kind"] == "config", &mut child);
+    assert_eq!(rejected["applied"], false, "{rejected}");
+    assert!(
+        rejected["error"].as_str().unwrap().contains("engine.policy.class.STOP.hold"),
+        "{rejected}"
+    );
+
+    // Past the first STOP showing (nothing fired: the hold is out of reach), the shipped hold again.
+    let first_stop = &segments[1];
+    let after_first = first_stop.end as f64 / FPS + 0.5;
+    wait_for(&log, 120.0, |e| e["t"].as_f64().is_some_and(|t| t > after_first), &mut child);
+    let written = unix_now();
+    write_deployment(&config, &shipped);
+    let applied = wait_for(&log, 10.0, |e| e["kind"] == "config" && e["applied"] == true, &mut child);
+    let out = child.wait_with_output().expect("run");
+    assert!(out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("edit not applied") && stderr.contains("engine.policy.class.STOP.hold"),
+        "{stderr}"
+    );
+    let took = applied["wall"].as_f64().unwrap() - written;
+    assert!(took < 1.0, "the edit took {took:.3} s to apply");
+
+    let t_applied = applied["t"].as_f64().unwrap();
+    let entries = read_log(&log);
+    let fired: Vec<f64> = entries
+        .iter()
+        .filter(|e| e["kind"] == "decision" && e["gesture"] == "STOP" && e["fired"] == true)
+        .map(|e| e["t"].as_f64().unwrap())
+        .collect();
+    assert!(
+        fired.iter().all(|t| *t > t_applied),
+        "STOP fired at {fired:?} before the edit applied at {t_applied}"
+    );
+    let later = [&segments[3], &segments[5]];
+    assert!(
+        fired.iter().any(|t| later
+            .iter()
+            .any(|s| (s.start as f64..s.end as f64 + 15.0).contains(&(t * FPS)))),
+        "the shipped hold never fired STOP on the later showings {later:?}: {fired:?}"
+    );
+}

@@ -1,10 +1,11 @@
-//! `diverlink config`: print the default engine config, or check files.
+//! `diverlink config`: print the default engine config, or check files (deployment files with `[engine]`,
+//! `[mission]` and `[link]` sections, or engine configs alone).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use diverlink::config::{Config, check_chain};
+use diverlink::config::{Config, Deployment, check_chain};
 use diverlink::fsm::MissionConfig;
 use diverlink::recognisers::bundle::default_bundle_dir;
 
@@ -16,7 +17,8 @@ pub struct Args {
     /// Print the built-in defaults instead of the bundle's tuned config
     #[arg(long, requires = "print_default")]
     builtin: bool,
-    /// Validate config files; exit status 1 if any is invalid
+    /// Validate config files: deployment files (`[engine]`, `[mission]`, `[link]`, checked together) or
+    /// engine configs; errors name the dotted key; exit status 1 if any is invalid
     #[arg(long, value_name = "FILE", num_args = 1..)]
     check: Vec<PathBuf>,
     /// With --check: also check that each engine config agrees with this mission config on STOP, as
@@ -54,6 +56,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .transpose()?;
     let mut bad = 0;
     for path in &args.check {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        if Deployment::is_deployment_text(&text) {
+            let checked = Deployment::from_file(path).map_err(anyhow::Error::from).and_then(|_| {
+                match &mission {
+                    Some((mp, _)) => anyhow::bail!(
+                        "{}: a deployment config has its own `[mission]`; --mission-config {} does not apply",
+                        path.display(),
+                        mp.display()
+                    ),
+                    None => Ok(()),
+                }
+            });
+            match checked {
+                Ok(()) => println!("{}: ok (deployment: engine, mission, link)", path.display()),
+                Err(e) => {
+                    eprintln!("{e:#}");
+                    bad += 1;
+                }
+            }
+            continue;
+        }
         let checked = Config::from_file(path)
             .map_err(anyhow::Error::from)
             .and_then(|c| match &mission {

@@ -1,31 +1,33 @@
 //! `diverlink run`: keypoints -> engine -> mission -> BlueROV2 over MAVLink.
 
-mod decisions;
 mod feed;
 mod journal;
-mod source;
+mod reload;
+mod settings;
 mod stop;
-mod vehicle;
 #[cfg(feature = "video")]
 mod video;
 
 use std::io::{BufRead, IsTerminal};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::mpsc;
+use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use diverlink::ardusub::{ControlMap, Link, Mode, Options};
-use diverlink::config::{Config, check_chain};
-use diverlink::fsm::{Command, Event, Mission, MissionConfig, Operator};
+use diverlink::ardusub::{Link, Mode};
+use diverlink::config::{LinkConfig, check_chain};
+use diverlink::fsm::{Command, Mission, Operator};
+use diverlink::session::{
+    DecisionSource, DryRunVehicle, EngineSource, FileSource, Input, Interlock, LinkVehicle, Session, Shutdown,
+    Step, Vehicle,
+};
 use serde_json::json;
 
-use decisions::{Decided, Decider, EngineDecider, FileDecider};
 use feed::{Feed, Next};
 use journal::Journal;
+use reload::Reload;
 use stop::{Stop, signal_name};
-use vehicle::Vehicle;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -43,15 +45,18 @@ pub struct Args {
     #[arg(long)]
     models: Option<PathBuf>,
     /// MAVLink address: udpin:0.0.0.0:14550, udpout:192.168.2.1:14550 or tcpout:127.0.0.1:5777
-    #[arg(long, default_value = "udpin:0.0.0.0:14550")]
-    mavlink: String,
-    /// Engine configuration (TOML); default: the bundle's engine.toml, else the built-in default
+    /// [default: the config's `link.address`, else udpin:0.0.0.0:14550]
+    #[arg(long)]
+    mavlink: Option<String>,
+    /// Configuration (TOML): a deployment file with `[engine]`, `[mission]` and `[link]` sections, or an
+    /// engine config alone; default: the bundle's engine.toml, else the built-in default. Reloaded
+    /// while the run goes on when the file changes or on SIGUSR1 (docs/config.md, "Live retuning")
     #[arg(long)]
     config: Option<PathBuf>,
     /// Model bundle directory [default: models/default]
     #[arg(long)]
     bundle: Option<PathBuf>,
-    /// Mission configuration (TOML); default: the documented built-in mission
+    /// Mission configuration (TOML) beside an engine `--config`; default: the documented built-in mission
     #[arg(long)]
     mission_config: Option<PathBuf>,
     /// Replay decisions from a JSON-lines file instead of running the engine on the keypoints
@@ -75,21 +80,21 @@ pub struct Args {
     /// Seconds to keep the mission running (and sending) after the last frame
     #[arg(long, default_value_t = 1.0)]
     linger: f64,
-    /// Seconds to wait for the vehicle's first HEARTBEAT
-    #[arg(long, default_value_t = 30.0)]
-    wait_heartbeat: f64,
-    /// Our MAVLink system id (the vehicle's SYSID_MYGCS / MAV_GCS_SYSID)
-    #[arg(long, default_value_t = 255)]
-    system_id: u8,
-    /// The vehicle's system id (SYSID_THISMAV)
-    #[arg(long, default_value_t = 1)]
-    target_system: u8,
-    /// MANUAL_CONTROL rate, 10 to 20 Hz
-    #[arg(long, default_value_t = 10.0)]
-    control_hz: f64,
-    /// Seconds of vehicle silence that count as link loss
-    #[arg(long, default_value_t = 3.0)]
-    vehicle_timeout: f64,
+    /// Seconds to wait for the vehicle's first HEARTBEAT [default: `link.wait_heartbeat_s`, 30]
+    #[arg(long)]
+    wait_heartbeat: Option<f64>,
+    /// Our MAVLink system id (the vehicle's SYSID_MYGCS / MAV_GCS_SYSID) [default: `link.system_id`, 255]
+    #[arg(long)]
+    system_id: Option<u8>,
+    /// The vehicle's system id (SYSID_THISMAV) [default: `link.target_system`, 1]
+    #[arg(long)]
+    target_system: Option<u8>,
+    /// MANUAL_CONTROL rate, 10 to 20 Hz [default: `link.control_hz`, 10]
+    #[arg(long)]
+    control_hz: Option<f64>,
+    /// Seconds of vehicle silence that count as link loss [default: `link.vehicle_timeout_s`, 3]
+    #[arg(long)]
+    vehicle_timeout: Option<f64>,
     /// A fixed ALT_HOLD throttle dead zone in z units (0 for a linear heave) instead of the one derived
     /// from the vehicle's parameters
     #[arg(long)]
@@ -104,23 +109,6 @@ fn seconds(name: &str, v: f64, max: f64) -> anyhow::Result<Duration> {
         bail!("--{name} must be between 0 and {max} seconds, found {v}");
     }
     Ok(Duration::from_secs_f64(v))
-}
-
-fn link_options(args: &Args) -> anyhow::Result<Options> {
-    let opts = Options {
-        system_id: args.system_id,
-        target_system: args.target_system,
-        control_hz: args.control_hz,
-        vehicle_timeout: seconds("vehicle-timeout", args.vehicle_timeout, 60.0)?,
-        signing_key: args.signing_key.clone(),
-        control: ControlMap {
-            heave_dead_zone: args.heave_dead_zone,
-            ..ControlMap::default()
-        },
-        ..Options::default()
-    };
-    opts.validate()?;
-    Ok(opts)
 }
 
 /// Lines typed by the operator: `start`/empty starts, `abort`/`stop` aborts.
@@ -149,106 +137,79 @@ fn operator_input() -> mpsc::Receiver<Operator> {
 struct Seen {
     decision: Option<(diverlink::Gesture, bool)>,
     command: Option<Command>,
+    sent: Option<Command>,
     link_alive: Option<bool>,
     last_decision: String,
-    last_decided: Option<Decided>,
 }
 
+/// The session and what `diverlink run` adds around it: the log, the status line, the dry run's printout,
+/// operator input from stdin and live retuning.
 struct Run {
-    mission: Mission,
-    decider: Box<dyn Decider>,
-    vehicle: Vehicle,
+    session: Session<Box<dyn Vehicle>>,
     journal: Journal,
     seen: Seen,
     operator: Option<mpsc::Receiver<Operator>>,
+    reload: Option<Reload>,
+    dry_run: bool,
 }
 
 impl Run {
-    fn decision(&mut self, d: Decided) -> anyhow::Result<()> {
-        let ev = if d.stalled {
-            Event::NoDecision
-        } else {
-            Event::Decision {
-                gesture: d.gesture,
-                confidence: d.confidence,
-                fired: self.decider.fires().then_some(d.fired),
-            }
-        };
-        self.mission.handle(&ev);
-        let key = (d.gesture, d.stalled);
-        if d.fired || self.seen.decision != Some(key) {
-            self.seen.decision = Some(key);
-            self.journal.log("decision", d.t, serde_json::to_value(&d)?)?;
+    /// One control step at time `t`; `start` hands the mission the operator's start first.
+    fn step(&mut self, t: f64, input: Input<'_>, start: bool) -> anyhow::Result<Step> {
+        if let Some(r) = self.reload.as_mut() {
+            r.poll(t, &mut self.session, &mut self.journal)?;
         }
-        self.seen.last_decision = if d.stalled {
-            "stalled".into()
-        } else {
-            format!("{} {:.2}", d.gesture, d.confidence)
-        };
-        self.seen.last_decided = Some(d);
-        Ok(())
-    }
-
-    /// One control step at recording time `t`: time, vehicle, the frame (None: the source has ended),
-    /// operator, then the command goes out.
-    fn step(&mut self, t: f64, frame: Option<&diverlink::Frame>, start: bool) -> anyhow::Result<()> {
-        self.tick(t)?;
-        match frame {
-            Some(f) => {
-                self.mission.handle(&Event::Diver(f.diver_view()));
-                if let Some(d) = self.decider.push(f, t)? {
-                    self.decision(d)?;
-                }
-            }
-            None => {
-                self.mission.handle(&Event::Diver(None));
-                if let Some(d) = self.decider.tick(t) {
-                    self.decision(d)?;
-                }
-            }
-        }
-        self.send(t, start)
-    }
-
-    /// A control step at time `t` while a live source has no new frame: the diver's last box ages in
-    /// the mission, and the engine reports a stall once no frame has come for its `stall_after_s`.
-    fn idle(&mut self, t: f64, start: bool) -> anyhow::Result<()> {
-        self.tick(t)?;
-        if let Some(d) = self.decider.tick(t) {
-            self.decision(d)?;
-        }
-        self.send(t, start)
-    }
-
-    fn tick(&mut self, t: f64) -> anyhow::Result<()> {
-        self.mission.handle(&Event::Tick { now: t });
-        let status = self.vehicle.status();
-        self.mission.handle(&Event::Vehicle(status));
-        if self.seen.link_alive != Some(status.link_alive) {
-            self.seen.link_alive = Some(status.link_alive);
-            self.journal.log("vehicle", t, serde_json::to_value(status)?)?;
-        }
-        Ok(())
-    }
-
-    /// Operator input, the mission's log, then the mission's command to the vehicle.
-    fn send(&mut self, t: f64, start: bool) -> anyhow::Result<()> {
         if start {
-            self.mission.handle(&Event::Operator(Operator::Start));
+            self.session.operator(Operator::Start);
         }
         while let Some(op) = self.operator.as_ref().and_then(|rx| rx.try_recv().ok()) {
             self.journal.log("operator", t, json!({ "operator": op }))?;
-            self.mission.handle(&Event::Operator(op));
+            self.session.operator(op);
         }
-        for entry in self.mission.drain_log() {
-            self.journal.log_tagged(&entry)?;
+        let step = self.session.step(t, input)?;
+        self.record(&step)?;
+        Ok(step)
+    }
+
+    /// The step in the log (changes only), the status line and the dry run's printout.
+    fn record(&mut self, step: &Step) -> anyhow::Result<()> {
+        let t = step.t;
+        if self.seen.link_alive != Some(step.vehicle.link_alive) {
+            self.seen.link_alive = Some(step.vehicle.link_alive);
+            self.journal.log("vehicle", t, serde_json::to_value(step.vehicle)?)?;
         }
-        let command = self.mission.command();
-        let state = self.mission.state_name();
-        self.vehicle.send(command, t, state);
+        if let Some(d) = &step.decision {
+            let key = (d.gesture, d.stalled);
+            if d.fired || self.seen.decision != Some(key) {
+                self.seen.decision = Some(key);
+                self.journal.log("decision", d.t, serde_json::to_value(d)?)?;
+            }
+            self.seen.last_decision = if d.stalled {
+                "stalled".into()
+            } else {
+                format!("{} {:.2}", d.gesture, d.confidence)
+            };
+        }
+        for entry in &step.log {
+            self.journal.log_tagged(entry)?;
+        }
+        let (command, state) = (step.command, step.state);
+        if self.dry_run && self.seen.sent != Some(step.sent) {
+            self.seen.sent = Some(step.sent);
+            if let Some(m) = step.sticks {
+                println!(
+                    "t={t:8.3} {state:<20} MANUAL_CONTROL x={} y={} z={} r={}  ({})",
+                    m.x,
+                    m.y,
+                    m.z,
+                    m.r,
+                    serde_json::to_string(&step.sent).unwrap_or_default()
+                );
+            }
+        }
         if self.seen.command != Some(command) {
             self.seen.command = Some(command);
-            let sticks = self.vehicle.sticks(&command);
+            let sticks = self.session.vehicle().sticks(&command);
             self.journal.log(
                 "command",
                 t,
@@ -262,7 +223,7 @@ impl Run {
     }
 }
 
-fn describe(c: &Command) -> String {
+pub(crate) fn describe(c: &Command) -> String {
     match c {
         Command::Neutral => "neutral".into(),
         Command::Hold => "hold".into(),
@@ -290,44 +251,41 @@ fn sleep_until(deadline: Instant, stop: &Stop) -> bool {
 /// Wait for the vehicle, arm it (unless `--no-arm`) and set ALT_HOLD. False when a signal came first: the
 /// steps not yet taken are skipped, and an arm under way is finished and undone on the way out.
 fn start_vehicle(
-    vehicle: &mut Vehicle,
-    args: &Args,
-    wait_heartbeat: Duration,
+    vehicle: &mut LinkVehicle,
+    link: &LinkConfig,
     journal: &mut Journal,
     stop: &Stop,
 ) -> anyhow::Result<bool> {
-    if vehicle.connection().is_none() {
-        return Ok(!stop.requested());
-    }
-    eprintln!("run: waiting for the vehicle on {} ...", args.mavlink);
-    let Some(status) = vehicle.wait_for_vehicle(wait_heartbeat)? else {
+    eprintln!("run: waiting for the vehicle on {} ...", link.address);
+    let Some(status) = vehicle.wait_for_vehicle(Duration::from_secs_f64(link.wait_heartbeat_s))? else {
         return Ok(false);
     };
     journal.log("vehicle", 0.0, serde_json::to_value(status)?)?;
     // Arms (unless --no-arm) and sets ALT_HOLD, disarming again if that fails; a signal stops between.
-    let Some(engaged) = vehicle.engage(Mode::AltHold, !args.no_arm)? else {
+    let Some(engaged) = vehicle.engage(Mode::AltHold, link.arm)? else {
         return Ok(false);
     };
     eprintln!(
         "run: vehicle {} in ALT_HOLD{}; throttle {}",
-        args.target_system,
-        if args.no_arm { "" } else { ", armed" },
+        link.target_system,
+        if link.arm { ", armed" } else { "" },
         engaged.params.describe()
     );
     Ok(!stop.requested())
 }
 
-/// The frames through the mission until the source ends, then `--linger` at the control rate with no
+/// The frames through the session until the source ends, then `--linger` at the control rate with no
 /// frames, so that the mission sees the stream end. "finished", or "interrupted" on a signal.
 fn drive(
     run: &mut Run,
     feed: &mut Feed,
     args: &Args,
+    control_hz: f64,
     wall0: Instant,
     linger: Duration,
     stop: &Stop,
 ) -> anyhow::Result<&'static str> {
-    let control = Duration::from_secs_f64(1.0 / args.control_hz);
+    let control = Duration::from_secs_f64(1.0 / control_hz);
     let mut started = args.wait_start;
     let mut last_t: Option<f64> = None;
     loop {
@@ -349,10 +307,12 @@ fn drive(
         started = true;
         match &frame {
             Some(f) => {
-                run.step(t, Some(f), start)?;
-                feed.after_step(f, run)?;
+                let step = run.step(t, Input::Frame(f), start)?;
+                feed.after_step(f, &step, run.session.last_decision())?;
             }
-            None => run.idle(t, start)?,
+            None => {
+                run.step(t, Input::Idle, start)?;
+            }
         }
     }
     let now = wall0.elapsed().as_secs_f64() * args.speed;
@@ -362,7 +322,7 @@ fn drive(
         if !sleep_until(wall0 + Duration::from_secs_f64(t / args.speed), stop) {
             return Ok("interrupted");
         }
-        run.step(t, None, false)?;
+        run.step(t, Input::Ended, false)?;
         t += control.as_secs_f64();
     }
     Ok("finished")
@@ -375,27 +335,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--speed must be in (0, 1000], found {}", args.speed);
     }
     let linger = seconds("linger", args.linger, 3600.0)?;
-    let wait_heartbeat = seconds("wait-heartbeat", args.wait_heartbeat, 3600.0)?;
     let video = feed::check_video_args(&args)?;
     // Keypoints load (and fail) before anything else opens; video opens once the engine's layout is known.
     let source = if video {
         None
     } else {
-        Some(source::load(&args.source)?)
+        Some(diverlink::sdg11::Keypoints::read(&args.source)?)
     };
-    let mission_cfg = match &args.mission_config {
-        Some(p) => MissionConfig::from_file(p)?,
-        None => MissionConfig::default(),
-    };
-    let mission = Mission::new(mission_cfg)?;
-    let decider: Box<dyn Decider> = match &args.decisions {
-        Some(p) => Box::new(FileDecider::open(p)?),
+    let setup = settings::Settings::load(&args)?;
+    let link_cfg = setup.link.clone();
+    let mission = Mission::new(setup.mission.clone())?;
+    let decider: Box<dyn DecisionSource> = match &args.decisions {
+        Some(p) => Box::new(FileSource::open(p)?),
         None => {
-            let engine_cfg = Config::for_engine(args.config.as_deref(), args.bundle.as_deref())?;
             // Refuse a pair whose mission would drop a STOP the engine fires (docs/config.md), before
             // the bundle loads.
-            check_chain(&engine_cfg, mission.config())?;
-            Box::new(EngineDecider::open(args.bundle.as_deref(), engine_cfg)?)
+            check_chain(&setup.engine, &setup.mission)?;
+            Box::new(EngineSource::open(args.bundle.as_deref(), setup.engine.clone())?)
         }
     };
     let opened = match source {
@@ -406,15 +362,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         // A signal while the camera was opening: nothing else is open yet.
         return Ok(stop.exit_code());
     };
-    let opts = link_options(&args)?;
+    let opts = link_cfg.options().map_err(|e| {
+        anyhow::anyhow!("{} {}", settings::flag_for(&e.key).unwrap_or(&e.key), e.message)
+    })?;
     let mut journal = Journal::open(args.log.as_deref())?;
 
-    let mut vehicle = if args.dry_run {
-        Vehicle::dry_run(!args.no_arm, opts.control, stop.clone())
+    let interlock: Arc<dyn Interlock> = stop.clone();
+    let (vehicle, started): (Box<dyn Vehicle>, anyhow::Result<bool>) = if args.dry_run {
+        let v = DryRunVehicle::new(link_cfg.arm, opts.control).with_interlock(interlock);
+        (Box::new(v), Ok(!stop.requested()))
     } else {
-        Vehicle::link(Link::connect(&args.mavlink, opts)?, stop.clone())
+        let mut v = LinkVehicle::new(Link::connect(&link_cfg.address, opts)?).with_interlock(interlock);
+        stop.guard(v.link());
+        let started = start_vehicle(&mut v, &link_cfg, &mut journal, &stop);
+        (Box::new(v), started)
     };
-    let started = start_vehicle(&mut vehicle, &args, wait_heartbeat, &mut journal, &stop);
+    let about = decider.describe();
     if matches!(started, Ok(true)) {
         journal.log(
             "start",
@@ -426,8 +389,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "fps": start_info["fps"],
                 "live": feed.epoch().is_some(),
                 "speed": args.speed,
-                "decisions": decider.describe(),
-                "mavlink": if args.dry_run { "dry-run".to_string() } else { args.mavlink.clone() },
+                "decisions": about,
+                "config": setup.path.as_ref().map(|p| p.display().to_string()),
+                "mavlink": if args.dry_run { "dry-run".to_string() } else { link_cfg.address.clone() },
                 "segments": start_info["segments"],
             }),
         )?;
@@ -436,19 +400,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.wait_start {
         eprintln!("run: type `start` (or press Enter) to start the mission, `abort` to stop it");
     }
+    let reload = match (&setup.path, &args.decisions) {
+        (Some(p), None) => Some(Reload::watch(p, setup.clone())?),
+        _ => None,
+    };
     let mut run = Run {
-        mission,
-        decider,
-        vehicle,
+        session: Session::new(mission, decider, vehicle),
         journal,
         seen: Seen::default(),
         operator,
+        reload,
+        dry_run: args.dry_run,
     };
 
     // A live source's frames are stamped on its own clock; a recording starts now.
     let wall0 = feed.epoch().unwrap_or_else(Instant::now);
     let outcome = match started {
-        Ok(true) => drive(&mut run, &mut feed, &args, wall0, linger, &stop),
+        Ok(true) => drive(&mut run, &mut feed, &args, link_cfg.control_hz, wall0, linger, &stop),
         Ok(false) => Ok("interrupted"),
         Err(e) => Err(e),
     };
@@ -456,23 +424,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let annotated = feed.finish();
 
     let t_end = wall0.elapsed().as_secs_f64() * args.speed;
-    let shut = run.vehicle.shut_down();
+    let shut = run.session.shut_down();
+    if args.dry_run && matches!(shut, Ok(Shutdown { disarmed: true })) {
+        println!("disarm (dry run)");
+    }
     let signal = stop.signal().map(signal_name);
     let reason = match (&outcome, signal) {
         (Ok("interrupted"), Some(name)) => format!("interrupted by {name}"),
         (Ok(r), _) => r.to_string(),
         (Err(e), _) => format!("error: {e:#}"),
     };
-    let stats = run.vehicle.stats();
+    let stats = run.session.vehicle().stats();
     run.journal.log(
         "end",
         t_end,
         json!({
             "reason": reason,
             "signal": signal,
-            "state": run.mission.state_name(),
+            "state": run.session.mission().state_name(),
             "link": stats,
-            "engine": run.decider.stats(),
+            "engine": run.session.source().stats(),
             "capture": capture,
             "annotated_frames": annotated.as_ref().ok().copied().flatten(),
         }),

@@ -5,6 +5,7 @@
 //! out-of-range values and thresholds that can never fire are errors naming the key.
 
 pub(crate) mod chain;
+mod deployment;
 mod validate;
 
 use std::collections::BTreeMap;
@@ -16,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::gesture::{Gesture, Kind};
 
 pub use chain::{ChainError, check_chain};
+pub use deployment::{Deployment, DeploymentError, LinkConfig, LinkConfigError};
 pub use validate::Resolved;
 
 /// Name of the tuned config inside a model bundle.
@@ -412,11 +414,19 @@ impl ConfigWatcher {
     /// `Some(result)` when the file changed since the last poll: the new config or why it is invalid
     /// (the caller keeps its current config then). `None` when unchanged or unreadable.
     pub fn poll(&mut self) -> Option<Result<Config, ConfigError>> {
-        let modified = std::fs::metadata(&self.path).and_then(|m| m.modified()).ok()?;
+        self.changed().then(|| Config::from_file(&self.path))
+    }
+
+    /// True once per change of the file's modification time (for files that are not engine configs
+    /// alone, such as a [`Deployment`]); false when unchanged or unreadable.
+    pub fn changed(&mut self) -> bool {
+        let Some(modified) = std::fs::metadata(&self.path).and_then(|m| m.modified()).ok() else {
+            return false;
+        };
         if self.seen == Some(modified) {
-            return None;
+            return false;
         }
         self.seen = Some(modified);
-        Some(Config::from_file(&self.path))
+        true
     }
 }

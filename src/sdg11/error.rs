@@ -96,6 +96,8 @@ pub enum Sdg11Error {
     MissingCsv { path: String, expected: String },
     #[error("{path} line {line}: {reason}")]
     Csv { path: String, line: u64, reason: String },
+    #[error("{path}: expected keypoints: a (N, F) .npy recording or a clip directory of <frame>.npy files")]
+    NotKeypoints { path: String },
 }
 
 impl Sdg11Error {
@@ -123,7 +125,8 @@ impl Sdg11Error {
             | NoData { path }
             | NotADirectory { path }
             | MissingCsv { path, .. }
-            | Csv { path, .. } => path,
+            | Csv { path, .. }
+            | NotKeypoints { path } => path,
         }
     }
 

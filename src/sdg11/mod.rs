@@ -28,6 +28,7 @@ pub mod length;
 mod load;
 mod manifest;
 pub mod npy;
+mod replay;
 pub mod split;
 mod stream;
 pub mod summary;
@@ -36,6 +37,7 @@ pub mod write;
 pub use error::Sdg11Error;
 pub use length::LengthPolicy;
 pub use load::{ClipInfo, Loaded, load, load_detailed};
+pub use replay::Keypoints;
 pub use stream::read_recording;
 pub use write::{write_array_npy, write_frame, write_frame_npy, write_values_npy};
 

@@ -9,12 +9,15 @@ use anyhow::Context;
 use anyhow::bail;
 use serde_json::json;
 
+use diverlink::sdg11::Keypoints;
+use diverlink::session::{Decided, DecisionSource, Step};
+
 #[cfg(feature = "video")]
 use super::describe;
 use super::stop::Stop;
 #[cfg(feature = "video")]
 use super::video;
-use super::{Args, Decider, Run, source};
+use super::Args;
 
 /// What the run loop does next.
 pub enum Next {
@@ -85,15 +88,16 @@ impl Feed {
 
     /// After the step for `frame`: draw it into the annotated video, when there is one.
     #[cfg_attr(not(feature = "video"), allow(unused_variables))]
-    pub fn after_step(&mut self, frame: &diverlink::Frame, run: &Run) -> anyhow::Result<()> {
+    pub fn after_step(
+        &mut self,
+        frame: &diverlink::Frame,
+        step: &Step,
+        last: Option<&Decided>,
+    ) -> anyhow::Result<()> {
         match self {
             Feed::Replay { .. } => Ok(()),
             #[cfg(feature = "video")]
-            Feed::Video(v) => {
-                let command = run.seen.command.as_ref().map(describe).unwrap_or_default();
-                let state = run.mission.state_name();
-                v.annotate(frame, run.seen.last_decided.as_ref(), state, &command)
-            }
+            Feed::Video(v) => v.annotate(frame, last, step.state, &describe(&step.command)),
         }
     }
 
@@ -110,8 +114,8 @@ impl Feed {
 impl Feed {
     /// Recorded keypoints, checked against the engine's layout; also the start line's details.
     pub fn replay(
-        src: source::Source,
-        decider: &dyn Decider,
+        src: Keypoints,
+        decider: &dyn DecisionSource,
         path: &Path,
     ) -> anyhow::Result<(Feed, serde_json::Value)> {
         let layout = src.frames.first().map(|f| f.layout());
@@ -141,7 +145,7 @@ impl Feed {
 /// Is `--source` video? Errors when video is asked for and this build cannot do it, or when `--annotate`
 /// has no images to draw on.
 pub fn check_video_args(args: &Args) -> anyhow::Result<bool> {
-    let video = source::is_video(&args.source);
+    let video = is_video(&args.source);
     #[cfg(not(feature = "video"))]
     if video || args.annotate.is_some() {
         bail!(
@@ -168,7 +172,7 @@ pub fn check_video_args(args: &Args) -> anyhow::Result<bool> {
 #[cfg(feature = "video")]
 pub fn open_video(
     args: &Args,
-    decider: &dyn Decider,
+    decider: &dyn DecisionSource,
     stop: &Stop,
 ) -> anyhow::Result<Option<(Feed, serde_json::Value)>> {
     let spec = args
@@ -207,8 +211,36 @@ pub fn open_video(
 #[cfg(not(feature = "video"))]
 pub fn open_video(
     _args: &Args,
-    _decider: &dyn Decider,
+    _decider: &dyn DecisionSource,
     _stop: &Stop,
 ) -> anyhow::Result<Option<(Feed, serde_json::Value)>> {
     bail!("video sources need `--features video`")
+}
+
+/// Video file extensions `--source` treats as video rather than keypoints.
+const VIDEO_EXTENSIONS: [&str; 4] = ["mp4", "avi", "mkv", "mov"];
+const IMAGE_EXTENSIONS: [&str; 6] = ["jpg", "jpeg", "png", "bmp", "tif", "tiff"];
+
+fn has_extension(path: &Path, list: &[&str]) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| list.iter().any(|x| e.eq_ignore_ascii_case(x)))
+}
+
+/// Is `--source` a video source (video file, camera, GStreamer pipeline, image folder) rather than
+/// keypoints? Decided without OpenCV, so that a build without video support can say so.
+fn is_video(path: &Path) -> bool {
+    let s = path.to_string_lossy();
+    if s.starts_with("camera:") || s.starts_with("gst:") || s.contains(" ! ") || s.parse::<i32>().is_ok() {
+        return true;
+    }
+    if path.is_dir() {
+        let Ok(entries) = std::fs::read_dir(path) else {
+            return false;
+        };
+        let files: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let npy = files.iter().any(|p| has_extension(p, &["npy"]));
+        return !npy && files.iter().any(|p| has_extension(p, &IMAGE_EXTENSIONS));
+    }
+    has_extension(path, &VIDEO_EXTENSIONS)
 }

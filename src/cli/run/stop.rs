@@ -1,8 +1,8 @@
 //! How `diverlink run` stops on a signal. SIGINT (Ctrl-C), SIGTERM (what systemd, docker and BlueOS send
 //! to stop a service) and SIGHUP all stop it the same safe way: the sticks go neutral at once, then the
 //! run loop ends, disarms what it armed, writes the log's `end` and exits with 128 + the signal number.
-//! SIGHUP does not reload the configuration (yet); it stops, so that it never kills the process with the
-//! sticks in force.
+//! SIGHUP does not reload the configuration; it stops, so that it never kills the process with the sticks
+//! in force (SIGUSR1 reloads: `reload.rs`).
 
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
@@ -11,6 +11,7 @@ use std::time::Duration;
 use anyhow::Context;
 use diverlink::ardusub::Link;
 use diverlink::fsm::Command;
+use diverlink::session::Interlock;
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
@@ -111,21 +112,28 @@ impl Stop {
         self.lock().link = Arc::downgrade(link);
     }
 
-    /// Hand `command` to the link unless a signal has arrived (then neutral), atomically with the signal
-    /// thread, so that a step that was under way when the signal came cannot undo its neutral.
-    pub fn set_command(&self, link: &Link, command: Command) {
-        let st = self.lock();
-        link.set_command(if st.signal.is_some() {
-            Command::Neutral
-        } else {
-            command
-        });
-    }
 
     /// 128 + the signal number, as a shell reports a process killed by it (130 SIGINT, 143 SIGTERM,
     /// 129 SIGHUP); 0 when no signal came.
     pub fn exit_code(&self) -> ExitCode {
         self.signal()
             .map_or(ExitCode::SUCCESS, |s| ExitCode::from(128 + s as u8))
+    }
+}
+
+impl Interlock for Stop {
+    fn stopped(&self) -> bool {
+        self.requested()
+    }
+
+    /// Hand `command` to the link unless a signal has arrived (then neutral), atomically with the signal
+    /// thread, so that a step that was under way when the signal came cannot undo its neutral.
+    fn set_command(&self, link: &Link, command: Command) {
+        let st = self.lock();
+        link.set_command(if st.signal.is_some() {
+            Command::Neutral
+        } else {
+            command
+        });
     }
 }

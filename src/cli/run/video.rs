@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use diverlink::keypoints::Layout;
+use diverlink::session::Decided;
 use diverlink::vision::capture::Next as Captured;
 use diverlink::vision::{
     self, AnnotatedWriter, Annotation, Capture, CaptureStats, Extractor, FrameSource, Mode, PipelineOptions,
@@ -13,7 +14,6 @@ use diverlink::vision::{
 };
 use opencv::core::Mat;
 
-use super::decisions::Decided;
 use super::feed::Next;
 use super::stop::Stop;
 use opencv::prelude::*;
