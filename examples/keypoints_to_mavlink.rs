@@ -17,7 +17,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let (frames, fps) = match args.next() {
         Some(path) => Keypoints::read(path.as_ref()).map(|k| (k.frames, k.fps))?,
-        None => (synth_recording(&SynthOptions::default(), 0).frames(diverlink::Layout::Holistic), 30.0),
+        None => (
+            synth_recording(&SynthOptions::default(), 0).frames(diverlink::Layout::Holistic),
+            30.0,
+        ),
     };
     let mut link = LinkConfig::default();
     link.address = args.next().unwrap_or(link.address);

@@ -247,24 +247,41 @@ fn cli_checks_a_deployment_file_naming_the_dotted_key_across_sections() {
     let check = |text: &str| {
         let p = dir.path().join("deploy.toml");
         std::fs::write(&p, text).unwrap();
-        let out = Command::new(exe).args(["config", "--check"]).arg(&p).output().unwrap();
-        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+        let out = Command::new(exe)
+            .args(["config", "--check"])
+            .arg(&p)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
     };
     std::fs::write(dir.path().join("mission.toml"), "[follow]\nkp_yaw = 0.3\n").unwrap();
-    let ok = "[engine.policy.default]\nhold = 5\n[mission]\ninclude = \"mission.toml\"\n\
+    let ok = "[engine.window]\nstride = 2\n[mission]\ninclude = \"mission.toml\"\n\
               [link]\naddress = \"udpout:127.0.0.1:14550\"\n";
     assert_eq!(check(ok).0, Some(0));
     let (code, msg) = check("[engine.fusion]\nsttr_weight_dynamic = 2.0\n");
     assert_eq!(code, Some(1));
-    assert!(msg.contains("`engine.fusion.sttr_weight_dynamic`") && msg.contains("deploy.toml"), "{msg}");
+    assert!(
+        msg.contains("`engine.fusion.sttr_weight_dynamic`") && msg.contains("deploy.toml"),
+        "{msg}"
+    );
     let (_, msg) = check("[link]\ncontrol_hz = 50.0\n");
     assert!(msg.contains("`link.control_hz`"), "{msg}");
     // STOP along the chain: the engine's enter below the mission's threshold.
-    let (code, msg) = check("[engine.policy.class.STOP]\nenter = 0.4\nexit = 0.2\n[mission.stop]\nmin_confidence = 0.5\n");
+    let (code, msg) =
+        check("[engine.policy.class.STOP]\nenter = 0.4\nexit = 0.2\n[mission.stop]\nmin_confidence = 0.5\n");
     assert_eq!(code, Some(1));
-    assert!(msg.contains("engine.policy.class.STOP.enter") && msg.contains("stop.min_confidence"), "{msg}");
+    assert!(
+        msg.contains("engine.policy.class.STOP.enter") && msg.contains("stop.min_confidence"),
+        "{msg}"
+    );
     // The mission's second gate: refused with what to do instead.
     let (code, msg) = check("[mission.decisions]\npersistence = 3\n");
     assert_eq!(code, Some(1));
-    assert!(msg.contains("`mission.decisions`") && msg.contains("engine.policy"), "{msg}");
+    assert!(
+        msg.contains("`mission.decisions`") && msg.contains("engine.policy"),
+        "{msg}"
+    );
 }

@@ -934,8 +934,14 @@ fn a_session_vehicle_dropped_after_arming_leaves_neutral_and_disarms() {
     // an error or a panic would drop it.
     let peer = Peer::start(&["--vehicle", "--duration", "10"]);
     let mut vehicle = LinkVehicle::new(Link::connect(&udpout(&peer), Options::default()).expect("connect"));
-    vehicle.wait_for_vehicle(Duration::from_secs(5)).expect("wait").expect("vehicle");
-    vehicle.engage(Mode::AltHold, true).expect("engage").expect("engaged");
+    vehicle
+        .wait_for_vehicle(Duration::from_secs(5))
+        .expect("wait")
+        .expect("vehicle");
+    vehicle
+        .engage(Mode::AltHold, true)
+        .expect("engage")
+        .expect("engaged");
     let plan = DecisionFile::parse(r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#, "plan").unwrap();
     let mission = Mission::new(MissionConfig::default()).unwrap();
     let mut session = Session::new(mission, Box::new(FileSource::new(plan, "plan")), vehicle);
@@ -944,9 +950,13 @@ fn a_session_vehicle_dropped_after_arming_leaves_neutral_and_disarms() {
     let t0 = Instant::now();
     let mut turning = false;
     for i in 0..30 {
-        let step = session.step(f64::from(i) * 0.1, Input::Frame(&frame)).expect("step");
+        let step = session
+            .step(f64::from(i) * 0.1, Input::Frame(&frame))
+            .expect("step");
         turning |= step.sticks.is_some_and(|s| s.r != 0);
-        std::thread::sleep((t0 + Duration::from_millis(100 * (i as u64 + 1))).saturating_duration_since(Instant::now()));
+        std::thread::sleep(
+            (t0 + Duration::from_millis(100 * (i as u64 + 1))).saturating_duration_since(Instant::now()),
+        );
     }
     assert!(turning, "the session never searched");
     drop(session);
@@ -961,5 +971,8 @@ fn a_session_vehicle_dropped_after_arming_leaves_neutral_and_disarms() {
         .map(|r| r.t)
         .expect("a disarm");
     let before: Vec<_> = mcs.iter().filter(|r| r.t <= disarm).collect();
-    assert!(before.last().is_some_and(|r| r.is_neutral()), "neutral before the disarm: {before:?}");
+    assert!(
+        before.last().is_some_and(|r| r.is_neutral()),
+        "neutral before the disarm: {before:?}"
+    );
 }

@@ -256,15 +256,32 @@ fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing
     let (source, segments) = synthetic_recording(dir.path(), &clips);
     let shipped = Config::for_bundle_dir(&bundle).expect("shipped config");
     let mut deaf = shipped.clone();
-    let stop = deaf.policy.class.entry("STOP".into()).or_insert_with(ClassPolicyPatch::default);
+    let stop = deaf
+        .policy
+        .class
+        .entry("STOP".into())
+        .or_insert_with(ClassPolicyPatch::default);
     stop.hold = Some(1000);
     let config = dir.path().join("deploy.toml");
     write_deployment(&config, &deaf);
     let log = dir.path().join("run.jsonl");
     let mut child = std::process::Command::new(run_common::bin())
-        .args(["run", "--dry-run", "--source", source.to_str().unwrap(), "--config"])
+        .args([
+            "run",
+            "--dry-run",
+            "--source",
+            source.to_str().unwrap(),
+            "--config",
+        ])
         .arg(&config)
-        .args(["--log", log.to_str().unwrap(), "--speed", "1", "--control-hz", "20"])
+        .args([
+            "--log",
+            log.to_str().unwrap(),
+            "--speed",
+            "1",
+            "--control-hz",
+            "20",
+        ])
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
@@ -279,17 +296,30 @@ fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing
     let rejected = wait_for(&log, 10.0, |e| e["kind"] == "config", &mut child);
     assert_eq!(rejected["applied"], false, "{rejected}");
     assert!(
-        rejected["error"].as_str().unwrap().contains("engine.policy.class.STOP.hold"),
+        rejected["error"]
+            .as_str()
+            .unwrap()
+            .contains("engine.policy.class.STOP.hold"),
         "{rejected}"
     );
 
     // Past the first STOP showing (nothing fired: the hold is out of reach), the shipped hold again.
     let first_stop = &segments[1];
     let after_first = first_stop.end as f64 / FPS + 0.5;
-    wait_for(&log, 120.0, |e| e["t"].as_f64().is_some_and(|t| t > after_first), &mut child);
+    wait_for(
+        &log,
+        120.0,
+        |e| e["t"].as_f64().is_some_and(|t| t > after_first),
+        &mut child,
+    );
     let written = unix_now();
     write_deployment(&config, &shipped);
-    let applied = wait_for(&log, 10.0, |e| e["kind"] == "config" && e["applied"] == true, &mut child);
+    let applied = wait_for(
+        &log,
+        10.0,
+        |e| e["kind"] == "config" && e["applied"] == true,
+        &mut child,
+    );
     let out = child.wait_with_output().expect("run");
     assert!(out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);

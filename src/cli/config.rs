@@ -58,16 +58,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for path in &args.check {
         let text = std::fs::read_to_string(path).unwrap_or_default();
         if Deployment::is_deployment_text(&text) {
-            let checked = Deployment::from_file(path).map_err(anyhow::Error::from).and_then(|_| {
-                match &mission {
+            let checked = Deployment::from_file(path).map_err(anyhow::Error::from).and_then(
+                |_| match &mission {
                     Some((mp, _)) => anyhow::bail!(
                         "{}: a deployment config has its own `[mission]`; --mission-config {} does not apply",
                         path.display(),
                         mp.display()
                     ),
                     None => Ok(()),
-                }
-            });
+                },
+            );
             match checked {
                 Ok(()) => println!("{}: ok (deployment: engine, mission, link)", path.display()),
                 Err(e) => {

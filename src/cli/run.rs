@@ -19,8 +19,8 @@ use diverlink::ardusub::{Link, Mode};
 use diverlink::config::{LinkConfig, check_chain};
 use diverlink::fsm::{Command, Mission, Operator};
 use diverlink::session::{
-    DecisionSource, DryRunVehicle, EngineSource, FileSource, Input, Interlock, LinkVehicle, Session, Shutdown,
-    Step, Vehicle,
+    DecisionSource, DryRunVehicle, EngineSource, FileSource, Input, Interlock, LinkVehicle, Session,
+    Shutdown, Step, Vehicle,
 };
 use serde_json::json;
 
@@ -176,7 +176,8 @@ impl Run {
         let t = step.t;
         if self.seen.link_alive != Some(step.vehicle.link_alive) {
             self.seen.link_alive = Some(step.vehicle.link_alive);
-            self.journal.log("vehicle", t, serde_json::to_value(step.vehicle)?)?;
+            self.journal
+                .log("vehicle", t, serde_json::to_value(step.vehicle)?)?;
         }
         if let Some(d) = &step.decision {
             let key = (d.gesture, d.stalled);
@@ -362,9 +363,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         // A signal while the camera was opening: nothing else is open yet.
         return Ok(stop.exit_code());
     };
-    let opts = link_cfg.options().map_err(|e| {
-        anyhow::anyhow!("{} {}", settings::flag_for(&e.key).unwrap_or(&e.key), e.message)
-    })?;
+    let opts = link_cfg
+        .options()
+        .map_err(|e| anyhow::anyhow!("{} {}", settings::flag_for(&e.key).unwrap_or(&e.key), e.message))?;
     let mut journal = Journal::open(args.log.as_deref())?;
 
     let interlock: Arc<dyn Interlock> = stop.clone();
@@ -416,7 +417,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A live source's frames are stamped on its own clock; a recording starts now.
     let wall0 = feed.epoch().unwrap_or_else(Instant::now);
     let outcome = match started {
-        Ok(true) => drive(&mut run, &mut feed, &args, link_cfg.control_hz, wall0, linger, &stop),
+        Ok(true) => drive(
+            &mut run,
+            &mut feed,
+            &args,
+            link_cfg.control_hz,
+            wall0,
+            linger,
+            &stop,
+        ),
         Ok(false) => Ok("interrupted"),
         Err(e) => Err(e),
     };

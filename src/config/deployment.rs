@@ -238,14 +238,14 @@ impl Deployment {
         }
         let engine_cfg: Config = engine
             .try_into()
-            .map_err(|e: toml::de::Error| invalid(format!("{engine_at}"), e.message().to_string()))?;
+            .map_err(|e: toml::de::Error| invalid(engine_at.clone(), e.message().to_string()))?;
         engine_cfg.validate().map_err(|e| match e {
             super::ConfigError::Invalid { key, message, .. } => invalid(format!("engine.{key}"), message),
             other => parse(other.to_string()),
         })?;
         let mission_cfg: MissionConfig = mission
             .try_into()
-            .map_err(|e: toml::de::Error| invalid(format!("{mission_at}"), e.message().to_string()))?;
+            .map_err(|e: toml::de::Error| invalid(mission_at.clone(), e.message().to_string()))?;
         mission_cfg.validate().map_err(|e| match e {
             crate::fsm::ConfigError::Invalid { key, message } => invalid(format!("mission.{key}"), message),
             other => parse(other.to_string()),
@@ -294,11 +294,11 @@ mod tests {
     fn an_empty_file_is_the_defaults_and_sections_fill_their_parts() {
         assert_eq!(load("").unwrap(), Deployment::default());
         let d = load(
-            "[engine.policy.default]\nhold = 5\n[mission.follow]\nkp_yaw = 0.3\n\
+            "[engine.window]\nstride = 5\n[mission.follow]\nkp_yaw = 0.3\n\
              [link]\naddress = \"udpout:10.0.0.2:14550\"\n",
         )
         .unwrap();
-        assert_eq!(d.engine.policy.default.hold, 5);
+        assert_eq!(d.engine.window.stride, 5);
         assert_eq!(d.link.address, "udpout:10.0.0.2:14550");
         assert!(Deployment::is_deployment_text("[link]\narm = false\n"));
         assert!(!Deployment::is_deployment_text("[policy.default]\nhold = 5\n"));
@@ -331,7 +331,7 @@ mod tests {
     #[test]
     fn sections_may_be_included_files() {
         let dir = tempfile::tempdir().unwrap();
-        std::fs::write(dir.path().join("engine.toml"), "[policy.default]\nhold = 6\n").unwrap();
+        std::fs::write(dir.path().join("engine.toml"), "[window]\nstride = 6\n").unwrap();
         std::fs::write(dir.path().join("mission.toml"), "[follow]\nkp_yaw = 0.3\n").unwrap();
         let main = dir.path().join("deploy.toml");
         std::fs::write(
@@ -340,7 +340,7 @@ mod tests {
         )
         .unwrap();
         let d = Deployment::from_file(&main).unwrap();
-        assert_eq!(d.engine.policy.default.hold, 6);
+        assert_eq!(d.engine.window.stride, 6);
         std::fs::write(&main, "[engine]\ninclude = \"engine.toml\"\nkinds = {}\n").unwrap();
         assert_eq!(
             Deployment::from_file(&main).unwrap_err().key(),

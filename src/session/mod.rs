@@ -226,3 +226,94 @@ impl<V: Vehicle> Session<V> {
         self.vehicle.shut_down()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    use super::*;
+    use crate::decision_file::DecisionFile;
+    use crate::keypoints::Layout;
+
+    /// An integrator's vehicle: always alive and armed, remembers what it was handed.
+    #[derive(Default)]
+    struct Recorder {
+        got: Vec<Command>,
+    }
+
+    impl Vehicle for Recorder {
+        fn status(&self) -> VehicleStatus {
+            VehicleStatus {
+                armed: true,
+                mode: Some(crate::ardusub::Mode::AltHold.number()),
+                link_alive: true,
+                overridden: false,
+            }
+        }
+        fn command(&mut self, command: Command) -> Command {
+            self.got.push(command);
+            command
+        }
+    }
+
+    fn session<V: Vehicle>(vehicle: V) -> Session<V> {
+        let plan = DecisionFile::parse(r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#, "plan").unwrap();
+        let mission = Mission::new(MissionConfig::default()).unwrap();
+        Session::new(mission, Box::new(FileSource::new(plan, "plan")), vehicle)
+    }
+
+    #[test]
+    fn a_step_reports_decision_state_and_command_and_hands_the_command_over() {
+        let mut s = session(Recorder::default());
+        let frame = Frame::empty(Layout::Holistic);
+        let idle = s.step(0.0, Input::Frame(&frame)).unwrap();
+        assert_eq!((idle.state, idle.command), ("Idle", Command::Neutral));
+        assert_eq!(idle.diver, Some(None));
+        s.operator(Operator::Start);
+        let step = s.step(0.1, Input::Frame(&frame)).unwrap();
+        assert_eq!(step.operator, vec![Operator::Start]);
+        assert_eq!(step.decision.as_ref().map(|d| d.gesture), Some(crate::Gesture::None));
+        assert_eq!(step.state, "Search");
+        assert!(!step.log.is_empty(), "the transition is in the step's log");
+        // The search turns once the rate limit lets the thrust grow (on ticks).
+        let turning = (2..8)
+            .map(|i| s.step(f64::from(i) * 0.1, Input::Frame(&frame)).unwrap())
+            .last()
+            .unwrap();
+        assert!(matches!(turning.command, Command::Wrench { .. }), "{:?}", turning.command);
+        assert_eq!(s.vehicle().got.len(), 8);
+        assert_eq!(s.vehicle().got.last(), Some(&turning.command));
+        // An idle step hands no diver view over.
+        assert_eq!(s.step(0.2, Input::Idle).unwrap().diver, None);
+    }
+
+    struct Flag(AtomicBool);
+
+    impl Interlock for Flag {
+        fn stopped(&self) -> bool {
+            self.0.load(Ordering::SeqCst)
+        }
+    }
+
+    #[test]
+    fn once_the_interlock_stops_the_vehicle_gets_only_neutral() {
+        let flag = Arc::new(Flag(AtomicBool::new(false)));
+        let vehicle = DryRunVehicle::new(true, Default::default()).with_interlock(flag.clone());
+        let mut s = session(vehicle);
+        let frame = Frame::empty(Layout::Holistic);
+        s.operator(Operator::Start);
+        let moving = (0..6)
+            .map(|i| s.step(f64::from(i) * 0.1, Input::Frame(&frame)).unwrap())
+            .last()
+            .unwrap();
+        assert!(matches!(moving.sent, Command::Wrench { .. }), "{moving:?}");
+        flag.0.store(true, Ordering::SeqCst);
+        let stopped = s.step(0.6, Input::Frame(&frame)).unwrap();
+        assert!(matches!(stopped.command, Command::Wrench { .. }));
+        assert_eq!(stopped.sent, Command::Neutral);
+        assert_eq!(s.vehicle().last(), Command::Neutral);
+        assert_eq!(s.shut_down().unwrap(), Shutdown { disarmed: true });
+        assert_eq!(s.shut_down().unwrap(), Shutdown { disarmed: false }, "once");
+    }
+}

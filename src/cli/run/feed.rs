@@ -12,12 +12,12 @@ use serde_json::json;
 use diverlink::sdg11::Keypoints;
 use diverlink::session::{Decided, DecisionSource, Step};
 
+use super::Args;
 #[cfg(feature = "video")]
 use super::describe;
 use super::stop::Stop;
 #[cfg(feature = "video")]
 use super::video;
-use super::Args;
 
 /// What the run loop does next.
 pub enum Next {

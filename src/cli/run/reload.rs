@@ -45,7 +45,12 @@ impl Reload {
         if !(changed || asked) {
             return Ok(());
         }
-        let path = self.settings.path.as_deref().map(|p| p.display().to_string()).unwrap_or_default();
+        let path = self
+            .settings
+            .path
+            .as_deref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
         let trigger = if asked { "SIGUSR1" } else { "file changed" };
         let applied = self.settings.reread().and_then(|engine| {
             if session.source().engine_config() == Some(&engine) {

@@ -57,7 +57,10 @@ impl Settings {
                         "--mission-config {}: the deployment config {} has its own `[mission]` section \
                          (use `[mission] include = \"FILE\"` there instead)",
                         m.display(),
-                        args.config.as_ref().map(|p| p.display().to_string()).unwrap_or_default()
+                        args.config
+                            .as_ref()
+                            .map(|p| p.display().to_string())
+                            .unwrap_or_default()
                     );
                 }
                 (d.engine, d.mission, d.link, true)

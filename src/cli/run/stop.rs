@@ -112,7 +112,6 @@ impl Stop {
         self.lock().link = Arc::downgrade(link);
     }
 
-
     /// 128 + the signal number, as a shell reports a process killed by it (130 SIGINT, 143 SIGTERM,
     /// 129 SIGHUP); 0 when no signal came.
     pub fn exit_code(&self) -> ExitCode {
