@@ -1,7 +1,7 @@
 //! Keypoints -> engine -> mission -> MAVLink with the library alone: a control session on the default
 //! bundle drives a BlueROV2 (or `tests/peers/vehicle.py`) from a recording or a synthetic diver.
 //!
-//! `cargo run --release --example keypoints_to_mavlink -- [RECORDING.npy|CLIP_DIR] [ADDRESS]`
+//! `cargo run --release --example keypoints_to_mavlink -- [RECORDING.npy|CLIP_DIR|-] [ADDRESS]` (`-`: synthetic)
 //! (default address: udpin:0.0.0.0:14550, where the vehicle's MAVLink stream arrives).
 
 use std::time::{Duration, Instant};
@@ -15,12 +15,12 @@ use diverlink::synth::{SynthOptions, synth_recording};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let (frames, fps) = match args.next() {
+    let (frames, fps) = match args.next().filter(|p| p != "-") {
         Some(path) => Keypoints::read(path.as_ref()).map(|k| (k.frames, k.fps))?,
-        None => (
-            synth_recording(&SynthOptions::default(), 0).frames(diverlink::Layout::Holistic),
-            30.0,
-        ),
+        None => {
+            let synthetic = synth_recording(&SynthOptions::default(), 0);
+            (synthetic.frames(diverlink::Layout::Holistic).to_vec(), 30.0)
+        }
     };
     let mut link = LinkConfig::default();
     link.address = args.next().unwrap_or(link.address);
