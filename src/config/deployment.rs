@@ -308,16 +308,25 @@ mod tests {
     fn errors_name_the_full_dotted_key() {
         assert_eq!(key("[engine.window]\nstride = 0\n"), "engine.window.stride");
         assert_eq!(key("[link]\ncontrol_hz = 50.0\n"), "link.control_hz");
-        assert_eq!(key("[link]\nvehicle_timeout_s = -1.0\n"), "link.vehicle_timeout_s");
+        assert_eq!(
+            key("[link]\nvehicle_timeout_s = -1.0\n"),
+            "link.vehicle_timeout_s"
+        );
         assert_eq!(key("[radio]\nx = 1\n"), "radio");
         let e = load("[engine.window]\nstide = 3\n").unwrap_err();
-        assert!(e.to_string().contains("stide") && e.to_string().contains("engine"), "{e}");
+        assert!(
+            e.to_string().contains("stide") && e.to_string().contains("engine"),
+            "{e}"
+        );
         // Across sections: the mission would drop a STOP the engine fires.
         assert_eq!(
             key("[engine.policy.class.STOP]\nenter = 0.3\nexit = 0.2\n"),
             "engine.policy.class.STOP.enter"
         );
-        assert_eq!(key("[mission.stop]\npersistence = 2\n[mission.decisions]\n"), "mission.decisions");
+        assert_eq!(
+            key("[mission.stop]\npersistence = 2\n[mission.decisions]\n"),
+            "mission.decisions"
+        );
     }
 
     #[test]
@@ -325,7 +334,10 @@ mod tests {
         let e = load("[mission.decisions]\nmin_confidence = 0.7\n").unwrap_err();
         let msg = e.to_string();
         assert_eq!(e.key(), Some("mission.decisions"));
-        assert!(msg.contains("min_confidence") && msg.contains("engine.policy"), "{msg}");
+        assert!(
+            msg.contains("min_confidence") && msg.contains("engine.policy"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -374,9 +386,17 @@ mod tests {
         let config_md = include_str!("../../docs/config.md");
         let mission_md = include_str!("../../docs/mission.md");
         let mut engine = Vec::new();
-        keys(&toml::Value::try_from(Config::default()).unwrap(), "", &mut engine);
+        keys(
+            &toml::Value::try_from(Config::default()).unwrap(),
+            "",
+            &mut engine,
+        );
         let mut link = Vec::new();
-        keys(&toml::Value::try_from(LinkConfig::default()).unwrap(), "", &mut link);
+        keys(
+            &toml::Value::try_from(LinkConfig::default()).unwrap(),
+            "",
+            &mut link,
+        );
         // Fields absent by default.
         engine.extend(["calibration.sttr_temperature", "calibration.mlp_temperature"].map(String::from));
         link.extend(["heave_dead_zone", "signing_key"].map(String::from));
@@ -387,12 +407,24 @@ mod tests {
                 continue;
             }
             let field = k.rsplit('.').next().unwrap();
-            assert!(config_md.contains(&format!("| `{field}` |")), "docs/config.md lacks `{k}`");
+            assert!(
+                config_md.contains(&format!("| `{field}` |")),
+                "docs/config.md lacks `{k}`"
+            );
         }
         let mut mission = Vec::new();
-        keys(&toml::Value::try_from(MissionConfig::default()).unwrap(), "", &mut mission);
+        keys(
+            &toml::Value::try_from(MissionConfig::default()).unwrap(),
+            "",
+            &mut mission,
+        );
         for k in &mission {
-            assert!(mission_md.contains(&format!("`{k}`")), "docs/mission.md lacks `{k}`");
+            // Per-axis values (`limits.max.heave`) are documented as their table (`limits.max`).
+            let parent = k.rsplit_once('.').map_or(k.as_str(), |(p, _)| p);
+            assert!(
+                mission_md.contains(&format!("`{k}`")) || mission_md.contains(&format!("`{parent}.")),
+                "docs/mission.md lacks `{k}`"
+            );
         }
     }
 }

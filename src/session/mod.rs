@@ -258,7 +258,8 @@ mod tests {
     }
 
     fn session<V: Vehicle>(vehicle: V) -> Session<V> {
-        let plan = DecisionFile::parse(r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#, "plan").unwrap();
+        let plan =
+            DecisionFile::parse(r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#, "plan").unwrap();
         let mission = Mission::new(MissionConfig::default()).unwrap();
         Session::new(mission, Box::new(FileSource::new(plan, "plan")), vehicle)
     }
@@ -273,15 +274,26 @@ mod tests {
         s.operator(Operator::Start);
         let step = s.step(0.1, Input::Frame(&frame)).unwrap();
         assert_eq!(step.operator, vec![Operator::Start]);
-        assert_eq!(step.decision.as_ref().map(|d| d.gesture), Some(crate::Gesture::None));
-        assert_eq!(step.state, "Search");
-        assert!(!step.log.is_empty(), "the transition is in the step's log");
-        // The search turns once the rate limit lets the thrust grow (on ticks).
-        let turning = (2..8)
+        assert_eq!(
+            step.decision.as_ref().map(|d| d.gesture),
+            Some(crate::Gesture::None)
+        );
+        // Search once the mission has ticked with the start; it turns once the rate limit lets the thrust
+        // grow (on ticks).
+        let steps: Vec<Step> = (2..8)
             .map(|i| s.step(f64::from(i) * 0.1, Input::Frame(&frame)).unwrap())
-            .last()
-            .unwrap();
-        assert!(matches!(turning.command, Command::Wrench { .. }), "{:?}", turning.command);
+            .collect();
+        let turning = steps.last().unwrap();
+        assert_eq!(turning.state, "Search");
+        assert!(
+            steps.iter().chain([&step]).any(|s| !s.log.is_empty()),
+            "the transition is in a step's log"
+        );
+        assert!(
+            matches!(turning.command, Command::Wrench { .. }),
+            "{:?}",
+            turning.command
+        );
         assert_eq!(s.vehicle().got.len(), 8);
         assert_eq!(s.vehicle().got.last(), Some(&turning.command));
         // An idle step hands no diver view over.

@@ -76,7 +76,10 @@ pub struct FileSource {
 
 impl FileSource {
     pub fn open(path: &Path) -> Result<FileSource, SessionError> {
-        Ok(FileSource::new(DecisionFile::read(path)?, &path.display().to_string()))
+        Ok(FileSource::new(
+            DecisionFile::read(path)?,
+            &path.display().to_string(),
+        ))
     }
 
     /// A decision file already read; `origin` names it in [`DecisionSource::describe`].

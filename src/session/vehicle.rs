@@ -71,11 +71,7 @@ pub trait Interlock: Send + Sync {
     /// thread overrides this to do both under one lock, so that a step under way when the stop came
     /// cannot undo the neutral the stop put on the link.
     fn set_command(&self, link: &Link, command: Command) {
-        link.set_command(if self.stopped() {
-            Command::Neutral
-        } else {
-            command
-        });
+        link.set_command(if self.stopped() { Command::Neutral } else { command });
     }
 }
 
