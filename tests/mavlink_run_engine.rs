@@ -239,7 +239,7 @@ fn write_deployment(path: &Path, engine: &diverlink::config::Config) {
 #[test]
 fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing() {
     use diverlink::Gesture;
-    use diverlink::config::{ClassPolicyPatch, Config};
+    use diverlink::config::Config;
     let bundle = diverlink::recognisers::default_bundle_dir();
     let dir = tempfile::tempdir().expect("tmp");
     // STOP three times, with idle between: the first showing under a STOP hold no showing can reach, the
@@ -256,11 +256,7 @@ fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing
     let (source, segments) = synthetic_recording(dir.path(), &clips);
     let shipped = Config::for_bundle_dir(&bundle).expect("shipped config");
     let mut deaf = shipped.clone();
-    let stop = deaf
-        .policy
-        .class
-        .entry("STOP".into())
-        .or_insert_with(ClassPolicyPatch::default);
+    let stop = deaf.policy.class.entry("STOP".into()).or_default();
     stop.hold = Some(1000);
     let config = dir.path().join("deploy.toml");
     write_deployment(&config, &deaf);

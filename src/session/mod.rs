@@ -34,26 +34,46 @@ use crate::recognisers::BundleError;
 pub use source::{Decided, DecisionSource, EngineSource, FileSource};
 pub use vehicle::{DryRunVehicle, Interlock, LinkVehicle, NoInterlock, Shutdown, Vehicle};
 
-/// Why a session could not be built or could not step.
+/// Why a session could not be built or could not step. The causes are boxed: they are large, and a step
+/// returns this on its hot path.
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     #[error("loading the model bundle {}: {source}", dir.display())]
-    Bundle { dir: PathBuf, source: BundleError },
+    Bundle { dir: PathBuf, source: Box<BundleError> },
     #[error("building the engine for {}: {source}", dir.display())]
-    EngineBuild { dir: PathBuf, source: EngineError },
+    EngineBuild { dir: PathBuf, source: Box<EngineError> },
     #[error(transparent)]
-    Engine(#[from] EngineError),
+    Engine(Box<EngineError>),
     #[error(transparent)]
-    DecisionFile(#[from] DecisionFileError),
+    DecisionFile(Box<DecisionFileError>),
     #[error(transparent)]
-    Mission(#[from] fsm::ConfigError),
+    Mission(Box<fsm::ConfigError>),
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(Box<ConfigError>),
     #[error(transparent)]
-    Chain(#[from] ChainError),
+    Chain(Box<ChainError>),
     #[error(transparent)]
-    Link(#[from] LinkError),
+    Link(Box<LinkError>),
 }
+
+macro_rules! boxed_from {
+    ($($variant:ident($t:ty)),*) => {$(
+        impl From<$t> for SessionError {
+            fn from(e: $t) -> SessionError {
+                SessionError::$variant(Box::new(e))
+            }
+        }
+    )*};
+}
+
+boxed_from!(
+    Engine(EngineError),
+    DecisionFile(DecisionFileError),
+    Mission(fsm::ConfigError),
+    Config(ConfigError),
+    Chain(ChainError),
+    Link(LinkError)
+);
 
 /// What a step is given besides the time.
 #[derive(Debug, Clone, Copy)]

@@ -133,11 +133,11 @@ impl EngineSource {
         let dir = bundle.map(Path::to_path_buf).unwrap_or_else(default_bundle_dir);
         let b = Bundle::load(&dir).map_err(|source| SessionError::Bundle {
             dir: dir.clone(),
-            source,
+            source: Box::new(source),
         })?;
         let engine = Engine::new(&b, cfg).map_err(|source| SessionError::EngineBuild {
             dir: dir.clone(),
-            source,
+            source: Box::new(source),
         })?;
         let hash = b.hash();
         let about = format!(
