@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use diverlink::keypoints::Layout;
+use diverlink::session::Decided;
 use diverlink::vision::capture::Next as Captured;
 use diverlink::vision::{
     self, AnnotatedWriter, Annotation, Capture, Extractor, FrameSource, Latency, Mode, PipelineOptions,
@@ -14,7 +15,6 @@ use diverlink::vision::{
 };
 use opencv::core::Mat;
 
-use super::decisions::Decided;
 use super::feed::Next;
 use super::stop::Stop;
 use opencv::prelude::*;
