@@ -2,7 +2,8 @@
 # Installs what DiverLink's tests and optional features need, from PyPI only, into ./.venv:
 #   onnxruntime 1.31.1  (the shared library the `onnx` feature loads through ORT_DYLIB_PATH)
 #   pymavlink           (the real MAVLink peer in the integration tests)
-#   numpy               (used by the helper scripts)
+#   numpy               (used by the helper scripts and the Python bindings)
+#   maturin, pytest     (build and test the Python bindings, bindings/python: docs/bindings.md)
 # Idempotent: re-running only installs what is missing. Prints the environment line to source.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +15,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-cache-dir \
-  "onnxruntime==1.31.1" "pymavlink==2.4.50" "numpy>=1.26"
+  "onnxruntime==1.31.1" "pymavlink==2.4.50" "numpy>=1.26" "maturin==1.16.0" "pytest==9.2.0"
 
 ORT_LIB=$("$VENV/bin/python" - <<'PY'
 import glob, os, onnxruntime
