@@ -15,6 +15,9 @@ use diverlink::engine::{Decision, Engine, EngineError};
 use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 
+mod session;
+pub use session::{DlCommandKind, DlSession, DlStep};
+
 /// What a call did. Every value but `DL_OK` leaves a message for [`dl_last_error`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +35,8 @@ pub enum DlStatus {
     DlEngine = 5,
     /// A bug: the library panicked. The handle should be freed.
     DlPanic = 6,
+    /// The control session failed: the vehicle link (no heartbeat, arming refused ...) or a step.
+    DlSession = 7,
 }
 
 /// The gestures, in the library's class-index order (`Gesture::ALL`).
@@ -101,10 +106,10 @@ fn set_error(message: impl Into<String>) {
     LAST_ERROR.with(|e| *e.borrow_mut() = CString::new(text).unwrap_or_default());
 }
 
-type Failure = (DlStatus, String);
+pub(crate) type Failure = (DlStatus, String);
 
 /// Run `f`, turning its error or a panic into a status and the thread's message.
-fn guard(f: impl FnOnce() -> Result<(), Failure>) -> DlStatus {
+pub(crate) fn guard(f: impl FnOnce() -> Result<(), Failure>) -> DlStatus {
     match catch_unwind(AssertUnwindSafe(f)) {
         Ok(Ok(())) => {
             set_error("");
@@ -126,13 +131,13 @@ fn guard(f: impl FnOnce() -> Result<(), Failure>) -> DlStatus {
     }
 }
 
-fn invalid(what: &str) -> Failure {
+pub(crate) fn invalid(what: &str) -> Failure {
     (DlStatus::DlInvalidArgument, what.to_string())
 }
 
 /// # Safety
 /// `p` is null or a NUL-terminated string.
-unsafe fn path_arg(p: *const c_char, name: &str) -> Result<Option<PathBuf>, Failure> {
+pub(crate) unsafe fn path_arg(p: *const c_char, name: &str) -> Result<Option<PathBuf>, Failure> {
     if p.is_null() {
         return Ok(None);
     }
@@ -150,13 +155,45 @@ fn engine_failure(e: EngineError) -> Failure {
     }
 }
 
-fn gesture(g: diverlink::Gesture) -> DlGesture {
+pub(crate) fn gesture(g: diverlink::Gesture) -> DlGesture {
     use DlGesture::*;
     const ALL: [DlGesture; 12] = [
         DlAscend, DlDescend, DlMe, DlStop, DlRight, DlBuddyUp, DlFollowMe, DlOkay, DlLeft, DlYou, DlLevel,
         DlNone,
     ];
     ALL[g.index()]
+}
+
+/// The frame of `len` values at `values`, with the `presence` flags (null: none) applied, converted
+/// through `buf`.
+///
+/// # Safety
+/// `values` points to `len` floats; `presence` is null or points to 3 bools.
+pub(crate) unsafe fn read_frame(
+    buf: &mut Vec<f64>,
+    values: *const f32,
+    len: usize,
+    presence: *const bool,
+) -> Result<Frame, Failure> {
+    if values.is_null() {
+        return Err(invalid("values is null"));
+    }
+    // SAFETY: documented contract of this function.
+    let raw = unsafe { std::slice::from_raw_parts(values, len) };
+    buf.clear();
+    buf.extend(raw.iter().map(|v| *v as f64));
+    if !presence.is_null()
+        && let Some(layout) = Layout::from_len(len)
+    {
+        // SAFETY: a non-null `presence` points to 3 bools.
+        let flags = unsafe { std::slice::from_raw_parts(presence, 3) };
+        for (part, present) in Part::ALL.iter().zip(flags) {
+            if let (false, Some(r)) = (*present, layout.range(*part)) {
+                buf[r].fill(0.0);
+            }
+        }
+    }
+    Frame::from_values(buf).map_err(|e| (DlStatus::DlFrame, e.to_string()))
 }
 
 impl From<&Decision> for DlDecision {
@@ -257,28 +294,10 @@ pub unsafe extern "C" fn dl_engine_push(
             return Err(invalid("engine, values, out and decided must not be null"));
         }
         // SAFETY: documented contract of this function.
-        let (h, raw, decided) = unsafe {
-            (
-                &mut *engine,
-                std::slice::from_raw_parts(values, len),
-                &mut *decided,
-            )
-        };
+        let (h, decided) = unsafe { (&mut *engine, &mut *decided) };
         *decided = false;
-        h.values.clear();
-        h.values.extend(raw.iter().map(|v| *v as f64));
-        if !presence.is_null()
-            && let Some(layout) = Layout::from_len(len)
-        {
-            // SAFETY: a non-null `presence` points to 3 bools.
-            let flags = unsafe { std::slice::from_raw_parts(presence, 3) };
-            for (part, present) in Part::ALL.iter().zip(flags) {
-                if let (false, Some(r)) = (*present, layout.range(*part)) {
-                    h.values[r].fill(0.0);
-                }
-            }
-        }
-        let frame = Frame::from_values(&h.values).map_err(|e| (DlStatus::DlFrame, e.to_string()))?;
+        // SAFETY: as above.
+        let frame = unsafe { read_frame(&mut h.values, values, len, presence)? };
         if let Some(d) = h.engine.push(&frame, t).map_err(engine_failure)? {
             // SAFETY: `out` is non-null and writable.
             unsafe { *out = DlDecision::from(&d) };

@@ -9,8 +9,7 @@ fn committed_header_is_what_cbindgen_generates() {
     let config = cbindgen::Config::from_file(crate_dir.join("cbindgen.toml")).expect("cbindgen.toml");
     let mut generated = Vec::new();
     cbindgen::Builder::new()
-        // Everything the header declares is in lib.rs; reading the file spares a `cargo metadata` run.
-        .with_src(crate_dir.join("src").join("lib.rs"))
+        .with_crate(crate_dir)
         .with_config(config)
         .generate()
         .expect("cbindgen reads src/lib.rs")

@@ -8,6 +8,7 @@ mod decision;
 mod engine;
 mod eval;
 mod frame;
+mod session;
 
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
@@ -44,6 +45,12 @@ create_exception!(
     "The engine failed while running its models."
 );
 create_exception!(diverlink, EvalError, DiverlinkError, "An evaluation failed.");
+create_exception!(
+    diverlink,
+    SessionError,
+    DiverlinkError,
+    "The control session failed: the vehicle link, the engine or the mission."
+);
 
 /// The error's message, as the Rust library prints it.
 pub(crate) fn message(e: &dyn std::error::Error) -> String {
@@ -59,8 +66,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FrameError", py.get_type::<FrameError>())?;
     m.add("EngineError", py.get_type::<EngineError>())?;
     m.add("EvalError", py.get_type::<EvalError>())?;
+    m.add("SessionError", py.get_type::<SessionError>())?;
     m.add_class::<engine::Engine>()?;
     m.add_class::<decision::Decision>()?;
+    m.add_class::<session::Session>()?;
     m.add_function(wrap_pyfunction!(eval::eval, m)?)?;
     m.add_function(wrap_pyfunction!(engine::default_bundle_dir, m)?)?;
     m.add("GESTURES", diverlink::Gesture::ALL.map(|g| g.name()).to_vec())?;

@@ -12,6 +12,8 @@ from ._native import (
     EngineError,
     EvalError,
     FrameError,
+    Session,
+    SessionError,
     default_bundle_dir,
     eval,
 )
@@ -26,6 +28,8 @@ __all__ = [
     "EngineError",
     "EvalError",
     "FrameError",
+    "Session",
+    "SessionError",
     "default_bundle_dir",
     "eval",
 ]

@@ -29,6 +29,9 @@ class EngineError(DiverlinkError):
 class EvalError(DiverlinkError):
     """An evaluation failed."""
 
+class SessionError(DiverlinkError):
+    """The control session failed: the vehicle link, the engine or the mission."""
+
 class Decision:
     """One decision step of the engine."""
 
@@ -102,3 +105,38 @@ def eval(
     set without `data`; returns report.json as a dict and writes the report into `out`. With `bundle`
     (or without data) that bundle is evaluated; with data and no bundle, `runs` models are trained and
     tested. Raises EvalError."""
+
+class Session:
+    """The control session: engine -> mission -> vehicle over MAVLink, stepped with numpy frames."""
+
+    def __init__(
+        self,
+        address: Optional[str] = None,
+        deployment: Optional[_Path] = None,
+        bundle: Optional[_Path] = None,
+        mode: str = "ALT_HOLD",
+        arm: Optional[bool] = None,
+        wait_s: Optional[float] = None,
+    ) -> None:
+        """Connect to the vehicle at `address` ("udpin:0.0.0.0:14550", "udpout:HOST:PORT",
+        "tcpout:HOST:PORT"; default: the deployment's link.address), wait up to `wait_s` for its
+        heartbeat, arm (link.arm unless `arm` is given), set `mode`, load the engine. `deployment`: a
+        deployment TOML ([engine] [mission] [link]); without it the bundle's engine config, the built-in
+        mission and the default link settings. Raises ConfigError or SessionError."""
+    def start(self) -> None:
+        """Operator Start for the next step."""
+    def abort(self) -> None:
+        """Operator Abort for the next step: stop and hold."""
+    def step(
+        self, t: float, frame: Optional[_Frame] = None, presence: Optional[Sequence[bool]] = None
+    ) -> dict[str, Any]:
+        """One control step at `t` with a frame (rules as Engine.push), or None when the live source is
+        late. Returns t, state, decision (t, gesture, confidence, fired, stalled, or None), diver_seen,
+        command, sent, sticks, operator, log, vehicle. The GIL is released during the step."""
+    def end(self, t: float) -> dict[str, Any]:
+        """A step after the last frame: the mission hears that no diver is seen."""
+    def shut_down(self) -> bool:
+        """Neutral, then disarm if this session armed the vehicle; True when it disarmed."""
+    @property
+    def state(self) -> str:
+        """The mission state, e.g. "Idle", "Engaged.Awaiting"."""
