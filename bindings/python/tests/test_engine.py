@@ -111,12 +111,15 @@ def test_missing_bundle_raises_the_rust_message(tmp_path):
 def test_invalid_config_raises_a_config_error(tmp_path):
     path = tmp_path / "engine.toml"
     path.write_text("[window]\nlen = 7\n")
-    with pytest.raises(diverlink.ConfigError, match="window.len"):
+    expected = f"config {path}: `window.min_frames` is 20, expected a value in 1..=7"
+    with pytest.raises(diverlink.ConfigError) as e:
         diverlink.Engine(config=path)
+    assert str(e.value) == expected
     engine = diverlink.Engine()
     before = engine.config_toml
-    with pytest.raises(diverlink.ConfigError, match="window.len"):
+    with pytest.raises(diverlink.ConfigError) as e:
         engine.set_config(path)
+    assert str(e.value) == expected
     assert engine.config_toml == before
 
 

@@ -1,5 +1,6 @@
 # Typed stubs of the Rust extension module (bindings/python/src/). Keep in step with it.
 import os
+import pathlib
 from typing import Any, Optional, Sequence, Union
 
 import numpy as np
@@ -86,7 +87,7 @@ class Engine:
     def stats(self) -> dict[str, int]:
         """Counters of what happened to the frames pushed so far."""
 
-def default_bundle_dir() -> str:
+def default_bundle_dir() -> pathlib.Path:
     """The committed default bundle's directory in the source tree the module was built from."""
 
 def eval(
