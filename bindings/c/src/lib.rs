@@ -16,7 +16,10 @@ use diverlink::keypoints::{Frame, Layout, Part};
 use diverlink::recognisers::{Bundle, default_bundle_dir};
 
 mod session;
-pub use session::{DlCommandKind, DlSession, DlStep};
+pub use session::{
+    DlCommandKind, DlSession, DlStep, dl_session_free, dl_session_open, dl_session_shut_down,
+    dl_session_start, dl_session_step,
+};
 
 /// What a call did. Every value but `DL_OK` leaves a message for [`dl_last_error`].
 #[repr(C)]
