@@ -52,7 +52,8 @@ fn session_drives_the_peer_vehicle_with_the_engines_decisions() {
         .unwrap_or_else(|| panic!("the peer said {line:?} (is pymavlink installed?)"));
 
     let bundle = Bundle::load(&default_bundle_dir()).expect("bundle");
-    let frames = &synth_recording(&SynthOptions::default(), 0).frames(bundle.layout())[..FRAMES];
+    let recording = synth_recording(&SynthOptions::default(), 0);
+    let frames = &recording.frames(bundle.layout())[..FRAMES];
     let mut engine = Engine::new(&bundle, Config::for_bundle(&bundle).expect("config")).expect("engine");
     let expected: Vec<_> = frames
         .iter()
