@@ -16,13 +16,15 @@ const FPS: f64 = 30.0;
 /// Enough for several decision steps and at least one fired command, short enough for a debug build.
 const FRAMES: usize = 450;
 
-/// The directory cargo put this crate's cdylib in (target/<profile>/, above deps/ of this test).
+/// The directory holding this crate's cdylib: target/<profile>/deps beside this test (where cargo leaves
+/// it for tests), else target/<profile>/ (after `cargo build`).
 fn library_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test binary path");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>")
-        .to_path_buf()
+    let deps = exe.parent().expect("target/<profile>/deps").to_path_buf();
+    match deps.join("libdiverlink_c.so").exists() {
+        true => deps,
+        false => deps.parent().expect("target/<profile>").to_path_buf(),
+    }
 }
 
 fn compile(out: &Path) {
