@@ -464,7 +464,7 @@ mod tests {
         let mut values = vec![0.5f32; diverlink::keypoints::HOLISTIC_LEN];
         values[Layout::Holistic.range(Part::LeftHand).expect("left hand").start] = f32::NAN;
         let raw: Vec<f64> = values.iter().map(|v| *v as f64).collect();
-        let expected = Frame::from_values(&raw).err().expect("partly NaN");
+        let expected = Frame::from_values(&raw).expect_err("partly NaN");
         let (mut d, mut decided) = (std::mem::MaybeUninit::<DlDecision>::uninit(), true);
         // SAFETY: live handle, `values` holds `len` floats, writable outputs.
         let status = unsafe {
