@@ -849,8 +849,9 @@ fn people_not_signalling_under_camera_motion_fire_no_command() {
             .filter(|l| l["kind"] == "decision" && l["fired"] == true)
         {
             fired.push(format!(
-                "{name}: {} {:.2} at {} s (ST-TR {}, MLP {})",
-                d["gesture"], d["confidence"], d["t"], d["detail"]["sttr"], d["detail"]["mlp"]
+                "{name}: {} {:.2} at {} s (ST-TR {}, MLP {}, motion {})",
+                d["gesture"], d["confidence"], d["t"], d["detail"]["sttr"], d["detail"]["mlp"],
+                d["detail"]["motion"]
             ));
         }
     }

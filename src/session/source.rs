@@ -176,6 +176,8 @@ impl EngineSource {
             "mlp": [d.mlp.0, d.mlp.1],
             "weights": [d.weights.0, d.weights.1],
             "frames": [d.frames.start, d.frames.end],
+            "motion": d.motion,
+            "held_back": d.held_back,
         });
         Decided {
             t: d.t,
