@@ -22,6 +22,7 @@ fn main() -> anyhow::Result<()> {
     let mut warmup = 5usize;
     let mut static_mode = false;
     let mut parallel_hands = true;
+    let mut pose_threads = None;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--mode" => {
@@ -45,6 +46,13 @@ fn main() -> anyhow::Result<()> {
             }
             "--static" => static_mode = true,
             "--sequential-hands" => parallel_hands = false,
+            "--pose-threads" => {
+                pose_threads = Some(
+                    args.next()
+                        .ok_or_else(|| anyhow::anyhow!("--pose-threads N"))?
+                        .parse()?,
+                )
+            }
             _ => video = Some(a),
         }
     }
@@ -60,6 +68,7 @@ fn main() -> anyhow::Result<()> {
         threads,
         static_image_mode: static_mode,
         parallel_hands,
+        pose_threads,
         ..PipelineOptions::default()
     };
     let mut ex = Extractor::new(mode, opts)?;
@@ -88,6 +97,7 @@ fn main() -> anyhow::Result<()> {
             "mode": if mode == Mode::Hands { "hands" } else { "holistic" },
             "threads": threads,
             "parallel_hands": parallel_hands,
+            "pose_threads": pose_threads,
             "frames": frames.len(),
             "fps": times.len() as f64 / total,
             "mean_ms": 1000.0 * total / times.len() as f64,

@@ -850,7 +850,11 @@ fn people_not_signalling_under_camera_motion_fire_no_command() {
         {
             fired.push(format!(
                 "{name}: {} {:.2} at {} s (ST-TR {}, MLP {}, motion {})",
-                d["gesture"], d["confidence"], d["t"], d["detail"]["sttr"], d["detail"]["mlp"],
+                d["gesture"],
+                d["confidence"],
+                d["t"],
+                d["detail"]["sttr"],
+                d["detail"]["mlp"],
                 d["detail"]["motion"]
             ));
         }

@@ -86,6 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         threads: args.threads,
         lite_hands: false,
         parallel_hands: true,
+        pose_threads: None,
     };
     let opts = ExtractOptions {
         mode,

@@ -50,12 +50,13 @@ impl Holistic {
     pub fn new(opts: PipelineOptions) -> Result<Holistic, VisionError> {
         let dir = opts.model_dir.clone();
         let t = opts.threads;
+        let pt = opts.pose_threads.unwrap_or(t);
         let smooth = opts
             .smoothing
             .unwrap_or(super::smoothing::OneEuroParams::MEDIAPIPE_POSE);
         Ok(Holistic {
-            detector: PoseDetector::load(&dir, t, opts.min_detection_confidence)?,
-            pose: PoseLandmarker::load(&dir, t)?,
+            detector: PoseDetector::load(&dir, pt, opts.min_detection_confidence)?,
+            pose: PoseLandmarker::load(&dir, pt)?,
             pose_roi: None,
             pose_smoother: LandmarkSmoother::new(smooth),
             hands: [

@@ -115,6 +115,10 @@ pub struct PipelineOptions {
     /// Holistic: run the two hands of a frame at once, on two threads (same models and results as one
     /// after the other; only the time changes).
     pub parallel_hands: bool,
+    /// Holistic: ONNX Runtime intra-op threads of the pose models (None: `threads`). The pose runs
+    /// before the hands, alone, so on two cores it can take both while the hands take one each
+    /// (default: two when the machine has two cores or more).
+    pub pose_threads: Option<usize>,
 }
 
 impl Default for PipelineOptions {
@@ -128,6 +132,7 @@ impl Default for PipelineOptions {
             threads: 1,
             lite_hands: false,
             parallel_hands: true,
+            pose_threads: std::thread::available_parallelism().ok().map(|n| n.get().min(2)),
         }
     }
 }

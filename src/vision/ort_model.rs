@@ -73,6 +73,9 @@ impl OrtModel {
             .map_err(|e| err(e.into()))?
             .with_inter_threads(1)
             .map_err(|e| err(e.into()))?
+            // Idle intra-op threads that spin would take the core the other hand's model runs on.
+            .with_intra_op_spinning(false)
+            .map_err(|e| err(e.into()))?
             .commit_from_file(&path)
             .map_err(err)?;
         Ok(OrtModel {
