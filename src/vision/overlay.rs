@@ -356,11 +356,48 @@ pub fn draw_annotation(img: &mut Mat, a: &Annotation) -> Result<(), VisionError>
     Ok(())
 }
 
-/// An MP4 (mp4v) writer for annotated frames.
-pub struct AnnotatedWriter {
+/// An opened OpenCV writer of a fixed frame size that counts what it is handed: frames of another size
+/// are resized to it. Behind both the annotated file and the RTP stream (`stream_out`).
+pub(super) struct SizedWriter {
     writer: VideoWriter,
     size: Size,
     frames: u64,
+}
+
+impl SizedWriter {
+    pub(super) fn new(writer: VideoWriter, size: Size) -> SizedWriter {
+        SizedWriter {
+            writer,
+            size,
+            frames: 0,
+        }
+    }
+
+    pub(super) fn write(&mut self, frame: &Mat) -> Result<(), VisionError> {
+        if frame.cols() == self.size.width && frame.rows() == self.size.height {
+            self.writer.write(frame)?;
+        } else {
+            let mut resized = Mat::default();
+            imgproc::resize(frame, &mut resized, self.size, 0.0, 0.0, imgproc::INTER_LINEAR)?;
+            self.writer.write(&resized)?;
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    pub(super) fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    pub(super) fn finish(mut self) -> Result<u64, VisionError> {
+        self.writer.release()?;
+        Ok(self.frames)
+    }
+}
+
+/// An MP4 (mp4v) writer for annotated frames.
+pub struct AnnotatedWriter {
+    sink: SizedWriter,
 }
 
 impl AnnotatedWriter {
@@ -382,33 +419,22 @@ impl AnnotatedWriter {
             ));
         }
         Ok(AnnotatedWriter {
-            writer,
-            size,
-            frames: 0,
+            sink: SizedWriter::new(writer, size),
         })
     }
 
     /// Append one BGR frame; frames of another size are resized to the video's.
     pub fn write(&mut self, frame: &Mat) -> Result<(), VisionError> {
-        if frame.cols() == self.size.width && frame.rows() == self.size.height {
-            self.writer.write(frame)?;
-        } else {
-            let mut resized = Mat::default();
-            imgproc::resize(frame, &mut resized, self.size, 0.0, 0.0, imgproc::INTER_LINEAR)?;
-            self.writer.write(&resized)?;
-        }
-        self.frames += 1;
-        Ok(())
+        self.sink.write(frame)
     }
 
     pub fn frames(&self) -> u64 {
-        self.frames
+        self.sink.frames()
     }
 
     /// Flush and close the file.
-    pub fn finish(mut self) -> Result<u64, VisionError> {
-        self.writer.release()?;
-        Ok(self.frames)
+    pub fn finish(self) -> Result<u64, VisionError> {
+        self.sink.finish()
     }
 }
 

@@ -8,11 +8,11 @@
 //! within a second.
 
 use opencv::core::{Mat, Size};
-use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoWriter};
 
 use super::VisionError;
+use super::overlay::SizedWriter;
 use super::source::has_gstreamer;
 
 /// The Debian packages holding the pipeline's elements (`x264enc` in -ugly, `rtph264pay` and `udpsink`
@@ -66,9 +66,7 @@ impl std::fmt::Display for StreamTarget {
 /// A live RTP H.264 sender of BGR frames.
 pub struct RtpWriter {
     target: StreamTarget,
-    writer: VideoWriter,
-    size: Size,
-    frames: u64,
+    sink: SizedWriter,
 }
 
 impl RtpWriter {
@@ -101,9 +99,7 @@ impl RtpWriter {
         }
         Ok(RtpWriter {
             target: target.clone(),
-            writer,
-            size,
-            frames: 0,
+            sink: SizedWriter::new(writer, size),
         })
     }
 
@@ -113,26 +109,17 @@ impl RtpWriter {
 
     /// Hand one BGR frame to the sender; frames of another size are resized to the stream's.
     pub fn write(&mut self, frame: &Mat) -> Result<(), VisionError> {
-        if frame.cols() == self.size.width && frame.rows() == self.size.height {
-            self.writer.write(frame)?;
-        } else {
-            let mut resized = Mat::default();
-            imgproc::resize(frame, &mut resized, self.size, 0.0, 0.0, imgproc::INTER_LINEAR)?;
-            self.writer.write(&resized)?;
-        }
-        self.frames += 1;
-        Ok(())
+        self.sink.write(frame)
     }
 
     /// Frames handed to the sender (the encoder may have dropped some when it fell behind).
     pub fn frames(&self) -> u64 {
-        self.frames
+        self.sink.frames()
     }
 
     /// Stop the stream; returns the frames handed over.
-    pub fn finish(mut self) -> Result<u64, VisionError> {
-        self.writer.release()?;
-        Ok(self.frames)
+    pub fn finish(self) -> Result<u64, VisionError> {
+        self.sink.finish()
     }
 }
 
