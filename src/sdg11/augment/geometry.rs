@@ -218,15 +218,15 @@ pub struct Build {
 }
 
 /// The pose landmarks of one arm: shoulder, elbow, wrist, and the knuckles BlazePose puts on the hand.
-struct Arm {
-    shoulder: usize,
-    elbow: usize,
-    wrist: usize,
-    knuckles: [usize; 3],
-    hand: Part,
+pub(super) struct Arm {
+    pub(super) shoulder: usize,
+    pub(super) elbow: usize,
+    pub(super) wrist: usize,
+    pub(super) knuckles: [usize; 3],
+    pub(super) hand: Part,
 }
 
-const ARMS: [Arm; 2] = [
+pub(super) const ARMS: [Arm; 2] = [
     Arm {
         shoulder: pose::LEFT_SHOULDER,
         elbow: pose::LEFT_ELBOW,

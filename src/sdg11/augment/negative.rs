@@ -29,7 +29,7 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use super::geometry::{View, clip_centre};
+use super::geometry::{ARMS, Arm, View, clip_centre};
 use crate::gesture::Kind;
 use crate::keypoints::layout::pose;
 use crate::keypoints::{Frame, Part};
@@ -219,35 +219,24 @@ pub fn still(f: &Frame, sign: Kind, rng: &mut impl Rng) -> Frame {
     out
 }
 
-/// The pose landmarks of one side that a hand carries along, with the hand part of that side.
+/// One side's arm (the landmarks a hand carries along, `geometry::ARMS`) with the hips its rest
+/// position is taken from.
 struct Side {
-    shoulder: usize,
-    elbow: usize,
-    wrist: usize,
+    arm: &'static Arm,
     hip: usize,
     other_hip: usize,
-    knuckles: [usize; 3],
-    hand: Part,
 }
 
 const SIDES: [Side; 2] = [
     Side {
-        shoulder: pose::LEFT_SHOULDER,
-        elbow: pose::LEFT_ELBOW,
-        wrist: pose::LEFT_WRIST,
+        arm: &ARMS[0],
         hip: pose::LEFT_HIP,
         other_hip: pose::RIGHT_HIP,
-        knuckles: [pose::LEFT_PINKY, pose::LEFT_INDEX, pose::LEFT_THUMB],
-        hand: Part::LeftHand,
     },
     Side {
-        shoulder: pose::RIGHT_SHOULDER,
-        elbow: pose::RIGHT_ELBOW,
-        wrist: pose::RIGHT_WRIST,
+        arm: &ARMS[1],
         hip: pose::RIGHT_HIP,
         other_hip: pose::LEFT_HIP,
-        knuckles: [pose::RIGHT_PINKY, pose::RIGHT_INDEX, pose::RIGHT_THUMB],
-        hand: Part::RightHand,
     },
 ];
 
@@ -266,7 +255,7 @@ pub fn rest_point(pose_values: &[f32], side: usize, outward: f32, drop: f32) -> 
     let (hip, other, shoulder) = (
         pt(pose_values, s.hip),
         pt(pose_values, s.other_hip),
-        pt(pose_values, s.shoulder),
+        pt(pose_values, s.arm.shoulder),
     );
     [
         hip[0] + (hip[0] - other[0]) * outward,
@@ -287,26 +276,26 @@ pub fn at_rest(f: &Frame, outward: f32, drop: f32) -> Frame {
     };
     let mut pv = p.to_vec();
     for (k, s) in SIDES.iter().enumerate() {
-        let wrist = pt(p, s.wrist);
+        let wrist = pt(p, s.arm.wrist);
         let rest = rest_point(p, k, outward, drop);
         let d = [rest[0] - wrist[0], rest[1] - wrist[1], rest[2] - wrist[2]];
         let moved = |q: [f32; 3]| [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
-        for l in [s.wrist].into_iter().chain(s.knuckles) {
+        for l in [s.arm.wrist].into_iter().chain(s.arm.knuckles) {
             set_pt(&mut pv, l, moved(pt(p, l)));
         }
-        let shoulder = pt(p, s.shoulder);
+        let shoulder = pt(p, s.arm.shoulder);
         let elbow = [
             (shoulder[0] + rest[0]) / 2.0 + (rest[0] - pt(p, s.other_hip)[0]) * 0.1,
             (shoulder[1] + rest[1]) / 2.0,
             (shoulder[2] + rest[2]) / 2.0,
         ];
-        set_pt(&mut pv, s.elbow, elbow);
-        if let Some(h) = f.part(s.hand) {
+        set_pt(&mut pv, s.arm.elbow, elbow);
+        if let Some(h) = f.part(s.arm.hand) {
             let hv: Vec<f32> = h
                 .chunks_exact(3)
                 .flat_map(|q| moved([q[0], q[1], q[2]]))
                 .collect();
-            out.set_part(s.hand, &hv);
+            out.set_part(s.arm.hand, &hv);
         }
     }
     out.set_part(Part::Pose, &pv);

@@ -180,9 +180,9 @@ fn rest_puts_each_wrist_beside_its_hip_and_keeps_the_hand_shape() {
             continue;
         };
         for (k, s) in SIDES.iter().enumerate() {
-            let w = pt(p, s.wrist);
+            let w = pt(p, s.arm.wrist);
             let hip = pt(p0, s.hip);
-            let shoulder = pt(p0, s.shoulder);
+            let shoulder = pt(p0, s.arm.shoulder);
             let torso = (hip[1] - shoulder[1]).abs();
             assert!(
                 (w[1] - hip[1]).abs() <= 0.2 * torso + 1e-4 && w[1] >= hip[1] - 1e-4,
@@ -191,7 +191,7 @@ fn rest_puts_each_wrist_beside_its_hip_and_keeps_the_hand_shape() {
                 hip[1]
             );
             // The hand moved with its wrist: the same shape, relative to the wrist.
-            if let (Some(h), Some(h0)) = (f.part(s.hand), src.part(s.hand)) {
+            if let (Some(h), Some(h0)) = (f.part(s.arm.hand), src.part(s.arm.hand)) {
                 hands += 1;
                 let d: Vec<f32> = (0..3).map(|c| h[c] - h0[c]).collect();
                 for l in 0..21 {
@@ -199,7 +199,7 @@ fn rest_puts_each_wrist_beside_its_hip_and_keeps_the_hand_shape() {
                         assert!((h[l * 3 + c] - h0[l * 3 + c] - d[c]).abs() < 1e-5);
                     }
                 }
-                let wrist_moved: Vec<f32> = (0..3).map(|c| w[c] - pt(p0, s.wrist)[c]).collect();
+                let wrist_moved: Vec<f32> = (0..3).map(|c| w[c] - pt(p0, s.arm.wrist)[c]).collect();
                 for c in 0..2 {
                     assert!((d[c] - wrist_moved[c]).abs() < 1e-5);
                 }
@@ -264,8 +264,8 @@ fn a_static_still_frame_has_its_hands_hidden_or_at_rest() {
                 continue;
             };
             for (k, side) in SIDES.iter().enumerate() {
-                if s.is_present(side.hand) {
-                    let w = pt(p, side.wrist);
+                if s.is_present(side.arm.hand) {
+                    let w = pt(p, side.arm.wrist);
                     let hip = pt(f.part(Part::Pose).unwrap(), side.hip);
                     assert!(w[1] >= hip[1] - 1e-4, "side {k}: a shown hand is at rest");
                 }
