@@ -2,9 +2,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
 use diverlink::engine::bench::synthetic_frames;
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 
 fn engine_per_frame(c: &mut Criterion) {
     let bundle = Bundle::load(&default_bundle_dir()).expect("the default bundle loads");

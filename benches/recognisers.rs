@@ -9,12 +9,12 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder};
 use criterion::{Criterion, criterion_group, criterion_main};
 use diverlink::recognisers::runtime::{Isa, LstmRunner, MlpRunner, SttrRunner};
 use diverlink::recognisers::sttr::Sttr;
-use diverlink::recognisers::train::fit::cross_entropy;
-use diverlink::recognisers::train::seeded_varmap;
 use diverlink::recognisers::weights::Weights;
 use diverlink::recognisers::{
     FrameClassifier, LstmConfig, MlpConfig, SequenceClassifier, SttrPreset, seeded_init,
 };
+use diverlink::train::fit::cross_entropy;
+use diverlink::train::seeded_varmap;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -4,8 +4,9 @@
 //! `cargo run --release --example control_loop`
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 use diverlink::synth::{SynthOptions, synth_recording};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

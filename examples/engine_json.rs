@@ -11,9 +11,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
 use diverlink::keypoints::Frame;
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 use diverlink::sdg11::{npy::read_npy, write_values_npy};
 use diverlink::synth::{SynthOptions, synth_recording};
 

@@ -5,9 +5,9 @@
 use std::process::Command;
 
 use diverlink::config::{Config, ConfigError, ConfigWatcher};
+use diverlink::default_bundle_dir;
 use diverlink::gesture::{Gesture, Kind};
 use diverlink::keypoints::{Frame, Layout};
-use diverlink::recognisers::default_bundle_dir;
 use diverlink::sdg11::write_array_npy;
 
 fn err(toml: &str) -> ConfigError {

@@ -2,10 +2,11 @@
 //! config reloads and clip scores. (Windowing details are unit-tested with tiny classifiers.)
 
 use diverlink::config::{Config, FusionMethod};
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
 use diverlink::gesture::Gesture;
 use diverlink::keypoints::{Frame, Part};
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 use diverlink::synth::{SynthOptions, synth_recording};
 
 fn bundle() -> Bundle {

@@ -91,9 +91,10 @@ fn tune_refuses_an_empty_validation_split_and_writes_nothing() {
 /// recording to the next would keep its refractory clocks and block the second copy's gestures.
 #[test]
 fn tune_scores_each_recording_on_its_own_clock() {
+    use diverlink::default_bundle_dir;
     use diverlink::eval::tune::{TuneOptions, tune};
     use diverlink::keypoints::Layout;
-    use diverlink::recognisers::{Bundle, default_bundle_dir};
+    use diverlink::recognisers::Bundle;
 
     let bundle = Bundle::load(&default_bundle_dir()).unwrap();
     let opts = SynthOptions {

@@ -67,7 +67,7 @@ fn synthetic_recording(
 #[test]
 fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
     use diverlink::Gesture;
-    let bundle = diverlink::recognisers::default_bundle_dir();
+    let bundle = diverlink::default_bundle_dir();
     assert!(
         bundle.join("bundle.json").is_file(),
         "the default bundle {} is missing: this test runs the real engine on it",
@@ -240,7 +240,7 @@ fn write_deployment(path: &Path, engine: &diverlink::config::Config) {
 fn a_threshold_edited_during_the_run_takes_effect_and_a_bad_edit_changes_nothing() {
     use diverlink::Gesture;
     use diverlink::config::Config;
-    let bundle = diverlink::recognisers::default_bundle_dir();
+    let bundle = diverlink::default_bundle_dir();
     let dir = tempfile::tempdir().expect("tmp");
     // STOP three times, with idle between: the first showing under a STOP hold no showing can reach, the
     // later ones after the edit back to the shipped hold.

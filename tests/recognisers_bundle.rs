@@ -4,11 +4,12 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use diverlink::default_bundle_dir;
 use diverlink::gesture::Gesture;
 use diverlink::keypoints::Layout;
 use diverlink::recognisers::bundle::{BundleMeta, ModelFormat, OnnxEntry};
 use diverlink::recognisers::weights::Weights;
-use diverlink::recognisers::{Bundle, BundleError, ModelKind, default_bundle_dir};
+use diverlink::recognisers::{Bundle, BundleError, ModelKind};
 
 fn copy_default(to: &Path) {
     for entry in std::fs::read_dir(default_bundle_dir()).unwrap() {

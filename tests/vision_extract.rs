@@ -50,7 +50,7 @@ fn extract_writes_the_sdg11_layout_and_skips_bad_videos() {
                 model_dir: models.clone(),
                 ..PipelineOptions::default()
             },
-            progress: false,
+            progress: diverlink::progress::Progress::silent(),
         };
         let dir = out.join(format!("{mode:?}"));
         let report = extract_folder(&input, &dir, &opts).expect("extract");

@@ -62,8 +62,12 @@ impl Gesture {
         Gesture::Level,
     ];
 
+    /// The number of classes: the eleven SDG11 gestures and `None`. Every probability vector over
+    /// gestures (fusion, the policy, the metrics) has this length.
+    pub const COUNT: usize = 12;
+
     /// All twelve classes in class-index order, `None` last.
-    pub const ALL: [Gesture; 12] = [
+    pub const ALL: [Gesture; Self::COUNT] = [
         Gesture::Ascend,
         Gesture::Descend,
         Gesture::Me,

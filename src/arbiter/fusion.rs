@@ -14,7 +14,6 @@
 use crate::config::{ConfidenceMeasure, FusionConfig, FusionMethod};
 use crate::gesture::{Gesture, Kind};
 
-use super::CLASSES;
 use super::calibration::confidence;
 
 const NONE: usize = Gesture::None as usize;
@@ -27,14 +26,14 @@ pub const PROB_FLOOR: f32 = 1e-3;
 #[derive(Debug, Clone, Copy)]
 pub struct Evidence<'a> {
     /// Calibrated ST-TR probabilities over `Gesture::ALL`, or `None` when the ST-TR has not run.
-    pub sttr: Option<&'a [f32; CLASSES]>,
+    pub sttr: Option<&'a [f32; Gesture::COUNT]>,
     /// False when the ST-TR has no `None` output (11 classes): its `None` entry is ignored and its
     /// gesture probabilities are read as conditional on "some gesture" (docs/arbiter.md).
     pub sttr_has_none: bool,
     /// Share of the window's frames with any keypoints (0..=1).
     pub sttr_coverage: f32,
     /// The MLP's pooled probabilities, or `None` when too few frames in the span had a hand.
-    pub mlp: Option<&'a [f32; CLASSES]>,
+    pub mlp: Option<&'a [f32; Gesture::COUNT]>,
     /// Share of the span's frames with a hand (0..=1).
     pub mlp_coverage: f32,
 }
@@ -51,14 +50,14 @@ pub struct Weights {
 pub struct Fuser {
     method: FusionMethod,
     measure: ConfidenceMeasure,
-    prior: [f32; CLASSES],
+    prior: [f32; Gesture::COUNT],
     gamma: f32,
     beta: f32,
-    weights: [Weights; CLASSES],
+    weights: [Weights; Gesture::COUNT],
 }
 
 impl Fuser {
-    pub fn new(cfg: &FusionConfig, kinds: &[Kind; CLASSES]) -> Fuser {
+    pub fn new(cfg: &FusionConfig, kinds: &[Kind; Gesture::COUNT]) -> Fuser {
         let prior = kinds.map(|k| match k {
             Kind::Static => cfg.sttr_weight_static,
             Kind::Dynamic => cfg.sttr_weight_dynamic,
@@ -69,7 +68,7 @@ impl Fuser {
             prior,
             gamma: cfg.confidence_power,
             beta: cfg.coverage_power,
-            weights: [Weights::default(); CLASSES],
+            weights: [Weights::default(); Gesture::COUNT],
         }
     }
 
@@ -83,7 +82,7 @@ impl Fuser {
     }
 
     /// Fuse one step's evidence into `out` (a distribution over `Gesture::ALL`).
-    pub fn fuse(&mut self, ev: &Evidence, out: &mut [f32; CLASSES]) {
+    pub fn fuse(&mut self, ev: &Evidence, out: &mut [f32; Gesture::COUNT]) {
         // Put the ST-TR on the 12-class simplex: an 11-class ST-TR says which gesture, the MLP whether any.
         let sttr = ev.sttr.map(|p| {
             let mut s = *p;
@@ -107,8 +106,8 @@ impl Fuser {
             (Some(s), None) => return self.single(s, ev.sttr_coverage, true, out),
             (None, Some(m)) => return self.single(m, ev.mlp_coverage, false, out),
             (None, None) => {
-                self.weights = [Weights::default(); CLASSES];
-                out.fill(1.0 / CLASSES as f32);
+                self.weights = [Weights::default(); Gesture::COUNT];
+                out.fill(1.0 / Gesture::COUNT as f32);
                 return;
             }
         };
@@ -116,10 +115,10 @@ impl Fuser {
             FusionMethod::SttrOnly => self.single(s, 1.0, true, out),
             FusionMethod::MlpOnly => self.single(m, 1.0, false, out),
             FusionMethod::Average => {
-                for c in 0..CLASSES {
+                for c in 0..Gesture::COUNT {
                     out[c] = 0.5 * (s[c] + m[c]);
                 }
-                self.weights = [Weights { sttr: 0.5, mlp: 0.5 }; CLASSES];
+                self.weights = [Weights { sttr: 0.5, mlp: 0.5 }; Gesture::COUNT];
             }
             FusionMethod::MaxConfidence => {
                 let (cs, cm) = (confidence(s, self.measure), confidence(m, self.measure));
@@ -135,7 +134,7 @@ impl Fuser {
                 let vs = ev.sttr_coverage.clamp(0.0, 1.0).powf(self.beta);
                 let vm = ev.mlp_coverage.clamp(0.0, 1.0).powf(self.beta);
                 let mut max = f32::NEG_INFINITY;
-                for c in 0..CLASSES {
+                for c in 0..Gesture::COUNT {
                     let (rs, rm) = (self.prior[c] * cs, (1.0 - self.prior[c]) * cm);
                     let total = rs + rm;
                     let (ws, wm) = if total > 0.0 {
@@ -161,7 +160,13 @@ impl Fuser {
     }
 
     /// One model's distribution, tempered by its coverage in the kind-aware method.
-    fn single(&mut self, p: &[f32; CLASSES], coverage: f32, is_sttr: bool, out: &mut [f32; CLASSES]) {
+    fn single(
+        &mut self,
+        p: &[f32; Gesture::COUNT],
+        coverage: f32,
+        is_sttr: bool,
+        out: &mut [f32; Gesture::COUNT],
+    ) {
         let w = if self.method == FusionMethod::KindAware {
             coverage.clamp(0.0, 1.0).powf(self.beta)
         } else {
@@ -171,13 +176,13 @@ impl Fuser {
             Weights { sttr: w, mlp: 0.0 }
         } else {
             Weights { sttr: 0.0, mlp: w }
-        }; CLASSES];
+        }; Gesture::COUNT];
         if w >= 1.0 {
             *out = *p;
             return;
         }
         let mut max = f32::NEG_INFINITY;
-        for c in 0..CLASSES {
+        for c in 0..Gesture::COUNT {
             out[c] = w * p[c].max(PROB_FLOOR).ln();
             max = max.max(out[c]);
         }
@@ -185,7 +190,7 @@ impl Fuser {
     }
 }
 
-fn normalise_logs(out: &mut [f32; CLASSES], max: f32) {
+fn normalise_logs(out: &mut [f32; Gesture::COUNT], max: f32) {
     let mut sum = 0.0;
     for v in out.iter_mut() {
         *v = (*v - max).exp();
@@ -202,8 +207,8 @@ mod tests {
     use crate::arbiter::top2;
     use crate::config::Config;
 
-    fn peaked(c: Gesture, p: f32) -> [f32; CLASSES] {
-        let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+    fn peaked(c: Gesture, p: f32) -> [f32; Gesture::COUNT] {
+        let mut v = [(1.0 - p) / (Gesture::COUNT - 1) as f32; Gesture::COUNT];
         v[c.index()] = p;
         v
     }
@@ -214,7 +219,7 @@ mod tests {
         Fuser::new(&cfg.fusion, &cfg.resolve().unwrap().kinds)
     }
 
-    fn ev<'a>(s: &'a [f32; CLASSES], m: &'a [f32; CLASSES]) -> Evidence<'a> {
+    fn ev<'a>(s: &'a [f32; Gesture::COUNT], m: &'a [f32; Gesture::COUNT]) -> Evidence<'a> {
         Evidence {
             sttr: Some(s),
             sttr_has_none: true,
@@ -227,7 +232,7 @@ mod tests {
     #[test]
     fn kind_decides_which_model_wins_a_disagreement() {
         let mut f = fuser(FusionMethod::KindAware);
-        let mut out = [0.0; CLASSES];
+        let mut out = [0.0; Gesture::COUNT];
         // Equally confident models disagree between a static and a dynamic class.
         let s = peaked(Gesture::Left, 0.7);
         let mut m = peaked(Gesture::Okay, 0.7);
@@ -251,7 +256,7 @@ mod tests {
         let mut f = fuser(FusionMethod::KindAware);
         let s = peaked(Gesture::Stop, 0.6);
         let m = peaked(Gesture::Stop, 0.6);
-        let mut out = [0.0; CLASSES];
+        let mut out = [0.0; Gesture::COUNT];
         f.fuse(&ev(&s, &m), &mut out);
         let full = out[Gesture::Stop.index()];
         assert!(full >= 0.6 - 1e-4, "{full}");
@@ -266,7 +271,7 @@ mod tests {
     fn plain_alternatives() {
         let s = peaked(Gesture::Left, 0.9);
         let m = peaked(Gesture::Okay, 0.6);
-        let mut out = [0.0; CLASSES];
+        let mut out = [0.0; Gesture::COUNT];
         for (method, want) in [
             (FusionMethod::SttrOnly, Gesture::Left),
             (FusionMethod::MlpOnly, Gesture::Okay),
@@ -290,7 +295,7 @@ mod tests {
         let m = peaked(Gesture::None, 0.9);
         let mut e = ev(&s, &m);
         e.sttr_has_none = false;
-        let mut out = [0.0; CLASSES];
+        let mut out = [0.0; Gesture::COUNT];
         f.fuse(&e, &mut out);
         assert!(out.iter().all(|v| v.is_finite()));
         assert_eq!(f.weights(NONE).sttr, 0.0);

@@ -17,7 +17,7 @@
 use crate::config::GateConfig;
 use crate::gesture::{Gesture, Kind};
 
-use super::{CLASSES, top2};
+use super::top2;
 
 const NONE: usize = Gesture::None as usize;
 const STOP: usize = Gesture::Stop as usize;
@@ -26,9 +26,9 @@ const STOP: usize = Gesture::Stop as usize;
 #[derive(Debug, Clone, Copy)]
 pub struct Joint<'a> {
     /// The ST-TR's calibrated distribution, when it had its say this step.
-    pub sttr: Option<&'a [f32; CLASSES]>,
+    pub sttr: Option<&'a [f32; Gesture::COUNT]>,
     /// The MLP's pooled distribution, when it had its say this step.
-    pub mlp: Option<&'a [f32; CLASSES]>,
+    pub mlp: Option<&'a [f32; Gesture::COUNT]>,
     /// Body-centred wrist motion over the window (body lengths).
     pub motion: f32,
 }
@@ -37,11 +37,11 @@ pub struct Joint<'a> {
 #[derive(Debug, Clone)]
 pub struct Gate {
     cfg: GateConfig,
-    kinds: [Kind; CLASSES],
+    kinds: [Kind; Gesture::COUNT],
 }
 
 /// Index of the largest gesture entry (`None` left out): the class a recogniser names.
-fn named(p: &[f32; CLASSES], include_none: bool) -> usize {
+fn named(p: &[f32; Gesture::COUNT], include_none: bool) -> usize {
     if include_none {
         top2(p).0
     } else {
@@ -50,7 +50,7 @@ fn named(p: &[f32; CLASSES], include_none: bool) -> usize {
 }
 
 impl Gate {
-    pub fn new(cfg: &GateConfig, kinds: &[Kind; CLASSES]) -> Gate {
+    pub fn new(cfg: &GateConfig, kinds: &[Kind; Gesture::COUNT]) -> Gate {
         Gate {
             cfg: cfg.clone(),
             kinds: *kinds,
@@ -86,7 +86,7 @@ impl Gate {
     /// to 0. Nothing is renormalised, so no other class gains from it, and the lead of STOP (never held
     /// back) over its runner-up can only grow. Returns the fused top gesture when it was held back, for
     /// the decision's report.
-    pub fn apply(&self, j: &Joint, fused: &mut [f32; CLASSES]) -> Option<Gesture> {
+    pub fn apply(&self, j: &Joint, fused: &mut [f32; Gesture::COUNT]) -> Option<Gesture> {
         let before = named(fused, false);
         let mut held = None;
         for (c, q) in fused.iter_mut().enumerate().take(NONE) {
@@ -106,8 +106,8 @@ mod tests {
     use super::*;
     use crate::config::Config;
 
-    fn peaked(c: Gesture, p: f32) -> [f32; CLASSES] {
-        let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+    fn peaked(c: Gesture, p: f32) -> [f32; Gesture::COUNT] {
+        let mut v = [(1.0 - p) / (Gesture::COUNT - 1) as f32; Gesture::COUNT];
         v[c.index()] = p;
         v
     }

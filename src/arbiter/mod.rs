@@ -4,17 +4,17 @@
 //! engine feeds it. The maths is in `docs/arbiter.md`.
 
 pub mod calibration;
+mod decider;
 pub mod fusion;
 pub mod gate;
+pub mod history;
 pub mod policy;
 
 pub use calibration::{confidence, fit_temperature, softmax_into};
+pub use decider::{ClipLogits, ClipScores, Decider, Decision, StepInput};
 pub use fusion::{Evidence, Fuser, Weights};
 pub use gate::{Gate, Joint};
 pub use policy::{Policy, Step};
-
-/// Classes every arbiter vector holds: the eleven SDG11 gestures and `None`, in `Gesture::ALL` order.
-pub const CLASSES: usize = crate::gesture::Gesture::ALL.len();
 
 /// Index and value of the largest and second largest entries (`(best, p1, p2)`); ties keep the lower index.
 pub fn top2(p: &[f32]) -> (usize, f32, f32) {

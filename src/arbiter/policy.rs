@@ -12,7 +12,7 @@
 use crate::config::{ClassPolicy, Resolved};
 use crate::gesture::Gesture;
 
-use super::{CLASSES, top2};
+use super::top2;
 
 const NONE: usize = Gesture::None as usize;
 const STOP: usize = Gesture::Stop as usize;
@@ -30,13 +30,13 @@ pub struct Step {
 
 #[derive(Debug, Clone)]
 pub struct Policy {
-    table: [ClassPolicy; CLASSES],
+    table: [ClassPolicy; Gesture::COUNT],
     active: Option<usize>,
     /// (class, consecutive candidate steps).
     streak: Option<(usize, u32)>,
     /// Per class, while the showing it fired in goes on: the last step time it was engaged (active, or at
     /// or above its exit level). `None`: it may fire. Never set for STOP.
-    showing: [Option<f64>; CLASSES],
+    showing: [Option<f64>; Gesture::COUNT],
 }
 
 impl Policy {
@@ -45,7 +45,7 @@ impl Policy {
             table: resolved.policy,
             active: None,
             streak: None,
-            showing: [None; CLASSES],
+            showing: [None; Gesture::COUNT],
         }
     }
 
@@ -66,7 +66,7 @@ impl Policy {
         self.streak = None;
     }
 
-    pub fn step(&mut self, p: &[f32; CLASSES], t: f64) -> Step {
+    pub fn step(&mut self, p: &[f32; Gesture::COUNT], t: f64) -> Step {
         let (best, p1, p2) = top2(p);
         if let Some(a) = self.active
             && p[a] < self.table[a].exit

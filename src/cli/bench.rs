@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine;
 use diverlink::recognisers::bench::{self, BenchOptions, Latency};
 use diverlink::recognisers::kernels::Isa;
-use diverlink::recognisers::{Bundle, ModelKind, default_bundle_dir};
+use diverlink::recognisers::{Bundle, ModelKind};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -6,8 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::config::{Config, Deployment, check_chain};
+use diverlink::default_bundle_dir;
 use diverlink::fsm::MissionConfig;
-use diverlink::recognisers::bundle::default_bundle_dir;
 
 #[derive(clap::Args)]
 pub struct Args {

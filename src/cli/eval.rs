@@ -1,6 +1,7 @@
 //! `diverlink eval`: recognisers and the fused engine on SDG11-layout data (see docs/evaluation.md).
 
-use std::io::{IsTerminal, Write};
+use super::choice::named;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -77,7 +78,7 @@ pub struct Args {
     #[arg(long, default_value_t = 15)]
     mlp_epochs: usize,
     /// ST-TR variant trained per run.
-    #[arg(long, value_enum, default_value = "paper")]
+    #[arg(long, value_parser = named::<SttrPreset>(), default_value = "paper")]
     preset: SttrPreset,
     /// Coordinate frame of the normalisation trained per run: body (the default) or image (the paper's
     /// reproduction setting).
@@ -144,7 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.synth_streams {
         opts.synthetic.streams = n;
     }
-    opts.progress = !args.quiet && std::io::stderr().is_terminal();
+    opts.progress = super::progress::bars(!args.quiet);
     opts.command = std::env::args().collect::<Vec<_>>().join(" ");
     if args.protocol == ProtocolArg::Transfer {
         return run_transfer(&args, &opts);
@@ -167,9 +168,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         (Some(d), None) => format!("{} runs of training and testing on {}", args.runs, d.display()),
         (None, b) => format!(
             "bundle {} on the built-in synthetic test set",
-            b.clone()
-                .unwrap_or_else(diverlink::recognisers::default_bundle_dir)
-                .display()
+            b.clone().unwrap_or_else(diverlink::default_bundle_dir).display()
         ),
     };
     let result = protocol::run(&opts).with_context(|| format!("evaluating {what}"))?;

@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let opts = ExtractOptions {
         mode,
         pipeline,
-        progress: true,
+        progress: super::progress::bars(true),
     };
     let report = vision::extract_folder(&args.input, &args.out, &opts)
         .with_context(|| format!("extracting {}", args.input.display()))?;

@@ -1,6 +1,7 @@
 //! `diverlink import-onnx`: an exported ONNX classifier (e.g. `torch.onnx.export`) into a bundle, run
 //! by ONNX Runtime wherever a built-in model would run (needs the `onnx` feature).
 
+use super::choice::named;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,7 +20,7 @@ pub struct Args {
     #[arg(long)]
     model: PathBuf,
     /// Which model of the bundle it is: a sequence model (sttr, lstm) or the per-frame mlp.
-    #[arg(long, value_enum, default_value_t = ModelKind::Sttr)]
+    #[arg(long, value_parser = named::<ModelKind>(), default_value = "sttr")]
     kind: ModelKind,
     /// Values per frame: 225 (holistic) or 126 (hands).
     #[arg(long)]

@@ -1,5 +1,6 @@
 //! `diverlink import-torch`: an ST-TR state dict saved from PyTorch (safetensors) into a bundle.
 
+use super::choice::named;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -13,7 +14,7 @@ pub struct Args {
     #[arg(long)]
     weights: PathBuf,
     /// Which variant the weights are.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = named::<SttrPreset>())]
     preset: SttrPreset,
     /// Values per frame: 225 (holistic) or 126 (hands).
     #[arg(long)]

@@ -1,6 +1,7 @@
 //! Subcommands, one file each: argument parsing and printing only; the work happens in the library.
 
 mod bench;
+mod choice;
 mod config;
 mod eval;
 mod extract;
@@ -8,6 +9,7 @@ mod import_onnx;
 mod import_torch;
 mod inspect;
 mod predict;
+mod progress;
 mod run;
 mod synth;
 mod train;

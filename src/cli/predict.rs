@@ -1,5 +1,6 @@
 //! `diverlink predict`: windows or frames from .npy to raw logits .npy.
 
+use super::choice::named;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -20,7 +21,7 @@ pub struct Args {
     out: PathBuf,
     /// Model to run (default: the MLP for 2-D input; for 3-D input the ST-TR, or the LSTM when the bundle
     /// has no ST-TR). Safetensors and ONNX models run alike.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = named::<ModelKind>())]
     model: Option<ModelKind>,
     /// Standardise the input with the bundle's statistics first (otherwise it must be normalised already).
     #[arg(long)]
@@ -28,10 +29,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let dir = args
-        .bundle
-        .clone()
-        .unwrap_or_else(diverlink::recognisers::default_bundle_dir);
+    let dir = args.bundle.clone().unwrap_or_else(diverlink::default_bundle_dir);
     let bundle = Bundle::load(&dir)?;
     let x = Tensor::read_npy(&args.input)
         .with_context(|| format!("reading {} (expected a float .npy array)", args.input.display()))?;

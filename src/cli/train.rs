@@ -1,14 +1,15 @@
 //! `diverlink train`: train the ST-TR + MLP pair (or one model) on an SDG11-layout folder into a bundle.
 
+use super::choice::named;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::keypoints::{Coords, Layout};
-use diverlink::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 use diverlink::recognisers::{ModelKind, SttrPreset};
 use diverlink::sdg11::augment::Augment;
 use diverlink::sdg11::{self, LoadOptions};
+use diverlink::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum AugmentArg {
@@ -77,10 +78,10 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Train only this model (default: the ST-TR and MLP pair).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = named::<ModelKind>())]
     model: Option<ModelKind>,
     /// ST-TR variant.
-    #[arg(long, value_enum, default_value = "paper")]
+    #[arg(long, value_parser = named::<SttrPreset>(), default_value = "paper")]
     preset: SttrPreset,
     /// Epochs of the sequence models.
     #[arg(long, default_value_t = 100)]
@@ -94,12 +95,12 @@ pub struct Args {
     batch: usize,
     #[arg(long, default_value_t = 1e-3)]
     lr: f64,
-    #[arg(long, value_enum, default_value = "adam")]
+    #[arg(long, value_parser = named::<OptimiserKind>(), default_value = "adam")]
     optimiser: OptimiserKind,
     /// Decoupled weight decay (AdamW only).
     #[arg(long, default_value_t = 0.01)]
     weight_decay: f64,
-    #[arg(long, value_enum, default_value = "constant")]
+    #[arg(long, value_parser = named::<Schedule>(), default_value = "constant")]
     schedule: Schedule,
     /// Warm-up epochs of the cosine schedule.
     #[arg(long, default_value_t = 5)]
@@ -211,7 +212,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             patience: args.patience,
             grad_clip: args.grad_clip,
             seed: args.seed,
-            progress: !args.quiet,
+            progress: super::progress::bars(!args.quiet),
         },
         mlp_epochs: args.mlp_epochs,
         holdout: args.holdout,

@@ -5,11 +5,12 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
 use diverlink::eval::tune::{TuneOptions, tune};
 use diverlink::fsm::MissionConfig;
-use diverlink::recognisers::train::split::{SplitPolicy, partition};
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
+use diverlink::sdg11::partition::{SplitPolicy, partition};
 use diverlink::sdg11::{self, LoadOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 

@@ -98,7 +98,7 @@ pub(crate) mod tests {
     fn the_defaults_and_the_shipped_config_agree_with_the_default_mission() {
         let mission = MissionConfig::default();
         check_chain(&Config::default(), &mission).unwrap();
-        let shipped = Config::for_bundle_dir(&crate::recognisers::default_bundle_dir()).unwrap();
+        let shipped = Config::for_bundle_dir(&crate::default_bundle_dir()).unwrap();
         check_chain(&shipped, &mission).unwrap();
         // Equal thresholds agree: the fired step's confidence is at least enter, hence at least the
         // mission's minimum.
@@ -180,7 +180,7 @@ pub(crate) mod tests {
     /// again, fed to an engaged default mission as the run loop feeds it; the number of policy fires and
     /// of ASCENDs the mission executes.
     pub(crate) fn fires_and_commands(engine: &Config) -> (usize, usize) {
-        use crate::arbiter::{CLASSES, Policy};
+        use crate::arbiter::Policy;
         use crate::fsm::{DiverBox, Event, Mission, Operator, VehicleStatus};
 
         let resolved = engine.resolve().unwrap();
@@ -192,7 +192,7 @@ pub(crate) mod tests {
         cfg.motion.vertical_s = 0.2;
         let mut m = Mission::new(cfg).unwrap();
         let peaked = |g: Gesture, p: f32| {
-            let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+            let mut v = [(1.0 - p) / (Gesture::COUNT - 1) as f32; Gesture::COUNT];
             v[g.index()] = p;
             v
         };
@@ -211,7 +211,7 @@ pub(crate) mod tests {
         };
         // Start, approach from afar, engage near; then the ASCEND showing.
         m.handle(&Event::Operator(Operator::Start));
-        let mut periods: Vec<([f32; CLASSES], DiverBox)> = Vec::new();
+        let mut periods: Vec<([f32; Gesture::COUNT], DiverBox)> = Vec::new();
         periods.extend([(peaked(Gesture::None, 0.95), diver(0.1)); 15]);
         periods.extend([(peaked(Gesture::None, 0.95), diver(0.3)); 10]);
         let showing = 25..145;

@@ -409,7 +409,7 @@ impl Config {
         match (config, bundle) {
             (Some(p), _) => Self::from_file(p),
             (None, Some(dir)) => Self::for_bundle_dir(dir),
-            (None, None) => Self::for_bundle_dir(&crate::recognisers::default_bundle_dir()),
+            (None, None) => Self::for_bundle_dir(&crate::default_bundle_dir()),
         }
     }
 

@@ -4,13 +4,11 @@ use crate::gesture::{Gesture, Kind};
 
 use super::{ClassPolicy, Config, ConfigError};
 
-const CLASSES: usize = Gesture::ALL.len();
-
 /// A validated config's per-class tables, indexed by `Gesture::index()`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Resolved {
-    pub policy: [ClassPolicy; CLASSES],
-    pub kinds: [Kind; CLASSES],
+    pub policy: [ClassPolicy; Gesture::COUNT],
+    pub kinds: [Kind; Gesture::COUNT],
 }
 
 fn check<T: PartialOrd + std::fmt::Display + Copy>(key: &str, v: T, lo: T, hi: T) -> Result<(), ConfigError> {
@@ -132,8 +130,8 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("gate.static_sttr_veto", g.static_sttr_veto, 0.5, 1.0)?;
 
     check_policy("policy.default", &c.policy.default)?;
-    let mut policy = [c.policy.default; CLASSES];
-    let mut seen = [None::<&str>; CLASSES];
+    let mut policy = [c.policy.default; Gesture::COUNT];
+    let mut seen = [None::<&str>; Gesture::COUNT];
     for (name, patch) in &c.policy.class {
         let g = class_key("policy.class", name)?;
         if let Some(prev) = seen[g.index()].replace(name) {
@@ -147,7 +145,7 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     }
 
     let mut kinds = Gesture::ALL.map(Gesture::default_kind);
-    let mut seen = [None::<&str>; CLASSES];
+    let mut seen = [None::<&str>; Gesture::COUNT];
     for (name, kind) in &c.kinds {
         let g = class_key("kinds", name)?;
         if let Some(prev) = seen[g.index()].replace(name) {

@@ -9,7 +9,6 @@
 //! engine itself (the recognisers' own buffers are theirs).
 
 pub mod bench;
-mod decide;
 pub mod motion;
 pub mod trace;
 mod window;
@@ -18,13 +17,12 @@ use std::ops::Range;
 
 use serde::Serialize;
 
-use crate::arbiter::CLASSES;
 use crate::config::{Config, ConfigError, FusionMethod, Resolved};
 use crate::gesture::Gesture;
-use crate::keypoints::{Coverage, Frame, Layout, Normaliser, Part};
+use crate::keypoints::{Frame, Layout, Normaliser, Part};
 use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, SequenceClassifier};
 
-pub use decide::{Decider, StepInput};
+pub use crate::arbiter::{ClipLogits, ClipScores, Decider, Decision, StepInput};
 use motion::MotionRing;
 use window::{FrameRing, Presence};
 
@@ -50,43 +48,6 @@ pub enum EngineError {
     },
     #[error("classify_clip needs at least one frame")]
     EmptyClip,
-}
-
-/// One decision step of the engine.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Decision {
-    /// The active gesture; `Gesture::None` = no gesture.
-    pub gesture: Gesture,
-    /// Fused probability of `gesture` (for `None`: one minus the top gesture's fused probability).
-    pub confidence: f32,
-    /// Timestamp (s) of the newest frame, or of the tick for a stall.
-    pub t: f64,
-    /// The ST-TR's top class and calibrated probability (`(None, 0)` when it did not run).
-    pub sttr: (Gesture, f32),
-    /// The MLP's top pooled class and probability (`(None, 0)` when too few frames had a hand).
-    pub mlp: (Gesture, f32),
-    /// The (ST-TR, MLP) weights used for the decided class (the fused top class when `None`).
-    pub weights: (f32, f32),
-    /// Detection coverage of the frames in the window.
-    pub coverage: Coverage,
-    /// Engine frame numbers (accepted frames, from 0) the window holds.
-    pub frames: Range<u64>,
-    /// True on the step a command fires.
-    pub fired: bool,
-    /// True when the stream has stalled: no decision can be made, the mission must fail safe.
-    pub stalled: bool,
-    /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
-    pub held_back: Option<Gesture>,
-    /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
-    pub motion: f32,
-}
-
-/// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ClipScores {
-    pub sttr: Vec<f32>,
-    pub mlp: Vec<f32>,
-    pub fused: Vec<f32>,
 }
 
 /// What happened to the frames pushed so far.
@@ -206,13 +167,13 @@ impl Engine {
         check_models(&models, config.fusion.method)?;
         let expected = models.layout.name();
         let classes = |model, n: usize| {
-            if n == CLASSES || n == CLASSES - 1 {
+            if n == Gesture::COUNT || n == Gesture::COUNT - 1 {
                 Ok(n)
             } else {
                 Err(EngineError::ClassCount { model, found: n })
             }
         };
-        let mut sttr_classes = CLASSES;
+        let mut sttr_classes = Gesture::COUNT;
         if let Some(s) = &models.sttr {
             sttr_classes = classes(ModelKind::Sttr, s.num_classes())?;
             if s.layout() != models.layout {
@@ -223,7 +184,7 @@ impl Engine {
                 });
             }
         }
-        let mut mlp_classes = CLASSES;
+        let mut mlp_classes = Gesture::COUNT;
         if let Some(m) = &models.mlp {
             mlp_classes = classes(ModelKind::Mlp, m.num_classes())?;
             if m.layout() != models.layout {
@@ -554,16 +515,6 @@ impl Engine {
     pub fn class_counts(&self) -> (usize, usize) {
         (self.sttr_classes, self.mlp_classes)
     }
-}
-
-/// A clip's raw model outputs (see [`Engine::clip_logits`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ClipLogits {
-    pub sttr: Option<Vec<f32>>,
-    /// Row-major, one row per frame with a hand.
-    pub mlp: Vec<f32>,
-    pub sttr_coverage: f32,
-    pub mlp_coverage: f32,
 }
 
 #[cfg(test)]

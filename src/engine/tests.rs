@@ -15,7 +15,7 @@ impl SequenceClassifier for MeanSeq {
         LEN
     }
     fn num_classes(&self) -> usize {
-        CLASSES
+        Gesture::COUNT
     }
     fn logits_into(&mut self, window: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
         let f = Layout::Hands.len();
@@ -37,7 +37,7 @@ impl SequenceClassifier for MeanSeq {
             (rows.iter().sum::<f32>() / rows.len() as f32).round() as usize
         };
         out.fill(0.0);
-        out[c.min(CLASSES - 1)] = 8.0;
+        out[c.min(Gesture::COUNT - 1)] = 8.0;
         Ok(())
     }
 }
@@ -49,11 +49,11 @@ impl FrameClassifier for ValueFrame {
         Layout::Hands
     }
     fn num_classes(&self) -> usize {
-        CLASSES
+        Gesture::COUNT
     }
     fn logits_into(&mut self, frame: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
         out.fill(0.0);
-        out[(frame[0].round() as usize).min(CLASSES - 1)] = 8.0;
+        out[(frame[0].round() as usize).min(Gesture::COUNT - 1)] = 8.0;
         Ok(())
     }
 }
@@ -213,7 +213,7 @@ fn classify_clip_scores_each_model_and_leaves_the_stream_alone() {
     let frames: Vec<Frame> = (0..LEN).map(|_| showing(Gesture::Level)).collect();
     let s = e.classify_clip(&frames).unwrap();
     for p in [&s.sttr, &s.mlp, &s.fused] {
-        assert_eq!(p.len(), CLASSES);
+        assert_eq!(p.len(), Gesture::COUNT);
         assert_eq!(crate::arbiter::top2(p.as_slice()).0, Gesture::Level.index());
     }
     assert_eq!(e.stats().frames_in, 0);
@@ -240,12 +240,12 @@ fn replaying_a_trace_reproduces_the_live_decisions() {
     let trace = e.trace(&frames, 30.0).unwrap();
     assert_eq!((trace.frames(), trace.steps()), (60, decided.len()));
     let mut d = e.decider_for(&config()).unwrap();
-    assert_eq!(trace.replay(&mut d, CLASSES), decided);
+    assert_eq!(trace.replay(&mut d, Gesture::COUNT), decided);
 }
 
 /// Logits peaked on one class.
 fn logits(g: Gesture) -> Vec<f32> {
-    let mut l = vec![0.0; CLASSES];
+    let mut l = vec![0.0; Gesture::COUNT];
     l[g.index()] = 8.0;
     l
 }
@@ -262,7 +262,13 @@ fn ungated(mut c: Config) -> Config {
 }
 
 fn decider(c: &Config) -> Decider {
-    Decider::new(c, &c.resolve().unwrap(), (1.0, 1.0), CLASSES, CLASSES)
+    Decider::new(
+        c,
+        &c.resolve().unwrap(),
+        (1.0, 1.0),
+        Gesture::COUNT,
+        Gesture::COUNT,
+    )
 }
 
 /// One step of a trace: the ST-TR's top class, the MLP's for the frame before it (`None`: no hand),
@@ -282,7 +288,7 @@ fn fires(d: &mut Decider, steps: &[TraceStep]) -> Vec<(usize, Gesture)> {
             filled,
             real_frames,
             motion,
-            coverage: Coverage::default(),
+            coverage: crate::keypoints::Coverage::default(),
             frames: 0..1,
             t: i as f64 / 30.0,
         });

@@ -10,9 +10,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::gesture::{Gesture, Kind};
 
-/// Number of classes every confusion matrix spans: the eleven SDG11 classes plus `None`.
-pub const CLASSES: usize = Gesture::ALL.len();
-
 /// A confusion matrix over [`Gesture::ALL`]: rows are true classes, columns predicted classes.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Confusion {
@@ -37,7 +34,7 @@ impl Default for Confusion {
 impl Confusion {
     pub fn new() -> Confusion {
         Confusion {
-            counts: vec![vec![0; CLASSES]; CLASSES],
+            counts: vec![vec![0; Gesture::COUNT]; Gesture::COUNT],
         }
     }
 
@@ -97,7 +94,7 @@ impl Confusion {
     /// Share of clips on the diagonal; 0 for an empty matrix.
     pub fn accuracy(&self) -> f64 {
         let total = self.total();
-        let correct: u64 = (0..CLASSES).map(|i| self.counts[i][i]).sum();
+        let correct: u64 = (0..Gesture::COUNT).map(|i| self.counts[i][i]).sum();
         ratio(correct, total)
     }
 

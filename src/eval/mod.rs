@@ -22,7 +22,7 @@ pub enum EvalError {
     #[error(transparent)]
     Bundle(Box<crate::recognisers::BundleError>),
     #[error(transparent)]
-    Train(Box<crate::recognisers::train::TrainError>),
+    Train(Box<crate::train::TrainError>),
     #[error(transparent)]
     Data(Box<crate::sdg11::Sdg11Error>),
     #[error(transparent)]
@@ -69,7 +69,7 @@ boxed_from!(
     Engine: crate::engine::EngineError,
     Config: crate::config::ConfigError,
     Bundle: crate::recognisers::BundleError,
-    Train: crate::recognisers::train::TrainError,
+    Train: crate::train::TrainError,
     Data: crate::sdg11::Sdg11Error,
     Synth: crate::synth::SynthError,
 );

@@ -20,8 +20,9 @@ pub(crate) use train_runs::train_options;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use sha2::{Digest, Sha256};
+
+use crate::progress::{Progress, Task};
 
 use self::bundle_eval::run_bundle;
 use self::train_runs::run_training;
@@ -32,9 +33,10 @@ use super::report::{Model, Report, SweepReport};
 use super::streams::{self, StreamMetrics, StreamOptions};
 use super::sweep::{self, Corruption, HAND_DROPOUT_LEVELS, JITTER_LEVELS};
 use crate::config::Config;
+use crate::default_bundle_dir;
 use crate::engine::Engine;
 use crate::keypoints::{Coords, Layout};
-use crate::recognisers::{Bundle, SttrPreset, default_bundle_dir};
+use crate::recognisers::{Bundle, SttrPreset};
 use crate::sdg11::augment::Augment;
 use crate::sdg11::{self, Clip, LoadOptions, Recording};
 use crate::synth::{self, Degrade, SynthOptions};
@@ -83,7 +85,8 @@ pub struct EvalOptions {
     pub synthetic: SynthOptions,
     /// Where report.md, report.json, the PNGs and each run's bundle go.
     pub out: PathBuf,
-    pub progress: bool,
+    /// Where the clips, streams and sweeps are reported as they are scored.
+    pub progress: Progress,
     /// The command line, for the report.
     pub command: String,
 }
@@ -106,7 +109,7 @@ impl EvalOptions {
             lenient: false,
             synthetic: synthetic_test_options(),
             out,
-            progress: false,
+            progress: Progress::silent(),
             command: String::new(),
         }
     }
@@ -116,22 +119,6 @@ impl EvalOptions {
 pub struct Evaluation {
     pub report: Report,
     pub outcomes: Vec<ClipOutcome>,
-}
-
-pub(crate) fn bar(len: u64, msg: &str, show: bool) -> ProgressBar {
-    let pb = ProgressBar::with_draw_target(
-        Some(len),
-        if show {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        },
-    );
-    if let Ok(style) = ProgressStyle::with_template("{msg:>12} [{bar:30}] {pos}/{len} {elapsed}") {
-        pb.set_style(style.progress_chars("=> "));
-    }
-    pb.set_message(msg.to_string());
-    pb
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -164,7 +151,7 @@ pub fn score_recordings(
     config: &Config,
     recordings: &[&Recording],
     opts: &StreamOptions,
-    pb: &ProgressBar,
+    pb: &dyn Task,
 ) -> Result<StreamMetrics, EvalError> {
     use rayon::prelude::*;
     // One engine per recording, as in deployment; recordings are independent, so they run in parallel.
@@ -179,7 +166,7 @@ pub fn score_recordings(
                     steps.push(streams::Step::from(&d));
                 }
             }
-            pb.inc(1);
+            pb.advance(1);
             Ok(streams::score_steps(rec, &steps, opts))
         })
         .collect::<Result<_, _>>()?;
@@ -325,12 +312,11 @@ fn sweeps(
     config: &Config,
     clips: &[&Clip],
     seed: u64,
-    show: bool,
+    progress: &Progress,
 ) -> Result<SweepReport, EvalError> {
-    let pb = bar(
-        ((HAND_DROPOUT_LEVELS.len() + JITTER_LEVELS.len()) * clips.len()) as u64,
+    let pb = progress.start(
         "sweep",
-        show,
+        ((HAND_DROPOUT_LEVELS.len() + JITTER_LEVELS.len()) * clips.len()) as u64,
     );
     let hand_dropout = sweep::sweep(
         bundle,
@@ -339,7 +325,7 @@ fn sweeps(
         &HAND_DROPOUT_LEVELS,
         Corruption::HandDropout,
         seed,
-        &|| pb.inc(1),
+        &|| pb.advance(1),
     )?;
     let jitter = sweep::sweep(
         bundle,
@@ -348,9 +334,9 @@ fn sweeps(
         &JITTER_LEVELS,
         Corruption::Jitter,
         seed ^ 0x7177,
-        &|| pb.inc(1),
+        &|| pb.advance(1),
     )?;
-    pb.finish_and_clear();
+    drop(pb);
     Ok(SweepReport { hand_dropout, jitter })
 }
 

@@ -10,7 +10,8 @@
 //!
 //! [`load()`] reads a tree (in parallel) with the [`LoadOptions`]; every defect is an [`Sdg11Error`]
 //! naming the file relative to the root. [`npy`] reads single files, [`write`](mod@write) writes the
-//! same layout, [`split`] and [`augment`] implement the paper's protocol, and [`summary`] is what
+//! same layout, [`split`] and [`augment`] implement the paper's protocol, [`partition`] separates training, validation
+//! and held-out clips for `train` (by diver where the manifest says whose each clip is), and [`summary`] is what
 //! `diverlink inspect` prints.
 //! The layout, options and errors are documented in `docs/data.md`.
 
@@ -28,6 +29,7 @@ pub mod length;
 mod load;
 mod manifest;
 pub mod npy;
+pub mod partition;
 mod replay;
 pub mod split;
 mod stream;

@@ -7,9 +7,10 @@ use serde::Serialize;
 
 use crate::config::{Config, ConfigError};
 use crate::decision_file::DecisionFile;
+use crate::default_bundle_dir;
 use crate::engine::{Decision, Engine, EngineStats};
 use crate::keypoints::Layout;
-use crate::recognisers::{Bundle, default_bundle_dir};
+use crate::recognisers::Bundle;
 use crate::{Frame, Gesture};
 
 use super::SessionError;

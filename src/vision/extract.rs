@@ -71,8 +71,8 @@ impl Extractor {
 pub struct ExtractOptions {
     pub mode: Mode,
     pub pipeline: PipelineOptions,
-    /// Show a progress bar (on a terminal only).
-    pub progress: bool,
+    /// Where the videos are reported as they are extracted.
+    pub progress: crate::progress::Progress,
 }
 
 /// One video's outcome.
@@ -241,17 +241,7 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
         }
     }
 
-    let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        indicatif::ProgressBar::new(jobs.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} videos {msg} [{elapsed_precise}<{eta}]",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = opts.progress.start("videos", jobs.len() as u64);
     let mut seq_per_class = [0usize; Gesture::ALL.len()];
     let mut manifest = String::from("clip,group\n");
     for (video, class, group) in jobs {
@@ -263,16 +253,14 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
             }
             None => (out.to_path_buf(), ".".to_string()),
         };
-        bar.set_message(
-            video
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-        );
-        let frames_bar = bar.clone();
+        let name = video
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        bar.message(&name);
         match extract_video(&mut extractor, &video, &dir, |n| {
             if n % 10 == 0 {
-                frames_bar.tick();
+                bar.message(&format!("{name}: {n} frames"));
             }
         }) {
             Ok(mut s) => {
@@ -292,12 +280,12 @@ pub fn extract_folder(input: &Path, out: &Path, opts: &ExtractOptions) -> Result
                     let _ = std::fs::remove_dir_all(&dir);
                 }
                 report.skipped.push((video.clone(), e.to_string()));
-                bar.println(format!("skipped {}: {e}", video.display()));
+                bar.message(&format!("skipped {}: {e}", video.display()));
             }
         }
-        bar.inc(1);
+        bar.advance(1);
     }
-    bar.finish_and_clear();
+    drop(bar);
     if !input.is_file() && !report.videos.is_empty() {
         let path = out.join("manifest.csv");
         std::fs::write(&path, manifest).map_err(|e| VisionError::Write {

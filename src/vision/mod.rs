@@ -77,7 +77,7 @@ pub enum VisionError {
 }
 
 /// Which keypoint extractor, and so which frame layout (225 or 126 values).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Mode {
     /// Pose + both hands from the pose (225 values), as the paper's Holistic extraction.
     #[default]

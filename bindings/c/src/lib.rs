@@ -11,9 +11,10 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::{Decision, Engine, EngineError};
 use diverlink::keypoints::{Frame, Layout, Part};
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 
 mod session;
 pub use session::{

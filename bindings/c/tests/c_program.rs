@@ -6,9 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::{Decision, Engine};
 use diverlink::keypoints::{FrameError, Part};
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 use diverlink::synth::{SynthOptions, synth_recording};
 use serde_json::Value;
 

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use diverlink::config::Config;
+use diverlink::default_bundle_dir;
 use diverlink::engine::Engine;
 use diverlink::keypoints::Part;
-use diverlink::recognisers::{Bundle, default_bundle_dir};
+use diverlink::recognisers::Bundle;
 use diverlink::synth::{SynthOptions, synth_recording};
 use diverlink_c::*;
 

@@ -5,7 +5,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use diverlink::config::Config;
 use diverlink::engine;
-use diverlink::recognisers::{self, Bundle};
+use diverlink::recognisers::Bundle;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -16,7 +16,7 @@ use crate::{BundleError, ConfigError, EngineError, FrameError, message};
 /// The committed default bundle's directory (in the source tree this module was built from).
 #[pyfunction]
 pub fn default_bundle_dir() -> PathBuf {
-    recognisers::default_bundle_dir()
+    diverlink::default_bundle_dir()
 }
 
 /// The streaming engine: frames in, a decision every `window.stride` frames.
@@ -43,7 +43,7 @@ impl Engine {
     #[new]
     #[pyo3(signature = (bundle=None, config=None))]
     fn new(py: Python<'_>, bundle: Option<PathBuf>, config: Option<PathBuf>) -> PyResult<Engine> {
-        let dir = bundle.unwrap_or_else(recognisers::default_bundle_dir);
+        let dir = bundle.unwrap_or_else(diverlink::default_bundle_dir);
         py.detach(|| {
             let bundle = Bundle::load(&dir).map_err(|e| BundleError::new_err(message(&e)))?;
             let config = match &config {

@@ -8,8 +8,8 @@ use crate::config::{Config, Resolved};
 const DT: f64 = 1.0 / 30.0;
 const STOP: usize = Gesture::Stop as usize;
 
-fn peaked(c: Gesture, p: f32) -> [f32; CLASSES] {
-    let mut v = [(1.0 - p) / (CLASSES - 1) as f32; CLASSES];
+fn peaked(c: Gesture, p: f32) -> [f32; Gesture::COUNT] {
+    let mut v = [(1.0 - p) / (Gesture::COUNT - 1) as f32; Gesture::COUNT];
     v[c.index()] = p;
     v
 }
@@ -23,7 +23,7 @@ fn policy() -> Policy {
 }
 
 /// Feed `steps` of `p` at 30 steps a second from `t0`; return the times it fired.
-fn feed(pol: &mut Policy, p: &[f32; CLASSES], t0: f64, steps: usize) -> Vec<(f64, Gesture)> {
+fn feed(pol: &mut Policy, p: &[f32; Gesture::COUNT], t0: f64, steps: usize) -> Vec<(f64, Gesture)> {
     (0..steps)
         .filter_map(|i| {
             let t = t0 + i as f64 * DT;
@@ -157,16 +157,16 @@ fn a_gesture_held_without_a_quiet_gap_fires_once_across_a_switch() {
 
 /// One step's probabilities: `lead` at `level`, `runner` at `second` (at most what is left), the rest
 /// shared evenly; the vector sums to 1.
-fn vector(lead: usize, level: f32, runner: usize, second: f32) -> [f32; CLASSES] {
+fn vector(lead: usize, level: f32, runner: usize, second: f32) -> [f32; Gesture::COUNT] {
     let level = level.clamp(0.0, 1.0);
-    let mut v = [0.0; CLASSES];
+    let mut v = [0.0; Gesture::COUNT];
     v[lead] = level;
     let (others, left) = if runner == lead {
-        (CLASSES - 1, 1.0 - level)
+        (Gesture::COUNT - 1, 1.0 - level)
     } else {
         let s = second.clamp(0.0, 1.0 - level);
         v[runner] = s;
-        (CLASSES - 2, 1.0 - level - s)
+        (Gesture::COUNT - 2, 1.0 - level - s)
     };
     for (i, x) in v.iter_mut().enumerate() {
         if i != lead && i != runner {
@@ -193,7 +193,7 @@ fn class() -> impl Strategy<Value = usize> {
         3 => Just(STOP),
         3 => Just(Gesture::Okay.index()),
         2 => Just(Gesture::None.index()),
-        2 => 0..CLASSES,
+        2 => 0..Gesture::COUNT,
     ]
 }
 
@@ -216,7 +216,7 @@ fn segment() -> impl Strategy<Value = Segment> {
         })
 }
 
-fn expand(segments: &[Segment]) -> Vec<[f32; CLASSES]> {
+fn expand(segments: &[Segment]) -> Vec<[f32; Gesture::COUNT]> {
     let mut out = Vec::new();
     for s in segments {
         for i in 0..s.len {
@@ -245,19 +245,19 @@ fn table() -> impl Strategy<Value = Resolved> {
     );
     (rule.clone(), rule).prop_map(|(rest, stop)| {
         let mut r = resolved();
-        r.policy = [rest; CLASSES];
+        r.policy = [rest; Gesture::COUNT];
         r.policy[STOP] = stop;
         r
     })
 }
 
 /// True when `c` would be a candidate at `p` (it leads with its enter level and margin).
-fn leads(r: &Resolved, p: &[f32; CLASSES], c: usize) -> bool {
+fn leads(r: &Resolved, p: &[f32; Gesture::COUNT], c: usize) -> bool {
     let (best, p1, p2) = top2(p);
     best == c && p1 >= r.policy[c].enter && p1 - p2 >= r.policy[c].margin
 }
 
-fn run(r: &Resolved, trace: &[[f32; CLASSES]]) -> Vec<Step> {
+fn run(r: &Resolved, trace: &[[f32; Gesture::COUNT]]) -> Vec<Step> {
     let mut pol = Policy::new(r);
     trace
         .iter()
@@ -267,8 +267,12 @@ fn run(r: &Resolved, trace: &[[f32; CLASSES]]) -> Vec<Step> {
 }
 
 /// `c` at `level` leading by at least `margin` (runner-up just under the margin).
-fn leading(c: usize, level: f32, margin: f32, runner: usize) -> [f32; CLASSES] {
-    let runner = if runner == c { (c + 1) % CLASSES } else { runner };
+fn leading(c: usize, level: f32, margin: f32, runner: usize) -> [f32; Gesture::COUNT] {
+    let runner = if runner == c {
+        (c + 1) % Gesture::COUNT
+    } else {
+        runner
+    };
     vector(c, level, runner, level - margin - 0.02)
 }
 
@@ -282,7 +286,7 @@ proptest! {
         r in table(),
         history in proptest::collection::vec(segment(), 1..12),
         level in 0.0f32..1.0,
-        runner in 0..CLASSES,
+        runner in 0..Gesture::COUNT,
     ) {
         let stop = r.policy[STOP];
         let hold = stop.hold as usize;
@@ -316,17 +320,17 @@ proptest! {
     fn a_gesture_shown_after_quiet_fires_exactly_once(
         r in table(),
         history in proptest::collection::vec(segment(), 0..10),
-        c in (0..CLASSES - 1).prop_filter("not STOP", |&c| c != STOP),
+        c in (0..Gesture::COUNT - 1).prop_filter("not STOP", |&c| c != STOP),
         quiet_extra in 0usize..20,
-        ramp in proptest::collection::vec((0.0f32..1.0, 0..CLASSES, 0.0f32..0.5), 0..40),
-        held in (0usize..30, 0.0f32..1.0, 0..CLASSES),
-        tail in proptest::collection::vec((0.0f32..1.0, 0..CLASSES, 0.0f32..0.5), 0..40),
+        ramp in proptest::collection::vec((0.0f32..1.0, 0..Gesture::COUNT, 0.0f32..0.5), 0..40),
+        held in (0usize..30, 0.0f32..1.0, 0..Gesture::COUNT),
+        tail in proptest::collection::vec((0.0f32..1.0, 0..Gesture::COUNT, 0.0f32..0.5), 0..40),
     ) {
         let rule = r.policy[c];
         let mut trace = expand(&history);
         // Quiet: below exit (so not active either) for at least the refractory period.
         let quiet = (rule.refractory_s / DT).ceil() as usize + 1 + quiet_extra;
-        let other = (c + 1) % (CLASSES - 1);
+        let other = (c + 1) % (Gesture::COUNT - 1);
         for _ in 0..quiet {
             trace.push(vector(other, 0.5, c, rule.exit * 0.5));
         }
@@ -361,7 +365,7 @@ proptest! {
     ) {
         let trace = expand(&history);
         let steps = run(&r, &trace);
-        for c in (0..CLASSES - 1).filter(|&c| c != STOP) {
+        for c in (0..Gesture::COUNT - 1).filter(|&c| c != STOP) {
             let rule = r.policy[c];
             let engaged: Vec<usize> = (0..steps.len())
                 .filter(|&i| steps[i].gesture.index() == c || trace[i][c] >= rule.exit)

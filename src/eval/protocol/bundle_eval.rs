@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use super::{EvalOptions, Evaluation, bar, finish, load_config, load_data, score_recordings, sweeps};
+use super::{EvalOptions, Evaluation, finish, load_config, load_data, score_recordings, sweeps};
 use crate::eval::EvalError;
 use crate::eval::clips::{ClipEvaluator, evaluate_parallel};
 use crate::eval::report::{BundleInfo, Model, ModelReport, Report, StreamsReport};
@@ -39,22 +39,22 @@ pub(super) fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Re
         notes.push(format!("bundle trained on: {src}"));
     }
     let clips: Vec<&Clip> = data.clips.iter().collect();
-    let pb = bar(clips.len() as u64, "clips", opts.progress);
-    let results = evaluate_parallel(&bundle, &config, &clips, 0, &|| pb.inc(1))?;
-    pb.finish_and_clear();
+    let pb = opts.progress.start("clips", clips.len() as u64);
+    let results = evaluate_parallel(&bundle, &config, &clips, 0, &|| pb.advance(1))?;
+    drop(pb);
 
     let recs: Vec<&Recording> = data.recordings.iter().collect();
     let stream_opts = StreamOptions::default();
     let streams = if recs.is_empty() {
         None
     } else {
-        let pb = bar(recs.len() as u64, "streams", opts.progress);
-        let m = score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?;
-        pb.finish_and_clear();
+        let pb = opts.progress.start("streams", recs.len() as u64);
+        let m = score_recordings(&bundle, &config, &recs, &stream_opts, &*pb)?;
+        drop(pb);
         Some(StreamsReport::new(&m, stream_opts.late_s))
     };
     let sweep = if opts.sweep {
-        Some(sweeps(&bundle, &config, &clips, opts.seed, opts.progress)?)
+        Some(sweeps(&bundle, &config, &clips, opts.seed, &opts.progress)?)
     } else {
         None
     };

@@ -7,16 +7,16 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use super::{EvalOptions, Evaluation, bar, finish, load_config, load_data, score_recordings, sweeps};
+use super::{EvalOptions, Evaluation, finish, load_config, load_data, score_recordings, sweeps};
 use crate::eval::EvalError;
 use crate::eval::clips::evaluate_parallel;
 use crate::eval::metrics::Confusion;
 use crate::eval::report::{Model, ModelReport, Report, StreamsReport};
 use crate::eval::streams::{StreamMetrics, StreamOptions};
 use crate::keypoints::Layout;
-use crate::recognisers::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 use crate::recognisers::{Bundle, ModelKind};
 use crate::sdg11::{self, Clip, Dataset, LoadReport, Recording};
+use crate::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, TrainOptions};
 
 fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
     let mut idx: Vec<usize> = (0..n).collect();
@@ -48,7 +48,7 @@ pub(crate) fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> Trai
             patience: None,
             grad_clip: None,
             seed,
-            progress: opts.progress,
+            progress: opts.progress.clone(),
         },
         mlp_epochs: opts.mlp_epochs,
         // The split is made here; training carves only its validation side from the training clips.
@@ -135,13 +135,11 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
 
         let test: Vec<&Clip> = split.test.iter().map(|&i| &data.clips[i]).collect();
         test_clips = test.len();
-        let pb = bar(
-            test.len() as u64,
-            &format!("run {}/{runs}", run + 1),
-            opts.progress,
-        );
-        let results = evaluate_parallel(&bundle, &config, &test, run, &|| pb.inc(1))?;
-        pb.finish_and_clear();
+        let pb = opts
+            .progress
+            .start(&format!("run {}/{runs}", run + 1), test.len() as u64);
+        let results = evaluate_parallel(&bundle, &config, &test, run, &|| pb.advance(1))?;
+        drop(pb);
         for (m, c) in results.confusion {
             match per_model.iter_mut().find(|(k, _)| *k == m) {
                 Some((_, v)) => v.push(c),
@@ -151,12 +149,12 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
         outcomes.extend(results.outcomes);
         let recs: Vec<&Recording> = rec_test.iter().map(|&i| &data.recordings[i]).collect();
         if !recs.is_empty() {
-            let pb = bar(recs.len() as u64, "streams", opts.progress);
-            stream_total.merge(&score_recordings(&bundle, &config, &recs, &stream_opts, &pb)?);
-            pb.finish_and_clear();
+            let pb = opts.progress.start("streams", recs.len() as u64);
+            stream_total.merge(&score_recordings(&bundle, &config, &recs, &stream_opts, &*pb)?);
+            drop(pb);
         }
         if opts.sweep && run == 0 {
-            sweep_report = Some(sweeps(&bundle, &config, &test, seed, opts.progress)?);
+            sweep_report = Some(sweeps(&bundle, &config, &test, seed, &opts.progress)?);
         }
     }
     let split = format!(

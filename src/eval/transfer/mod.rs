@@ -22,16 +22,16 @@ pub use self::report::{AxisSplit, FormRow, IdleRow, SetReport, TransferReport};
 
 use super::EvalError;
 use super::clips::evaluate_parallel;
-use super::protocol::{EvalOptions, bar, load_config, train_options};
+use super::protocol::{EvalOptions, load_config, train_options};
 use super::report::{BundleInfo, ModelReport, StreamsReport};
 use super::streams::{self, Step, StreamMetrics, StreamOptions};
 use crate::config::Config;
 use crate::engine::Engine;
 use crate::keypoints::Layout;
-use crate::recognisers::train;
 use crate::recognisers::{Bundle, ModelKind};
 use crate::sdg11::{Clip, Dataset, LoadReport, Recording};
 use crate::synth::{self, Degrade, Families, SynthOptions, SynthRecording};
+use crate::train;
 
 /// Offsets of the data seeds from `--seed`: training and test divers never coincide, and neither set
 /// uses the seeds of the shipped bundle's data (42), its tuning (101) or the built-in test set.
@@ -256,9 +256,9 @@ fn evaluate_set(
         })
         .collect();
     let refs: Vec<&Clip> = clips.iter().collect();
-    let pb = bar(refs.len() as u64, &set.name, eval.progress);
-    let results = evaluate_parallel(bundle, config, &refs, 0, &|| pb.inc(1))?;
-    pb.finish_and_clear();
+    let pb = eval.progress.start(&set.name, refs.len() as u64);
+    let results = evaluate_parallel(bundle, config, &refs, 0, &|| pb.advance(1))?;
+    drop(pb);
     let models = results
         .confusion
         .iter()
@@ -278,9 +278,9 @@ fn evaluate_set(
         .collect();
     let plain: Vec<Recording> = recs.iter().map(|r| as_recording(r, layout)).collect();
     let sopts = StreamOptions::default();
-    let pb = bar(1, "streams", eval.progress);
+    let pb = eval.progress.start("streams", 1);
     let steps = stream_steps(bundle, config, &plain)?;
-    pb.finish_and_clear();
+    drop(pb);
     let mut metrics = StreamMetrics::default();
     let mut tallies: Vec<IdleTally> = Vec::new();
     for ((r, rec), st) in recs.iter().zip(&plain).zip(&steps) {

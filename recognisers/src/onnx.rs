@@ -18,7 +18,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
 use super::{FrameClassifier, RecogniserError, SequenceClassifier};
-use crate::keypoints::Layout;
+use diverlink_keypoints::Layout;
 
 /// Why an ONNX model could not be opened or does not fit.
 #[derive(Debug, thiserror::Error)]

@@ -14,7 +14,7 @@ pub use mlp::MlpRunner;
 pub use sttr::SttrRunner;
 
 use super::RecogniserError;
-use crate::keypoints::Layout;
+use diverlink_keypoints::Layout;
 
 fn check_len(found: usize, expected: usize, what: &'static str) -> Result<(), RecogniserError> {
     if found != expected {
@@ -55,8 +55,8 @@ impl SeqShape {
 /// `fn forward(&mut self, window: &[f32], out: &mut [f32])` that may assume checked lengths.
 macro_rules! sequence_classifier {
     ($ty:ty) => {
-        impl $crate::recognisers::SequenceClassifier for $ty {
-            fn layout(&self) -> $crate::keypoints::Layout {
+        impl $crate::SequenceClassifier for $ty {
+            fn layout(&self) -> ::diverlink_keypoints::Layout {
                 super::layout_of(self.shape.features)
             }
             fn window_len(&self) -> usize {
@@ -69,7 +69,7 @@ macro_rules! sequence_classifier {
                 &mut self,
                 window: &[f32],
                 out: &mut [f32],
-            ) -> Result<(), $crate::recognisers::RecogniserError> {
+            ) -> Result<(), $crate::RecogniserError> {
                 self.shape.check(window, out)?;
                 self.forward(window, out);
                 Ok(())
@@ -85,13 +85,13 @@ macro_rules! isa_choice {
     ($ty:ty) => {
         impl $ty {
             /// Run on instruction-set path `isa` (lowered to what the CPU has) instead of the best one.
-            pub fn with_isa(mut self, isa: $crate::recognisers::kernels::Isa) -> Self {
+            pub fn with_isa(mut self, isa: $crate::kernels::Isa) -> Self {
                 self.isa = isa.clamp();
                 self
             }
 
             /// The instruction-set path the runner uses.
-            pub fn isa(&self) -> $crate::recognisers::kernels::Isa {
+            pub fn isa(&self) -> $crate::kernels::Isa {
                 self.isa
             }
         }

@@ -7,17 +7,17 @@ use std::time::Instant;
 
 use candle_core::{D, DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::Samples;
-use crate::recognisers::nn::TrainRng;
+use crate::progress::Progress;
+use crate::recognisers::TrainRng;
 
 /// Optimiser choice.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OptimiserKind {
     /// Adam (the paper's), no weight decay.
@@ -26,14 +26,38 @@ pub enum OptimiserKind {
     Adamw,
 }
 
+impl OptimiserKind {
+    pub const ALL: [OptimiserKind; 2] = [OptimiserKind::Adam, OptimiserKind::Adamw];
+
+    /// The name in bundle.json and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            OptimiserKind::Adam => "adam",
+            OptimiserKind::Adamw => "adamw",
+        }
+    }
+}
+
 /// Learning-rate schedule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Schedule {
     /// The same rate throughout (the paper's).
     Constant,
     /// Linear warm-up, then cosine decay to zero.
     Cosine,
+}
+
+impl Schedule {
+    pub const ALL: [Schedule; 2] = [Schedule::Constant, Schedule::Cosine];
+
+    /// The name in bundle.json and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Schedule::Constant => "constant",
+            Schedule::Cosine => "cosine",
+        }
+    }
 }
 
 /// Hyperparameters of one optimisation run.
@@ -52,7 +76,8 @@ pub struct FitOptions {
     /// Clip the global gradient norm to this value.
     pub grad_clip: Option<f64>,
     pub seed: u64,
-    pub progress: bool,
+    /// Where the epochs are reported (one task per model, named after it).
+    pub progress: Progress,
 }
 
 /// One line of the training log.
@@ -203,20 +228,6 @@ fn snapshot(vars: &[(String, Var)]) -> candle_core::Result<Vec<Tensor>> {
     vars.iter().map(|(_, v)| v.as_tensor().copy()).collect()
 }
 
-/// A progress bar on a terminal, nothing otherwise.
-pub fn progress_bar(len: u64, label: &str, show: bool) -> ProgressBar {
-    let pb = ProgressBar::new(len);
-    if !show || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        pb.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    let style = ProgressStyle::with_template("{prefix:>6} [{bar:30}] {pos}/{len} epochs {msg} ({elapsed})")
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ");
-    pb.set_style(style);
-    pb.set_prefix(label.to_string());
-    pb
-}
-
 /// Train `model` (whose variables live in `varmap`) for up to `opts.epochs` epochs. `train` is called
 /// once per epoch to produce that epoch's (augmented) samples.
 pub fn fit(
@@ -249,7 +260,7 @@ pub fn fit(
     let rng = RefCell::new(ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed));
     let mut shuffle_rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(31).wrapping_add(7));
     let shape = model.sample_shape();
-    let pb = progress_bar(opts.epochs as u64, label, opts.progress);
+    let pb = opts.progress.start(label, opts.epochs as u64);
     let start = Instant::now();
     let (mut best_acc, mut best_loss, mut best_epoch) = (-1.0f64, f64::INFINITY, 0usize);
     let mut best = snapshot(&vars)?;
@@ -326,11 +337,11 @@ pub fn fit(
             best_epoch = epoch;
             best = snapshot(&vars)?;
         }
-        pb.set_message(format!(
+        pb.message(&format!(
             "loss {:.3} val acc {:.3} (best {:.3} @{})",
             entry.train_loss, val_acc, best_acc, best_epoch
         ));
-        pb.inc(1);
+        pb.advance(1);
         log.push(entry);
         if let Some(p) = opts.patience
             && epoch - best_epoch >= p
@@ -338,7 +349,7 @@ pub fn fit(
             break;
         }
     }
-    pb.finish_and_clear();
+    drop(pb);
     for ((_, v), t) in vars.iter().zip(&best) {
         v.set(t)?;
     }

@@ -1,11 +1,11 @@
 //! The per-frame MLP for one frame at a time.
 
 use super::{check_len, isa_choice, layout_of};
-use crate::keypoints::Layout;
-use crate::recognisers::config::MlpConfig;
-use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, gemm};
-use crate::recognisers::weights::{Weights, WeightsError};
-use crate::recognisers::{FrameClassifier, RecogniserError};
+use crate::config::MlpConfig;
+use crate::kernels::{Epilogue, Isa, Mat, PackedB, gemm};
+use crate::weights::{Weights, WeightsError};
+use crate::{FrameClassifier, RecogniserError};
+use diverlink_keypoints::Layout;
 
 /// The per-frame MLP for one frame at a time.
 #[derive(Debug, Clone)]

@@ -262,7 +262,7 @@ impl Coverage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keypoints::layout::{HANDS_LEN, HOLISTIC_LEN};
+    use crate::layout::{HANDS_LEN, HOLISTIC_LEN};
 
     fn holistic_with(pose: f64, left: f64, right: f64) -> Vec<f64> {
         let mut v = vec![pose; 99];

@@ -80,8 +80,8 @@ impl Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keypoints::Layout;
-    use crate::keypoints::layout::{DIMS, HAND_LANDMARKS, POSE_LANDMARKS};
+    use crate::Layout;
+    use crate::layout::{DIMS, HAND_LANDMARKS, POSE_LANDMARKS};
 
     /// A hand: 21 landmarks spread over `size` image widths around (x, y).
     fn hand(x: f32, y: f32, size: f32) -> Vec<f32> {
@@ -178,62 +178,5 @@ mod tests {
         // A degenerate pose (everything on one spot) is no diver far away.
         f.set_part(Part::Pose, &[0.5; POSE_LANDMARKS * DIMS]);
         assert_eq!(f.body_scale(), None);
-    }
-
-    /// On the synthetic divers (random sizes, facing the camera or turned away) the scale is the
-    /// reference diver's apparent size within the spread of body sizes.
-    #[test]
-    fn synthetic_divers_read_at_their_distance() {
-        use crate::synth::body::{ArmTarget, BodyState, Diver, skeleton};
-        use crate::synth::camera::{View, render};
-        use crate::synth::hand::{HandShape, V3};
-        use nalgebra::{UnitQuaternion, Vector3};
-        use rand::SeedableRng;
-
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let arm = ArmTarget {
-            wrist: V3::new(0.25, -0.1, -0.1),
-            f: V3::new(0.0, 1.0, 0.0),
-            n: V3::new(-1.0, 0.0, 0.0),
-            shape: HandShape::RELAXED,
-            pole: V3::new(0.3, 1.0, 0.3),
-        };
-        for id in 0..20 {
-            let d = Diver::sample(id, &mut rng);
-            let size = d.shoulder_half * 2.0 / SHOULDER_WIDTH_M;
-            for (distance, yaw) in [(1.2, 0.0), (2.0, 0.0), (3.0, 0.0), (1.5, 1.2), (2.5, -1.4)] {
-                let fx = 0.75;
-                let rot = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), yaw);
-                let chest = V3::new(0.0, -0.75 * d.torso, 0.0);
-                let view = View {
-                    fx,
-                    fy: fx / f64::from(ASPECT),
-                    rot,
-                    trans: V3::new(0.0, 0.0, distance) - rot * chest,
-                    wobble: [0.0; 4],
-                    distance,
-                };
-                let state = BodyState {
-                    arms: [arm, arm],
-                    root_rot: UnitQuaternion::identity(),
-                    root_pos: V3::zeros(),
-                    breath: 0.0,
-                    kick: 0.0,
-                    head_yaw: 0.0,
-                };
-                let r = render(&view, &skeleton(&d, &state), 0.0);
-                let values: Vec<f32> = r.pose.iter().flatten().map(|v| *v as f32).collect();
-                let mut f = Frame::empty(Layout::Holistic);
-                f.set_part(Part::Pose, &values);
-                let got = f.body_scale().expect("the shoulders are in view");
-                // The reference diver at this distance, one metre at one metre in sqrt-area units.
-                let want = REFERENCE_SIZE_M * fx / f64::from(ASPECT).sqrt() / distance;
-                let ratio = got / want;
-                assert!(
-                    (0.85..=1.2).contains(&ratio),
-                    "diver {id} (size {size:.2}) at {distance} m, yaw {yaw}: scale {got:.3}, want {want:.3}"
-                );
-            }
-        }
     }
 }

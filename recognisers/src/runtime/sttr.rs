@@ -2,9 +2,9 @@
 
 use super::attention::Attention;
 use super::{SeqShape, isa_choice, sequence_classifier};
-use crate::recognisers::config::{Pooling, SttrConfig, positional_encoding};
-use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, add_rows, gemm, layer_norm, layer_norm_into};
-use crate::recognisers::weights::{Weights, WeightsError};
+use crate::config::{Pooling, SttrConfig, positional_encoding};
+use crate::kernels::{Epilogue, Isa, Mat, PackedB, add_rows, gemm, layer_norm, layer_norm_into};
+use crate::weights::{Weights, WeightsError};
 
 #[derive(Debug, Clone)]
 struct Layer {

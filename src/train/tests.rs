@@ -49,7 +49,7 @@ fn options() -> FitOptions {
         patience: None,
         grad_clip: None,
         seed: 11,
-        progress: false,
+        progress: crate::progress::Progress::silent(),
     }
 }
 

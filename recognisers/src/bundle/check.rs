@@ -9,8 +9,8 @@ use serde::Deserialize;
 
 use super::meta::{Architecture, BundleMeta, FORMAT_VERSION, ModelRef, ONNX_FORMAT_VERSION};
 use super::{BundleError, ModelKind, features_of, outputs_of};
-use crate::gesture::Gesture;
-use crate::recognisers::config::ConfigError;
+use crate::config::ConfigError;
+use diverlink_fsm::gesture::Gesture;
 
 impl BundleMeta {
     /// Parse the bytes of a `bundle.json` read from `path` (which the errors name) and check everything in
@@ -166,10 +166,12 @@ mod tests {
     use serde_json::{Value, json};
 
     use super::*;
-    use crate::recognisers::bundle::{META_FILE, default_bundle_dir};
+    use crate::bundle::META_FILE;
 
+    /// The bundle the workspace ships (`diverlink::default_bundle_dir`), as real metadata to vary.
     fn shipped() -> Value {
-        serde_json::from_slice(&std::fs::read(default_bundle_dir().join(META_FILE)).unwrap()).unwrap()
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/default");
+        serde_json::from_slice(&std::fs::read(dir.join(META_FILE)).unwrap()).unwrap()
     }
 
     fn parse(v: &Value) -> Result<BundleMeta, BundleError> {

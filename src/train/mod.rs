@@ -2,7 +2,7 @@
 //!
 //! Protocol: the data is checked (`checks`: refused when a class is too small), then an optional held-out
 //! test split (never looked at until the end) and a validation split carved from the rest, by diver when
-//! the manifest says whose each clip is (`split`); normalisation fitted on the training side only, model
+//! the manifest says whose each clip is (`sdg11::partition`); normalisation fitted on the training side only, model
 //! selection (best validation accuracy) and the calibration temperature on the validation side.
 //! None is learnt from the recordings' idle time where there is any and, by default, from windows and
 //! frames built from the clips themselves (`data::ClipNegatives`): the validation side gets its own,
@@ -12,7 +12,6 @@
 pub mod checks;
 pub mod data;
 pub mod fit;
-pub mod split;
 #[cfg(test)]
 mod tests;
 
@@ -25,24 +24,24 @@ use candle_nn::{VarBuilder, VarMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::ModelKind;
-use super::bundle::{
-    Architecture, Bundle, BundleError, BundleMeta, DataSummary, ModelEntry, Training, Validation,
-};
-use super::config::{LstmConfig, MlpConfig, SttrConfig, SttrPreset};
-use super::lstm::Lstm;
-use super::mlp::Mlp;
-use super::nn::{TrainRng, seeded_init};
-use super::sttr::Sttr;
-use super::weights::Weights;
 use crate::gesture::Gesture;
 use crate::keypoints::{Coords, Frame, Normaliser};
+use crate::recognisers::ModelKind;
+use crate::recognisers::bundle::{
+    Architecture, Bundle, BundleError, BundleMeta, DataSummary, ModelEntry, Training, Validation,
+};
+use crate::recognisers::config::{LstmConfig, MlpConfig, SttrConfig, SttrPreset};
+use crate::recognisers::lstm::Lstm;
+use crate::recognisers::mlp::Mlp;
+use crate::recognisers::sttr::Sttr;
+use crate::recognisers::weights::Weights;
+use crate::recognisers::{TrainRng, seeded_init};
 use crate::sdg11::augment::Augment;
+pub use crate::sdg11::partition::{Grouping, SplitPolicy};
 use crate::sdg11::{Clip, Dataset, Recording};
 pub use data::ClipNegatives;
 use data::{Samples, idle_windows, negative_windows, rest_frames};
 pub use fit::{EpochLog, FitOptions, FitResult, OptimiserKind, Schedule, Trainable};
-pub use split::{Grouping, SplitPolicy};
 
 /// Why training could not run.
 #[derive(Debug, thiserror::Error)]
@@ -250,7 +249,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
     }
     let warnings = checks::check(&ds.clips)?;
     let seed = opts.fit.seed;
-    let part = split::partition(ds, opts.holdout, opts.val_frac, seed, opts.split);
+    let part = crate::sdg11::partition::partition(ds, opts.holdout, opts.val_frac, seed, opts.split);
     let pick = |idx: &[usize]| -> Vec<&Clip> { idx.iter().map(|&i| &ds.clips[i]).collect() };
     let pick_rec = |idx: &[usize]| -> Vec<&Recording> { idx.iter().map(|&i| &ds.recordings[i]).collect() };
     let (train_c, val_c, test_c) = (pick(&part.train), pick(&part.val), pick(&part.test));
@@ -501,7 +500,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
         });
         reports.push(ModelReport {
             kind,
-            params: super::config::count_params(&params),
+            params: crate::recognisers::config::count_params(&params),
             validation,
             test,
             temperature,

@@ -1,6 +1,6 @@
 //! Multi-head self-attention for one window, up to (not including) the output projection.
 
-use crate::recognisers::kernels::{
+use crate::kernels::{
     Epilogue, Isa, Mat, PANEL, PackedB, Panels, gemm, pack_rows_into, pack_transposed_into, panels_len,
     softmax_rows,
 };

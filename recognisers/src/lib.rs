@@ -3,7 +3,7 @@
 //! The streaming engine talks to them only through the two traits below, so that a candle model and
 //! an ONNX Runtime model are interchangeable.
 
-use crate::keypoints::Layout;
+use diverlink_keypoints::Layout;
 
 /// A classifier over a window of `window_len()` frames (row-major `window_len * layout.len()` values,
 /// already normalised), writing one raw logit per class.
@@ -54,27 +54,14 @@ pub mod onnx;
 pub mod runtime;
 pub mod sttr;
 pub mod torch_import;
-pub mod train;
 pub mod weights;
 
-pub use bundle::{Bundle, BundleError, BundleMeta, default_bundle_dir};
+pub use bundle::{Bundle, BundleError, BundleMeta};
 pub use config::{LstmConfig, MlpConfig, Pooling, SttrConfig, SttrPreset};
 pub use nn::{TrainRng, seeded_init};
 
 /// The three recognisers a bundle can hold.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Hash,
-    serde::Serialize,
-    serde::Deserialize,
-    clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
     /// The spatio-temporal transformer over a window.

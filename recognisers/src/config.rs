@@ -46,7 +46,7 @@ fn default_eps() -> f32 {
 }
 
 /// The three ST-TR variants of the seed work.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SttrPreset {
     /// The paper's text: d 64, 4 layers, 4 heads, FF 128, mean pooling, post-norm.
@@ -54,7 +54,6 @@ pub enum SttrPreset {
     /// The authors' demo script: as the paper but one encoder layer.
     AuthorsDemo,
     /// The authors' 4-encoder training script: d 128, 8 heads, 4 layers, FF 256, pre-norm, CLS pooling.
-    #[value(name = "authors-4enc")]
     #[serde(rename = "authors-4enc")]
     Authors4enc,
 }

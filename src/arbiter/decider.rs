@@ -1,15 +1,64 @@
-//! The engine's half after the recognisers: calibration, MLP pooling, fusion and the policy. It sees only
-//! logits, so tuning can replay recorded model outputs through it under many configs.
+//! The arbiter assembled: calibration, MLP pooling, fusion, the joint gate and the policy, one step at a
+//! time. It sees only logits (and what the engine measured of the window), so tuning can replay recorded
+//! model outputs through it under many configs; the engine only windows the frames and schedules the
+//! recognisers.
 
 use std::ops::Range;
 
-use crate::arbiter::{CLASSES, Evidence, Fuser, Gate, Joint, Policy, softmax_into, top2};
+use serde::Serialize;
+
+use super::history::LogitRing;
+use super::{Evidence, Fuser, Gate, Joint, Policy, softmax_into, top2};
 use crate::config::{Config, FusionMethod, Pool, Resolved};
 use crate::gesture::Gesture;
 use crate::keypoints::Coverage;
 
-use super::window::LogitRing;
-use super::{ClipLogits, ClipScores, Decision};
+/// One decision step: what the arbiter decided from the recognisers' outputs, and on what.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Decision {
+    /// The active gesture; `Gesture::None` = no gesture.
+    pub gesture: Gesture,
+    /// Fused probability of `gesture` (for `None`: one minus the top gesture's fused probability).
+    pub confidence: f32,
+    /// Timestamp (s) of the newest frame, or of the tick for a stall.
+    pub t: f64,
+    /// The ST-TR's top class and calibrated probability (`(None, 0)` when it did not run).
+    pub sttr: (Gesture, f32),
+    /// The MLP's top pooled class and probability (`(None, 0)` when too few frames had a hand).
+    pub mlp: (Gesture, f32),
+    /// The (ST-TR, MLP) weights used for the decided class (the fused top class when `None`).
+    pub weights: (f32, f32),
+    /// Detection coverage of the frames in the window.
+    pub coverage: Coverage,
+    /// Engine frame numbers (accepted frames, from 0) the window holds.
+    pub frames: Range<u64>,
+    /// True on the step a command fires.
+    pub fired: bool,
+    /// True when the stream has stalled: no decision can be made, the mission must fail safe.
+    pub stalled: bool,
+    /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
+    pub held_back: Option<Gesture>,
+    /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
+    pub motion: f32,
+}
+
+/// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClipScores {
+    pub sttr: Vec<f32>,
+    pub mlp: Vec<f32>,
+    pub fused: Vec<f32>,
+}
+
+/// A clip's raw model outputs (see `Engine::clip_logits`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipLogits {
+    pub sttr: Option<Vec<f32>>,
+    /// Row-major, one row per frame with a hand.
+    pub mlp: Vec<f32>,
+    pub sttr_coverage: f32,
+    pub mlp_coverage: f32,
+}
 
 /// Calibrated, pooled, fused and decided: the state behind every decision step.
 #[derive(Debug, Clone)]
@@ -42,7 +91,7 @@ pub struct StepInput<'a> {
     pub t: f64,
 }
 
-fn top(p: &[f32; CLASSES]) -> (Gesture, f32) {
+fn top(p: &[f32; Gesture::COUNT]) -> (Gesture, f32) {
     let (i, p1, _) = top2(p);
     (Gesture::ALL[i], p1)
 }
@@ -106,7 +155,7 @@ impl Decider {
 
     pub fn needs_mlp(&self) -> bool {
         // An 11-class ST-TR cannot say `None` on its own; the MLP supplies it even for `sttr_only`.
-        self.config.fusion.method != FusionMethod::SttrOnly || self.sttr_classes < CLASSES
+        self.config.fusion.method != FusionMethod::SttrOnly || self.sttr_classes < Gesture::COUNT
     }
 
     /// Record one frame's MLP logits (`None`: no usable hand, or the MLP was skipped).
@@ -121,17 +170,20 @@ impl Decider {
     }
 
     /// Calibrated ST-TR distribution over `Gesture::ALL`.
-    pub fn sttr_probs(&self, logits: &[f32]) -> [f32; CLASSES] {
-        let mut p = [0.0; CLASSES];
+    pub fn sttr_probs(&self, logits: &[f32]) -> [f32; Gesture::COUNT] {
+        let mut p = [0.0; Gesture::COUNT];
         softmax_into(logits, self.temps.0, &mut p[..logits.len()]);
         p
     }
 
     /// Pool calibrated MLP distributions; `None` when fewer than `mlp_min_usable` frames are given.
     /// Returns the pooled distribution and the number of frames pooled.
-    pub fn pool_mlp<'a>(&self, frames: impl Iterator<Item = &'a [f32]>) -> Option<([f32; CLASSES], usize)> {
-        let mut acc = [0.0f32; CLASSES];
-        let mut p = [0.0f32; CLASSES];
+    pub fn pool_mlp<'a>(
+        &self,
+        frames: impl Iterator<Item = &'a [f32]>,
+    ) -> Option<([f32; Gesture::COUNT], usize)> {
+        let mut acc = [0.0f32; Gesture::COUNT];
+        let mut p = [0.0f32; Gesture::COUNT];
         let mut n = 0usize;
         let k = self.mlp_classes;
         for logits in frames {
@@ -166,19 +218,19 @@ impl Decider {
     /// Fuse precomputed distributions (clip classification, tuning). Returns the fused distribution.
     pub fn fuse(
         &mut self,
-        sttr: Option<&[f32; CLASSES]>,
+        sttr: Option<&[f32; Gesture::COUNT]>,
         sttr_coverage: f32,
-        mlp: Option<&[f32; CLASSES]>,
+        mlp: Option<&[f32; Gesture::COUNT]>,
         mlp_coverage: f32,
-    ) -> [f32; CLASSES] {
+    ) -> [f32; Gesture::COUNT] {
         let ev = Evidence {
             sttr,
-            sttr_has_none: self.sttr_classes >= CLASSES,
+            sttr_has_none: self.sttr_classes >= Gesture::COUNT,
             sttr_coverage,
             mlp,
             mlp_coverage,
         };
-        let mut out = [0.0; CLASSES];
+        let mut out = [0.0; Gesture::COUNT];
         self.fuser.fuse(&ev, &mut out);
         out
     }
@@ -259,8 +311,8 @@ impl Decider {
             .map(|(p, _)| p);
         let fused = self.fuse(sttr.as_ref(), c.sttr_coverage, mlp.as_ref(), c.mlp_coverage);
         ClipScores {
-            sttr: sttr.map_or_else(|| vec![0.0; CLASSES], |p| p.to_vec()),
-            mlp: mlp.map_or_else(|| vec![0.0; CLASSES], |p| p.to_vec()),
+            sttr: sttr.map_or_else(|| vec![0.0; Gesture::COUNT], |p| p.to_vec()),
+            mlp: mlp.map_or_else(|| vec![0.0; Gesture::COUNT], |p| p.to_vec()),
             fused: fused.to_vec(),
         }
     }

@@ -272,7 +272,7 @@ pub fn bench_peer(
     opts: &BenchOptions,
 ) -> Result<BTreeMap<String, PeerLatency>, PeerError> {
     use super::onnx::{OnnxFrame, OnnxSequence};
-    use crate::keypoints::Layout;
+    use diverlink_keypoints::Layout;
     let mut out = BTreeMap::new();
     let rounds = 20;
     let peer = |d: Latency, o: Latency| PeerLatency {

@@ -23,9 +23,9 @@ use super::config::ConfigError;
 use super::runtime::{LstmRunner, MlpRunner, SttrRunner};
 use super::weights::{Weights, WeightsError};
 use super::{FrameClassifier, ModelKind, SequenceClassifier};
-use crate::gesture::Gesture;
-use crate::keypoints::normalise::NormaliseError;
-use crate::keypoints::{Layout, Normaliser};
+use diverlink_fsm::gesture::Gesture;
+use diverlink_keypoints::normalise::NormaliseError;
+use diverlink_keypoints::{Layout, Normaliser};
 
 /// The metadata file inside a bundle directory.
 pub const META_FILE: &str = "bundle.json";
@@ -139,13 +139,6 @@ pub struct Bundle {
     onnx: BTreeMap<ModelKind, super::onnx::OnnxModel>,
     classes: Vec<Gesture>,
     hash: String,
-}
-
-/// `<crate root>/models/default`, the committed default bundle.
-pub fn default_bundle_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("models")
-        .join("default")
 }
 
 fn features_of(arch: &Architecture) -> usize {

@@ -1,9 +1,9 @@
 //! The LSTM baseline for one window at a time.
 
 use super::{SeqShape, isa_choice, sequence_classifier};
-use crate::recognisers::config::LstmConfig;
-use crate::recognisers::kernels::{Epilogue, Isa, Mat, PackedB, RowBlocks, gemm, gemm_ordered, lstm_cell};
-use crate::recognisers::weights::{Weights, WeightsError};
+use crate::config::LstmConfig;
+use crate::kernels::{Epilogue, Isa, Mat, PackedB, RowBlocks, gemm, gemm_ordered, lstm_cell};
+use crate::weights::{Weights, WeightsError};
 
 #[derive(Debug, Clone)]
 struct Layer {

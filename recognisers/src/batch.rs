@@ -1,7 +1,7 @@
 //! Batch inference over arrays of windows or frames (`diverlink predict`, evaluation scripts).
 
 use super::{Bundle, ModelKind, RecogniserError};
-use crate::keypoints::Frame;
+use diverlink_keypoints::Frame;
 
 /// Why a batch could not be run.
 #[derive(Debug, thiserror::Error)]

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::super::ModelKind;
 use super::super::config::{LstmConfig, MlpConfig, SttrConfig};
-use crate::gesture::{Gesture, Kind};
-use crate::keypoints::{Layout, Normaliser};
+use diverlink_fsm::gesture::{Gesture, Kind};
+use diverlink_keypoints::{Layout, Normaliser};
 
 /// The newest metadata format this build reads and writes (it reads every version from 1).
 pub const FORMAT_VERSION: u32 = 2;

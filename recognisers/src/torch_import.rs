@@ -15,8 +15,8 @@ use super::ModelKind;
 use super::bundle::{Architecture, BundleMeta, ModelEntry, OnnxEntry};
 use super::config::{SttrConfig, SttrPreset, positional_encoding};
 use super::weights::{Weights, WeightsError};
-use crate::gesture::Gesture;
-use crate::keypoints::{Layout, Normaliser};
+use diverlink_fsm::gesture::Gesture;
+use diverlink_keypoints::{Layout, Normaliser};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
