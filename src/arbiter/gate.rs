@@ -7,8 +7,12 @@
 //! - A **static** gesture needs the MLP to rank it first (the hand shape is there, in enough recent
 //!   frames) and the ST-TR not to be sure that the window holds no held sign (`None` and the dynamic
 //!   classes together above `static_sttr_veto`).
-//! - **STOP** is exempt: it keeps the fast, level-triggered path of the policy, so that nothing here can
-//!   make the safety command harder to give than `config::check_chain` proves it is.
+//! - Every gesture but STOP needs a body that keeps facing the camera, and a static one a hand held
+//!   still (`arbiter::held`: the turn and hold rules).
+//! - **STOP** is exempt from everything but `gate.stop_max_hold_motion` (off by default): it keeps the
+//!   fast, level-triggered path of the policy, so that nothing here can make the safety command harder
+//!   to give than `config::check_chain` proves it is; with that limit set, a STOP is held back only
+//!   while the raised hand moves (a wave), never while it is held still.
 //!
 //! A gesture that fails is *held back*: its fused probability is set to 0 before the policy sees the
 //! distribution, so it can neither become a candidate nor keep an active gesture engaged, and no other
@@ -17,6 +21,7 @@
 use crate::config::GateConfig;
 use crate::gesture::{Gesture, Kind};
 
+use super::held::{Stillness, failed_rule};
 use super::{CLASSES, top2};
 
 const NONE: usize = Gesture::None as usize;
@@ -31,6 +36,8 @@ pub struct Joint<'a> {
     pub mlp: Option<&'a [f32; CLASSES]>,
     /// Body-centred wrist motion over the window (body lengths).
     pub motion: f32,
+    /// Whether the raised hand is held and the body faces the camera (`engine::hold`).
+    pub stillness: Stillness,
 }
 
 /// The joint rule with its config and class kinds resolved.
@@ -57,15 +64,32 @@ impl Gate {
         }
     }
 
-    /// Whether class `c` has the joint evidence it needs (always true for STOP and `None`).
+    /// Whether class `c` has the joint evidence it needs (always true for `None`).
     pub fn allows(&self, c: usize, j: &Joint) -> bool {
-        if c == STOP || c == NONE {
-            return true;
+        self.refusal(c, j).is_none()
+    }
+
+    /// The rule class `c` fails (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`), if any.
+    pub fn refusal(&self, c: usize, j: &Joint) -> Option<&'static str> {
+        if c == NONE {
+            return None;
+        }
+        if let Some(rule) = failed_rule(&self.cfg, self.kinds[c], c == STOP, &j.stillness) {
+            return Some(rule);
+        }
+        if c == STOP {
+            return None;
         }
         match self.kinds[c] {
             Kind::Dynamic => {
                 let sttr_names = j.sttr.is_some_and(|s| named(s, true) == c);
-                (!self.cfg.dynamic_needs_sttr || sttr_names) && j.motion >= self.cfg.dynamic_min_motion
+                if self.cfg.dynamic_needs_sttr && !sttr_names {
+                    Some("sttr")
+                } else if j.motion < self.cfg.dynamic_min_motion {
+                    Some("motion")
+                } else {
+                    None
+                }
             }
             Kind::Static => {
                 let mlp_names = j.mlp.is_some_and(|m| named(m, true) == c);
@@ -76,8 +100,13 @@ impl Gate {
                         .map(|(_, v)| v)
                         .sum::<f32>()
                 });
-                (!self.cfg.static_needs_mlp || mlp_names)
-                    && (against <= self.cfg.static_sttr_veto || self.cfg.static_sttr_veto >= 1.0)
+                if self.cfg.static_needs_mlp && !mlp_names {
+                    Some("mlp")
+                } else if against > self.cfg.static_sttr_veto && self.cfg.static_sttr_veto < 1.0 {
+                    Some("veto")
+                } else {
+                    None
+                }
             }
         }
     }
@@ -85,14 +114,14 @@ impl Gate {
     /// Hold back every class of `fused` without its joint evidence (module docs): its probability is set
     /// to 0. Nothing is renormalised, so no other class gains from it, and the lead of STOP (never held
     /// back) over its runner-up can only grow. Returns the fused top gesture when it was held back, for
-    /// the decision's report.
-    pub fn apply(&self, j: &Joint, fused: &mut [f32; CLASSES]) -> Option<Gesture> {
+    /// the decision's report, with the rule it failed.
+    pub fn apply(&self, j: &Joint, fused: &mut [f32; CLASSES]) -> Option<(Gesture, &'static str)> {
         let before = named(fused, false);
         let mut held = None;
         for (c, q) in fused.iter_mut().enumerate().take(NONE) {
-            if !self.allows(c, j) {
+            if let Some(rule) = self.refusal(c, j) {
                 if c == before && *q > 0.0 {
-                    held = Some(Gesture::ALL[c]);
+                    held = Some((Gesture::ALL[c], rule));
                 }
                 *q = 0.0;
             }
@@ -127,10 +156,11 @@ mod tests {
             sttr: Some(&s),
             mlp: None,
             motion: 0.01,
+            stillness: Stillness::default(),
         };
         assert!(!g.allows(right, &still));
         let mut q = s;
-        assert_eq!(g.apply(&still, &mut q), Some(Gesture::Right));
+        assert_eq!(g.apply(&still, &mut q), Some((Gesture::Right, "motion")));
         assert_eq!(q[right], 0.0);
         assert!(q.iter().all(|v| *v < 0.01), "{q:?}");
         // The same with the arm moving fires as before.
@@ -149,6 +179,7 @@ mod tests {
                 sttr,
                 mlp: Some(&m),
                 motion: 0.4,
+                stillness: Stillness::default(),
             };
             assert!(!g.allows(right, &j), "{sttr:?}");
         }
@@ -164,6 +195,7 @@ mod tests {
             sttr: Some(&agree),
             mlp: Some(&shape),
             motion: 0.0,
+            stillness: Stillness::default(),
         };
         assert!(g.allows(me, &ok));
         // No hand (the MLP silent) or another hand shape: held back.
@@ -190,6 +222,45 @@ mod tests {
     }
 
     #[test]
+    fn a_waving_hand_or_a_turning_body_holds_a_static_sign_back_but_not_stop() {
+        let g = gate();
+        let me = Gesture::Me.index();
+        let shape = peaked(Gesture::Me, 0.7);
+        let held = Joint {
+            sttr: None,
+            mlp: Some(&shape),
+            motion: 0.0,
+            stillness: Stillness {
+                hand_motion: Some(0.02),
+                turn: 1.1,
+            },
+        };
+        assert_eq!(g.refusal(me, &held), None);
+        let waving = Joint {
+            stillness: Stillness {
+                hand_motion: Some(0.5),
+                turn: 1.1,
+            },
+            ..held
+        };
+        let mut q = shape;
+        assert_eq!(g.apply(&waving, &mut q), Some((Gesture::Me, "hold")));
+        let turning = Joint {
+            stillness: Stillness {
+                hand_motion: Some(0.02),
+                turn: 8.0,
+            },
+            ..held
+        };
+        assert_eq!(g.refusal(me, &turning), Some("turn"));
+        // STOP with its built-in config: never held back, whatever the hand or the body does.
+        let stop = Gesture::Stop.index();
+        for j in [held, waving, turning] {
+            assert_eq!(g.refusal(stop, &j), None);
+        }
+    }
+
+    #[test]
     fn stop_is_never_held_back() {
         let g = gate();
         let idle = peaked(Gesture::None, 0.999);
@@ -197,6 +268,7 @@ mod tests {
             sttr: Some(&idle),
             mlp: None,
             motion: 0.0,
+            stillness: Stillness::default(),
         };
         assert!(g.allows(Gesture::Stop.index(), &j));
         let mut q = peaked(Gesture::Stop, 0.8);
@@ -212,12 +284,16 @@ mod tests {
         c.gate.dynamic_needs_sttr = false;
         c.gate.static_needs_mlp = false;
         c.gate.static_sttr_veto = 1.0;
+        c.gate.max_turn = 0.0;
+        c.gate.static_max_hold_motion = 0.0;
+        c.gate.stop_max_hold_motion = 0.0;
         let g = Gate::new(&c.gate, &c.resolve().unwrap().kinds);
         let idle = peaked(Gesture::None, 0.999);
         let j = Joint {
             sttr: Some(&idle),
             mlp: None,
             motion: 0.0,
+            stillness: Stillness::default(),
         };
         for c in Gesture::SDG11 {
             assert!(g.allows(c.index(), &j), "{c}");

@@ -6,11 +6,13 @@
 pub mod calibration;
 pub mod fusion;
 pub mod gate;
+pub mod held;
 pub mod policy;
 
 pub use calibration::{confidence, fit_temperature, softmax_into};
 pub use fusion::{Evidence, Fuser, Weights};
 pub use gate::{Gate, Joint};
+pub use held::Stillness;
 pub use policy::{Policy, Step};
 
 /// Classes every arbiter vector holds: the eleven SDG11 gestures and `None`, in `Gesture::ALL` order.

@@ -225,6 +225,17 @@ pub struct GateConfig {
     /// A static gesture other than STOP is held back when the ST-TR puts more than this on `None` and
     /// the dynamic classes together: the window says no held sign. 1 turns it off.
     pub static_sttr_veto: f32,
+    /// Every gesture but STOP is held back while the body's facing ratio (shoulder width over torso
+    /// length as the camera sees it) varies over the window by more than this factor (90th over 10th
+    /// percentile): the diver is turning, as in swimming. 0 turns it off.
+    pub max_turn: f32,
+    /// A static gesture other than STOP is held back while the raised hand's hold motion over the last
+    /// third of a second (`engine::hold`, body lengths) is above this: the hand is moving, not held.
+    /// 0 turns it off.
+    pub static_max_hold_motion: f32,
+    /// The same for STOP (0 turns it off): STOP is held back only while the raised hand moves by more
+    /// than this, and fires as before once it is held still.
+    pub stop_max_hold_motion: f32,
 }
 
 /// Decision thresholds for one class.
@@ -324,6 +335,9 @@ impl Default for GateConfig {
             dynamic_needs_sttr: true,
             static_needs_mlp: true,
             static_sttr_veto: 0.95,
+            max_turn: 2.0,
+            static_max_hold_motion: 0.15,
+            stop_max_hold_motion: 0.0,
         }
     }
 }

@@ -130,6 +130,14 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     }
     check("gate.dynamic_min_motion", g.dynamic_min_motion, 0.0, 10.0)?;
     check("gate.static_sttr_veto", g.static_sttr_veto, 0.5, 1.0)?;
+    if !(g.max_turn == 0.0 || (1.0..=100.0).contains(&g.max_turn)) {
+        return Err(ConfigError::invalid(
+            "gate.max_turn",
+            format!("is {}, expected 0 (off) or a ratio in 1..=100", g.max_turn),
+        ));
+    }
+    check("gate.static_max_hold_motion", g.static_max_hold_motion, 0.0, 10.0)?;
+    check("gate.stop_max_hold_motion", g.stop_max_hold_motion, 0.0, 10.0)?;
 
     check_policy("policy.default", &c.policy.default)?;
     let mut policy = [c.policy.default; CLASSES];

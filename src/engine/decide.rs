@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use crate::arbiter::{CLASSES, Evidence, Fuser, Gate, Joint, Policy, softmax_into, top2};
+use crate::arbiter::{CLASSES, Evidence, Fuser, Gate, Joint, Policy, Stillness, softmax_into, top2};
 use crate::config::{Config, FusionMethod, Pool, Resolved};
 use crate::gesture::Gesture;
 use crate::keypoints::Coverage;
@@ -37,6 +37,8 @@ pub struct StepInput<'a> {
     pub real_frames: usize,
     /// Body-centred wrist motion over the window (`engine::motion`, body lengths).
     pub motion: f32,
+    /// The raised hand's hold motion and the window's turn (`engine::hold`).
+    pub stillness: Stillness,
     pub coverage: Coverage,
     pub frames: Range<u64>,
     pub t: f64,
@@ -207,6 +209,7 @@ impl Decider {
             sttr: sttr.as_ref(),
             mlp: mlp.as_ref(),
             motion: input.motion,
+            stillness: input.stillness,
         };
         let held_back = self.gate.apply(&joint, &mut fused);
         let step = self.policy.step(&fused, input.t);
@@ -227,8 +230,11 @@ impl Decider {
             frames: input.frames.clone(),
             fired: step.fired,
             stalled: false,
-            held_back,
+            held_back: held_back.map(|h| h.0),
+            held_by: held_back.map(|h| h.1),
             motion: input.motion,
+            hand_motion: input.stillness.hand_motion,
+            turn: input.stillness.turn,
         }
     }
 
@@ -247,7 +253,10 @@ impl Decider {
             fired: false,
             stalled: true,
             held_back: None,
+            held_by: None,
             motion: 0.0,
+            hand_motion: None,
+            turn: 1.0,
         }
     }
 

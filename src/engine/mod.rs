@@ -10,6 +10,7 @@
 
 pub mod bench;
 mod decide;
+pub mod hold;
 pub mod motion;
 pub mod trace;
 mod window;
@@ -25,6 +26,7 @@ use crate::keypoints::{Coverage, Frame, Layout, Normaliser, Part};
 use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, SequenceClassifier};
 
 pub use decide::{Decider, StepInput};
+use hold::HoldRing;
 use motion::MotionRing;
 use window::{FrameRing, Presence};
 
@@ -77,8 +79,15 @@ pub struct Decision {
     pub stalled: bool,
     /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
     pub held_back: Option<Gesture>,
+    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`; `arbiter::gate`).
+    pub held_by: Option<&'static str>,
     /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
     pub motion: f32,
+    /// Hold motion of the raised hand over the last third of a second (body lengths, `engine::hold`;
+    /// `None`: no hand in enough recent frames).
+    pub hand_motion: Option<f32>,
+    /// The window's turn (`engine::hold`): how much the body's facing ratio varied, 1 = not at all.
+    pub turn: f32,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -150,6 +159,7 @@ pub struct Engine {
     decider: Decider,
     ring: FrameRing,
     motion: MotionRing,
+    hold: HoldRing,
     frame_buf: Vec<f32>,
     window_buf: Vec<f32>,
     sttr_logits: Vec<f32>,
@@ -244,6 +254,7 @@ impl Engine {
             decider,
             ring: FrameRing::new(models.window_len, features),
             motion: MotionRing::new(models.window_len),
+            hold: HoldRing::new(models.window_len),
             frame_buf: vec![0.0; features],
             window_buf: vec![0.0; models.window_len * features],
             sttr_logits: vec![0.0; sttr_classes],
@@ -346,6 +357,7 @@ impl Engine {
             if gap > self.config().stream.reset_after_gap_s {
                 self.ring.clear();
                 self.motion.clear();
+                self.hold.clear();
                 self.decider.reset();
                 self.since_reset = 0;
                 self.stats.gap_resets += 1;
@@ -371,6 +383,7 @@ impl Engine {
         // Measured on the frame as received (image coordinates, every part it has), whatever the
         // model layout: the motion rule asks where the wrists are relative to the body.
         self.motion.push(motion::body_wrists(frame));
+        self.hold.push(frame);
         self.next_frame += 1;
         self.since_reset += 1;
 
@@ -416,6 +429,7 @@ impl Engine {
             filled: self.ring.filled(),
             real_frames: self.ring.real_frames(),
             motion: self.motion.energy(),
+            stillness: self.hold.measure(),
             coverage: self.ring.coverage(),
             frames: self.frame_span(),
             t,
@@ -531,6 +545,7 @@ impl Engine {
     pub fn reset_stream(&mut self) {
         self.ring.clear();
         self.motion.clear();
+        self.hold.clear();
         self.decider.reset();
         self.last_t = None;
         self.stalled = false;

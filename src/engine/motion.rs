@@ -31,18 +31,37 @@ pub const MIN_PLACED: usize = 8;
 /// The two wrists in the body frame of one frame (`None`: no pose, or the wrist lies outside the image).
 pub type Wrists = [Option<[f32; 2]>; 2];
 
-/// Both wrists of `frame` in its body frame (module docs); `None` without a usable pose.
-pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
+/// One frame's body frame (module docs): origin the shoulder midpoint, "down" shoulders to hips, in body
+/// lengths. Points are image coordinates with y scaled by [`ASPECT`] (square units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyFrame {
+    origin: [f32; 2],
+    /// Unit "down" vector in the image.
+    down: [f32; 2],
+    /// Body length (image widths).
+    scale: f32,
+    /// Shoulder width over the torso length in shoulder widths: 1 facing the camera upright; it falls as
+    /// the diver turns side-on (shoulders foreshortened) and rises as she pitches towards or away from
+    /// the camera (torso foreshortened). Camera pan, zoom and roll leave it unchanged.
+    pub facing: f32,
+}
+
+impl BodyFrame {
+    /// `p` (image x, y * ASPECT) in this body frame, in body lengths.
+    pub fn place(&self, p: [f32; 2]) -> [f32; 2] {
+        let (dx, dy) = (self.down[0], self.down[1]);
+        let (x, y) = (p[0] - self.origin[0], p[1] - self.origin[1]);
+        // Rotate so that `down` becomes +y: y' = p . d, x' = p . (d turned back a quarter).
+        [(x * dy - y * dx) / self.scale, (x * dx + y * dy) / self.scale]
+    }
+}
+
+/// The body frame of `frame`; `None` without a usable pose (a shoulder or hip missing, or degenerate).
+pub fn body_frame(frame: &Frame) -> Option<BodyFrame> {
     let at = |l: usize| {
         frame
             .landmark(Part::Pose, l)
             .filter(|p| p[0].is_finite() && p[1].is_finite())
-            .map(|p| [p[0], p[1] * ASPECT])
-    };
-    let wrist = |hand: Part| {
-        frame
-            .landmark(hand, 0)
-            .filter(|p| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]))
             .map(|p| [p[0], p[1] * ASPECT])
     };
     let (ls, rs) = (at(pose::LEFT_SHOULDER)?, at(pose::RIGHT_SHOULDER)?);
@@ -59,22 +78,33 @@ pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
     }
     let down = [perp[0] + torso[0], perp[1] + torso[1]];
     let down_len = down[0].hypot(down[1]);
-    let scale = across[0]
-        .hypot(across[1])
-        .max(torso[0].hypot(torso[1]) * TORSO_IN_SHOULDERS);
+    let width = across[0].hypot(across[1]);
+    let torso_len = torso[0].hypot(torso[1]) * TORSO_IN_SHOULDERS;
+    let scale = width.max(torso_len);
     if !(scale.is_finite() && scale >= MIN_SCALE && down_len.is_finite() && down_len >= MIN_SCALE) {
         return None;
     }
-    // Rotate so that `down` becomes +y: y' = p . d, x' = p . (d turned back a quarter).
-    let (dx, dy) = (down[0] / down_len, down[1] / down_len);
-    let place = |p: [f32; 2]| {
-        let (x, y) = (p[0] - shoulders[0], p[1] - shoulders[1]);
-        [(x * dy - y * dx) / scale, (x * dx + y * dy) / scale]
-    };
-    Some([
-        wrist(Part::LeftHand).map(place),
-        wrist(Part::RightHand).map(place),
-    ])
+    Some(BodyFrame {
+        origin: shoulders,
+        down: [down[0] / down_len, down[1] / down_len],
+        scale,
+        facing: width / torso_len.max(MIN_SCALE),
+    })
+}
+
+/// Landmark `l` of a detected hand in image coordinates (y scaled by [`ASPECT`]); `None` when the hand
+/// was not detected or the landmark lies outside the image (a guess, not a detection).
+pub fn hand_point(frame: &Frame, hand: Part, l: usize) -> Option<[f32; 2]> {
+    frame
+        .landmark(hand, l)
+        .filter(|p| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]))
+        .map(|p| [p[0], p[1] * ASPECT])
+}
+
+/// Both wrists of `frame` in its body frame (module docs); `None` without a usable pose.
+pub fn body_wrists(frame: &Frame) -> Option<Wrists> {
+    let body = body_frame(frame)?;
+    Some([Part::LeftHand, Part::RightHand].map(|h| hand_point(frame, h, 0).map(|p| body.place(p))))
 }
 
 /// The wrists of the window's frames, oldest first, beside the window's frame ring (same capacity, same

@@ -282,6 +282,7 @@ fn fires(d: &mut Decider, steps: &[TraceStep]) -> Vec<(usize, Gesture)> {
             filled,
             real_frames,
             motion,
+            stillness: crate::arbiter::Stillness::default(),
             coverage: Coverage::default(),
             frames: 0..1,
             t: i as f64 / 30.0,

@@ -3,6 +3,7 @@
 
 use std::ops::Range;
 
+use crate::arbiter::Stillness;
 use crate::keypoints::Coverage;
 
 use super::{Decider, Decision, StepInput};
@@ -16,6 +17,7 @@ struct TraceStep {
     filled: usize,
     real_frames: usize,
     motion: f32,
+    stillness: Stillness,
     coverage: Coverage,
     frames: Range<u64>,
     t: f64,
@@ -53,6 +55,7 @@ impl Trace {
             filled: input.filled,
             real_frames: input.real_frames,
             motion: input.motion,
+            stillness: input.stillness,
             coverage: input.coverage,
             frames: input.frames.clone(),
             t: input.t,
@@ -84,6 +87,7 @@ impl Trace {
                 filled: s.filled,
                 real_frames: s.real_frames,
                 motion: s.motion,
+                stillness: s.stillness,
                 coverage: s.coverage,
                 frames: s.frames.clone(),
                 t: s.t,

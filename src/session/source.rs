@@ -178,6 +178,9 @@ impl EngineSource {
             "frames": [d.frames.start, d.frames.end],
             "motion": d.motion,
             "held_back": d.held_back,
+            "held_by": d.held_by,
+            "hand_motion": d.hand_motion,
+            "turn": d.turn,
         });
         Decided {
             t: d.t,

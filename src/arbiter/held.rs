@@ -1,0 +1,124 @@
+//! The hold and turn rules of the joint rejection (docs/arbiter.md, "Joint rejection", rules 5 and 6):
+//! a sign is given facing the buddy, and a static sign is a hand held still.
+//!
+//! - **Turn**: every gesture but STOP is held back while the body turns over the window (the ratio of
+//!   its shoulder width to its torso length, as the camera sees it, changes by more than
+//!   `gate.max_turn`): a diver turning side-on and prone is swimming, whatever her arms do.
+//! - **Hold**: a static gesture is held back while the raised hand moves (its hold motion over the last
+//!   third of a second above `gate.static_max_hold_motion`; STOP: above `gate.stop_max_hold_motion`):
+//!   waving, rocking a hand and handling gear move it, a held sign does not.
+//!
+//! Missing evidence never holds a gesture back: no hand measured (too few frames with a hand) passes
+//! the hold rule, no pose passes the turn rule. The measures are `engine::hold`'s.
+
+use crate::config::GateConfig;
+use crate::gesture::Kind;
+
+/// What the two rules read at one step (`engine::hold::Held`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stillness {
+    /// Hold motion of the raised hand, body lengths; `None` without a hand in enough recent frames.
+    pub hand_motion: Option<f32>,
+    /// The window's turn (a ratio, at least 1).
+    pub turn: f32,
+}
+
+impl Default for Stillness {
+    fn default() -> Self {
+        Stillness {
+            hand_motion: None,
+            turn: 1.0,
+        }
+    }
+}
+
+/// Which of the two rules holds a gesture of kind `kind` back (`stop`: the gesture is STOP).
+pub fn failed_rule(cfg: &GateConfig, kind: Kind, stop: bool, s: &Stillness) -> Option<&'static str> {
+    if !stop && cfg.max_turn > 0.0 && s.turn > cfg.max_turn {
+        return Some("turn");
+    }
+    let limit = if stop {
+        cfg.stop_max_hold_motion
+    } else if kind == Kind::Static {
+        cfg.static_max_hold_motion
+    } else {
+        0.0
+    };
+    match s.hand_motion {
+        Some(m) if limit > 0.0 && m > limit => Some("hold"),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn cfg() -> GateConfig {
+        Config::default().gate
+    }
+
+    const HELD: Stillness = Stillness {
+        hand_motion: Some(0.03),
+        turn: 1.1,
+    };
+    const WAVING: Stillness = Stillness {
+        hand_motion: Some(0.4),
+        turn: 1.1,
+    };
+    const SWIMMING: Stillness = Stillness {
+        hand_motion: Some(0.05),
+        turn: 6.0,
+    };
+
+    #[test]
+    fn a_held_shape_passes_and_a_moving_one_is_held_back() {
+        let c = cfg();
+        assert_eq!(failed_rule(&c, Kind::Static, false, &HELD), None);
+        assert_eq!(failed_rule(&c, Kind::Static, false, &WAVING), Some("hold"));
+        // A dynamic sign moves the hand by definition: the hold rule is for static signs only.
+        assert_eq!(failed_rule(&c, Kind::Dynamic, false, &WAVING), None);
+        // No hand measured is no evidence of movement.
+        let unseen = Stillness {
+            hand_motion: None,
+            ..WAVING
+        };
+        assert_eq!(failed_rule(&c, Kind::Static, false, &unseen), None);
+    }
+
+    #[test]
+    fn a_turning_body_holds_back_every_sign_but_stop() {
+        let c = cfg();
+        for kind in [Kind::Static, Kind::Dynamic] {
+            assert_eq!(failed_rule(&c, kind, false, &SWIMMING), Some("turn"));
+        }
+        assert_eq!(failed_rule(&c, Kind::Static, true, &SWIMMING), None);
+    }
+
+    #[test]
+    fn stop_fires_when_held_and_is_held_back_only_by_its_own_opt_in_limit() {
+        let mut c = cfg();
+        // Built in: STOP is exempt, held or waved.
+        assert_eq!(c.stop_max_hold_motion, 0.0);
+        for s in [HELD, WAVING, SWIMMING] {
+            assert_eq!(failed_rule(&c, Kind::Static, true, &s), None, "{s:?}");
+        }
+        // With the limit set, a STOP held still still passes; only a moving hand is held back.
+        c.stop_max_hold_motion = 0.25;
+        assert_eq!(failed_rule(&c, Kind::Static, true, &HELD), None);
+        assert_eq!(failed_rule(&c, Kind::Static, true, &SWIMMING), None);
+        assert_eq!(failed_rule(&c, Kind::Static, true, &WAVING), Some("hold"));
+    }
+
+    #[test]
+    fn zero_turns_each_rule_off() {
+        let mut c = cfg();
+        c.max_turn = 0.0;
+        c.static_max_hold_motion = 0.0;
+        for s in [WAVING, SWIMMING] {
+            assert_eq!(failed_rule(&c, Kind::Static, false, &s), None, "{s:?}");
+            assert_eq!(failed_rule(&c, Kind::Dynamic, false, &s), None, "{s:?}");
+        }
+    }
+}
