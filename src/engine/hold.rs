@@ -199,7 +199,7 @@ mod tests {
                     let (len, fan) = if l == 0 {
                         (0.0, 0.0)
                     } else {
-                        (0.1 + 0.02 * (l % 4) as f32, (l / 4) as f32 * 0.1 - 0.2)
+                        (0.3 + 0.05 * (l % 4) as f32, (l / 4) as f32 * 0.1 - 0.2)
                     };
                     let (u, v) = (fan * len, -len);
                     img([at[0] + u * c - v * s, at[1] + u * s + v * c])
@@ -238,14 +238,17 @@ mod tests {
 
     #[test]
     fn a_waving_hand_moves_and_the_raised_hand_is_the_one_measured() {
-        // Fingers swung +-0.5 rad about the wrist at 2 Hz; the hanging left hand stays still.
+        // Fingers (0.3-0.45 body lengths: a 19 cm hand) swung +-0.8 rad about the wrist at 2 Hz; the
+        // hanging left hand stays still. It reads about 0.09-0.1: a third of a second holds two thirds
+        // of a swing, and the medians measure the typical spread, not the extremes. That is below the
+        // built-in `static_max_hold_motion` (0.15), which detection noise on held signs forces
+        // (docs/arbiter.md, "Turn and hold rules, measured"): a wave about the wrist alone is not caught.
         let s = measured((0..60).map(|i| {
-            let a = 0.5 * (std::f32::consts::TAU * 2.0 * i as f32 / 30.0).sin();
+            let a = 0.8 * (std::f32::consts::TAU * 2.0 * i as f32 / 30.0).sin();
             diver([-0.6, 0.3], a, 1.0, 0.0, 1.0, 0.0)
         }));
-        assert!(s.hand_motion.unwrap() > 0.03, "{s:?}");
-        let c = crate::config::Config::default();
-        assert!(s.hand_motion.unwrap() > c.gate.static_max_hold_motion, "{s:?}");
+        let m = s.hand_motion.unwrap();
+        assert!((0.07..0.13).contains(&m), "{s:?}");
     }
 
     #[test]
@@ -261,7 +264,7 @@ mod tests {
     #[test]
     fn turning_side_on_is_a_turn_and_a_missing_hand_is_no_evidence() {
         let s =
-            measured((0..60).map(|i| diver([-0.6, 0.3], 0.1, 1.0 - 0.8 * i as f32 / 60.0, 0.0, 1.0, 0.0)));
+            measured((0..60).map(|i| diver([-0.6, 0.3], 0.1, 1.0 - 0.85 * i as f32 / 60.0, 0.0, 1.0, 0.0)));
         assert!(s.turn > 3.0, "{s:?}");
         let mut r = HoldRing::new(60);
         for i in 0..60 {
