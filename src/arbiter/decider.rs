@@ -8,7 +8,7 @@ use std::ops::Range;
 use serde::Serialize;
 
 use super::history::LogitRing;
-use super::{Evidence, Fuser, Gate, Joint, Policy, softmax_into, top2};
+use super::{Evidence, Fuser, Gate, Joint, Policy, Stillness, softmax_into, top2};
 use crate::config::{Config, FusionMethod, Pool, Resolved};
 use crate::gesture::Gesture;
 use crate::keypoints::Coverage;
@@ -38,8 +38,15 @@ pub struct Decision {
     pub stalled: bool,
     /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
     pub held_back: Option<Gesture>,
+    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`; `arbiter::gate`).
+    pub held_by: Option<&'static str>,
     /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
     pub motion: f32,
+    /// Hold motion of the raised hand over the last third of a second (body lengths, `engine::hold`;
+    /// `None`: no hand in enough recent frames).
+    pub hand_motion: Option<f32>,
+    /// The window's turn (`engine::hold`): how much the body's facing ratio varied, 1 = not at all.
+    pub turn: f32,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -86,6 +93,8 @@ pub struct StepInput<'a> {
     pub real_frames: usize,
     /// Body-centred wrist motion over the window (`engine::motion`, body lengths).
     pub motion: f32,
+    /// The raised hand's hold motion and the window's turn (`engine::hold`).
+    pub stillness: Stillness,
     pub coverage: Coverage,
     pub frames: Range<u64>,
     pub t: f64,
@@ -259,6 +268,7 @@ impl Decider {
             sttr: sttr.as_ref(),
             mlp: mlp.as_ref(),
             motion: input.motion,
+            stillness: input.stillness,
         };
         let held_back = self.gate.apply(&joint, &mut fused);
         let step = self.policy.step(&fused, input.t);
@@ -279,8 +289,11 @@ impl Decider {
             frames: input.frames.clone(),
             fired: step.fired,
             stalled: false,
-            held_back,
+            held_back: held_back.map(|h| h.0),
+            held_by: held_back.map(|h| h.1),
             motion: input.motion,
+            hand_motion: input.stillness.hand_motion,
+            turn: input.stillness.turn,
         }
     }
 
@@ -299,7 +312,10 @@ impl Decider {
             fired: false,
             stalled: true,
             held_back: None,
+            held_by: None,
             motion: 0.0,
+            hand_motion: None,
+            turn: 1.0,
         }
     }
 

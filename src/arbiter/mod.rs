@@ -7,6 +7,7 @@ pub mod calibration;
 mod decider;
 pub mod fusion;
 pub mod gate;
+pub mod held;
 pub mod history;
 pub mod policy;
 
@@ -14,6 +15,7 @@ pub use calibration::{confidence, fit_temperature, softmax_into};
 pub use decider::{ClipLogits, ClipScores, Decider, Decision, StepInput};
 pub use fusion::{Evidence, Fuser, Weights};
 pub use gate::{Gate, Joint};
+pub use held::Stillness;
 pub use policy::{Policy, Step};
 
 /// Index and value of the largest and second largest entries (`(best, p1, p2)`); ties keep the lower index.

@@ -9,6 +9,7 @@
 //! engine itself (the recognisers' own buffers are theirs).
 
 pub mod bench;
+pub mod hold;
 pub mod motion;
 pub mod trace;
 mod window;
@@ -23,6 +24,7 @@ use crate::keypoints::{Frame, Layout, Normaliser, Part};
 use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, SequenceClassifier};
 
 pub use crate::arbiter::{ClipLogits, ClipScores, Decider, Decision, StepInput};
+use hold::HoldRing;
 use motion::MotionRing;
 use window::{FrameRing, Presence};
 
@@ -111,6 +113,7 @@ pub struct Engine {
     decider: Decider,
     ring: FrameRing,
     motion: MotionRing,
+    hold: HoldRing,
     frame_buf: Vec<f32>,
     window_buf: Vec<f32>,
     sttr_logits: Vec<f32>,
@@ -205,6 +208,7 @@ impl Engine {
             decider,
             ring: FrameRing::new(models.window_len, features),
             motion: MotionRing::new(models.window_len),
+            hold: HoldRing::new(models.window_len),
             frame_buf: vec![0.0; features],
             window_buf: vec![0.0; models.window_len * features],
             sttr_logits: vec![0.0; sttr_classes],
@@ -307,6 +311,7 @@ impl Engine {
             if gap > self.config().stream.reset_after_gap_s {
                 self.ring.clear();
                 self.motion.clear();
+                self.hold.clear();
                 self.decider.reset();
                 self.since_reset = 0;
                 self.stats.gap_resets += 1;
@@ -332,6 +337,7 @@ impl Engine {
         // Measured on the frame as received (image coordinates, every part it has), whatever the
         // model layout: the motion rule asks where the wrists are relative to the body.
         self.motion.push(motion::body_wrists(frame));
+        self.hold.push(frame);
         self.next_frame += 1;
         self.since_reset += 1;
 
@@ -377,6 +383,7 @@ impl Engine {
             filled: self.ring.filled(),
             real_frames: self.ring.real_frames(),
             motion: self.motion.energy(),
+            stillness: self.hold.measure(),
             coverage: self.ring.coverage(),
             frames: self.frame_span(),
             t,
@@ -492,6 +499,7 @@ impl Engine {
     pub fn reset_stream(&mut self) {
         self.ring.clear();
         self.motion.clear();
+        self.hold.clear();
         self.decider.reset();
         self.last_t = None;
         self.stalled = false;
