@@ -1,5 +1,5 @@
 //! Runs `tests/peers/vehicle.py` (pymavlink) as the far end of a MAVLink link and reads back what it
-//! decoded. Shared by the `mavlink_*` integration tests through `#[path]`.
+//! decoded. Declared once, through `#[path]`, by the vehicle test binary (tests/vehicle/main.rs).
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};

@@ -1,7 +1,7 @@
 //! Valid trees written into temporary folders: ordering, file variants, clip arrays, streams, manifest,
 //! splits and augmentation over loaded data.
 
-mod sdg11_common;
+use crate::sdg11_common;
 
 use std::collections::HashSet;
 

@@ -1,9 +1,8 @@
 //! ONNX models in bundles: `import-onnx` makes them, `eval` and `bench` run them like safetensors
 //! bundles, and bad ONNX models and bundles are refused naming the file. Needs ORT_DYLIB_PATH
 //! (`source .venv/diverlink.env`); without it the tests fail.
-#![cfg(feature = "onnx")]
 
-mod onnx_common;
+use crate::onnx_common;
 
 use std::path::Path;
 use std::process::Command;

@@ -1,9 +1,8 @@
 //! `diverlink extract` end to end on real video: a short MP4 made from a parity photograph, a corrupt
 //! file and a non-class folder; checks the SDG11 layout, the .npy format and the skip report. Also
 //! writes an annotated video and reads it back. Needs `bash scripts/setup-vision.sh`.
-#![cfg(feature = "video")]
 
-mod vision_common;
+use crate::vision_common;
 
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! The committed fixture (written by numpy, scripts/make_sdg11_fixture.py): the authors' exact layout.
 
-mod sdg11_common;
+use crate::sdg11_common;
 
 use diverlink::gesture::Gesture;
 use diverlink::keypoints::{Frame, FrameError, Layout, Part};

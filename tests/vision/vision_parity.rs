@@ -3,9 +3,8 @@
 //! image's resolution. Reference values: tests/fixtures/vision/reference.json, made by
 //! scripts/vision/mediapipe_reference.py. Needs `bash scripts/setup-vision.sh` (models and photographs)
 //! and ORT_DYLIB_PATH; fails, never skips, without them.
-#![cfg(feature = "video")]
 
-mod vision_common;
+use crate::vision_common;
 
 use diverlink::vision::{Hands, Holistic, PipelineOptions, to_rgb};
 use opencv::core::Mat;

@@ -1,9 +1,8 @@
 //! ONNX Runtime runs the exported fixture models and agrees with PyTorch and with the built-in runtime
 //! to 1e-4, directly and through bundles: `predict` and the Engine treat an ONNX bundle like a
 //! safetensors one. Needs ORT_DYLIB_PATH (`source .venv/diverlink.env`); without it the tests fail.
-#![cfg(feature = "onnx")]
 
-mod onnx_common;
+use crate::onnx_common;
 
 use diverlink::Layout;
 use diverlink::config::Config;

@@ -2,7 +2,7 @@
 //! temporary trees: strict mode returns an error naming the file, lenient mode skips the clip and lists
 //! it, and nothing panics.
 
-mod sdg11_common;
+use crate::sdg11_common;
 
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! `diverlink inspect` end to end, on the committed fixture and on temporary trees.
 
-mod sdg11_common;
+use crate::sdg11_common;
 
 use std::path::Path;
 use std::process::{Command, Output};

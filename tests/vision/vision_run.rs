@@ -1,9 +1,8 @@
 //! `diverlink run` on a video source end to end: a short MP4 made from a parity photograph goes through
 //! the MediaPipe extractor, the engine and a dry-run mission, and comes back as an annotated MP4. Needs
 //! `bash scripts/setup-vision.sh`.
-#![cfg(feature = "video")]
 
-mod vision_common;
+use crate::vision_common;
 
 use std::io::Write;
 use std::path::Path;

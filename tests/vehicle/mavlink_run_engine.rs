@@ -3,9 +3,8 @@
 //!
 //! Needs `DIVERLINK_PYTHON` (`source .venv/diverlink.env` after `bash scripts/setup.sh`).
 
-#[path = "peers/peer.rs"]
-mod peer;
-mod run_common;
+use crate::peer;
+use crate::run_common;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

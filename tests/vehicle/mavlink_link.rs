@@ -3,8 +3,7 @@
 //! Needs `DIVERLINK_PYTHON` (set by `source .venv/diverlink.env` after `bash scripts/setup.sh`); without
 //! it every test here fails with that instruction.
 
-#[path = "peers/peer.rs"]
-mod peer;
+use crate::peer;
 
 use std::time::{Duration, Instant};
 
