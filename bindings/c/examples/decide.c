@@ -1,5 +1,6 @@
 /* Streams keypoint frames from a file through the DiverLink engine and prints every decision as one
- * JSON line; tests/c_program.rs compiles it with cc and compares its output with the Rust engine's.
+ * JSON line; tests/c_abi/c_program.rs compiles it with cc and compares its output with the Rust
+ * engine's.
  *
  *   decide BUNDLE_DIR FRAMES.f32 PRESENCE.u8 FRAME_LEN FPS
  *

@@ -1,5 +1,5 @@
 //! include/diverlink.h is what cbindgen makes of src/lib.rs today. `DIVERLINK_BLESS=1 cargo test -p
-//! diverlink-c --test header` rewrites it.
+//! diverlink-c --test c_abi header::` rewrites it.
 
 use std::path::Path;
 
@@ -23,7 +23,7 @@ fn committed_header_is_what_cbindgen_generates() {
     assert!(
         committed == generated,
         "{} is out of date with src/lib.rs; regenerate it with DIVERLINK_BLESS=1 cargo test -p diverlink-c \
-         --test header",
+         --test c_abi header::",
         path.display()
     );
 }
