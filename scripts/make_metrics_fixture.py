@@ -2,7 +2,7 @@
 """Write tests/fixtures/metrics/sklearn_cases.json: label pairs and the metrics scikit-learn computes.
 
 Run once (needs scikit-learn) from the repo root; the output is committed and read by
-tests/eval_metrics.rs, so CI never needs scikit-learn.
+tests/library/eval_metrics.rs, so CI never needs scikit-learn.
 """
 import json
 import pathlib

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""MediaPipe Python reference landmarks for the vision parity test (tests/vision_parity.rs).
+"""MediaPipe Python reference landmarks for the vision parity test (tests/vision/vision_parity.rs).
 
 Runs mediapipe==0.10.18's legacy Holistic and Hands solutions in static-image mode (model_complexity=1,
 the only pose model shipped in the wheel) on the test photographs listed in

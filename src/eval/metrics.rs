@@ -3,8 +3,8 @@
 //! Every figure here equals what `sklearn.metrics` returns for the same `y_true` / `y_pred` with default
 //! labels (the sorted union of the labels that occur in either) and `zero_division=0`: a class that is
 //! never predicted has precision 0, a class that never occurs has recall 0, and macro / weighted averages
-//! run over the occurring labels only. `tests/eval_metrics.rs` checks this against numbers computed once
-//! by scikit-learn (`scripts/make_metrics_fixture.py`).
+//! run over the occurring labels only. `tests/library/eval_metrics.rs` checks this against numbers computed
+//! once by scikit-learn (`scripts/make_metrics_fixture.py`).
 
 use serde::{Deserialize, Serialize};
 
