@@ -1,4 +1,4 @@
-//! What the hold and turn measures (`engine::hold`) read on continuous recordings: one CSV row per
+//! What the hold, turn and place measures (`engine::hold`) read on continuous recordings: one CSV row per
 //! decision step with the engine's decision, what the diver was doing (the generator's spans) and the
 //! measures, for choosing `[gate]` thresholds on validation recordings of the training families.
 //!
@@ -88,6 +88,9 @@ fn main() -> anyhow::Result<()> {
                 row.push(d.hand_motion.map_or("".into(), |m| format!("{m:.4}")));
                 row.push(format!("{:.3}", d.turn));
                 row.push(d.held_by.unwrap_or("-").to_string());
+                let tip = |axis: usize| d.tip.map_or("".into(), |t| format!("{:.3}", t[axis]));
+                row.push(tip(0));
+                row.push(tip(1));
                 rows.push(row);
             }
             Ok(rows.into_iter().map(|r| r.join(",")).collect())
@@ -97,7 +100,7 @@ fn main() -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(&out)?);
     writeln!(
         w,
-        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by"
+        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y"
     )?;
     for r in rows {
         writeln!(w, "{r}")?;

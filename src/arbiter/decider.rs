@@ -47,6 +47,9 @@ pub struct Decision {
     pub hand_motion: Option<f32>,
     /// The window's turn (`engine::hold`): how much the body's facing ratio varied, 1 = not at all.
     pub turn: f32,
+    /// The raised hand's index fingertip in the body frame (body lengths from the shoulder midpoint,
+    /// y down; `engine::hold`); `None`: no hand in enough recent frames.
+    pub tip: Option<[f32; 2]>,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -294,6 +297,7 @@ impl Decider {
             motion: input.motion,
             hand_motion: input.stillness.hand_motion,
             turn: input.stillness.turn,
+            tip: input.stillness.tip,
         }
     }
 
@@ -316,6 +320,7 @@ impl Decider {
             motion: 0.0,
             hand_motion: None,
             turn: 1.0,
+            tip: None,
         }
     }
 

@@ -216,6 +216,12 @@ mod tests {
     fn fuser(method: FusionMethod) -> Fuser {
         let mut cfg = Config::default();
         cfg.fusion.method = method;
+        // Both experts with a real say and both powers on, whatever the built-in shares: these tests
+        // are about the pool's arithmetic.
+        cfg.fusion.sttr_weight_static = 0.35;
+        cfg.fusion.sttr_weight_dynamic = 0.8;
+        cfg.fusion.confidence_power = 1.0;
+        cfg.fusion.coverage_power = 1.0;
         Fuser::new(&cfg.fusion, &cfg.resolve().unwrap().kinds)
     }
 

@@ -74,7 +74,7 @@ impl Gate {
         if c == NONE {
             return None;
         }
-        if let Some(rule) = failed_rule(&self.cfg, self.kinds[c], c == STOP, &j.stillness) {
+        if let Some(rule) = failed_rule(&self.cfg, self.kinds[c], Gesture::ALL[c], &j.stillness) {
             return Some(rule);
         }
         if c == STOP {
@@ -233,6 +233,7 @@ mod tests {
             stillness: Stillness {
                 hand_motion: Some(0.02),
                 turn: 1.1,
+                tip: None,
             },
         };
         assert_eq!(g.refusal(me, &held), None);
@@ -240,6 +241,7 @@ mod tests {
             stillness: Stillness {
                 hand_motion: Some(0.5),
                 turn: 1.1,
+                tip: None,
             },
             ..held
         };
@@ -249,6 +251,7 @@ mod tests {
             stillness: Stillness {
                 hand_motion: Some(0.02),
                 turn: 8.0,
+                tip: None,
             },
             ..held
         };

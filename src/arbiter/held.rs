@@ -8,11 +8,15 @@
 //!   third of a second above `gate.static_max_hold_motion`; STOP: above `gate.stop_max_hold_motion`):
 //!   waving, rocking a hand and handling gear move it, a held sign does not.
 //!
+//! - **Place**: ME is held back while the raised hand's index fingertip is up at the face (more than
+//!   `gate.me_tip_max_above` above the shoulder line) or down at the hips (more than
+//!   `gate.me_tip_max_below` below it): ME is given at the chest.
+//!
 //! Missing evidence never holds a gesture back: no hand measured (too few frames with a hand) passes
 //! the hold rule, no pose passes the turn rule. The measures are `engine::hold`'s.
 
 use crate::config::GateConfig;
-use crate::gesture::Kind;
+use crate::gesture::{Gesture, Kind};
 
 /// What the two rules read at one step (`engine::hold::Held`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,6 +25,9 @@ pub struct Stillness {
     pub hand_motion: Option<f32>,
     /// The window's turn (a ratio, at least 1).
     pub turn: f32,
+    /// Where the raised hand's index fingertip is (median over the last third of a second), body
+    /// lengths from the shoulder midpoint, y down; `None` without a hand in enough recent frames.
+    pub tip: Option<[f32; 2]>,
 }
 
 impl Default for Stillness {
@@ -28,14 +35,28 @@ impl Default for Stillness {
         Stillness {
             hand_motion: None,
             turn: 1.0,
+            tip: None,
         }
     }
 }
 
-/// Which of the two rules holds a gesture of kind `kind` back (`stop`: the gesture is STOP).
-pub fn failed_rule(cfg: &GateConfig, kind: Kind, stop: bool, s: &Stillness) -> Option<&'static str> {
+/// Which of the rules holds `gesture` (of kind `kind`) back.
+pub fn failed_rule(cfg: &GateConfig, kind: Kind, gesture: Gesture, s: &Stillness) -> Option<&'static str> {
+    let stop = gesture == Gesture::Stop;
     if !stop && cfg.max_turn > 0.0 && s.turn > cfg.max_turn {
         return Some("turn");
+    }
+    // ME points at (or lays a hand on) one's own chest: a hand up at the face is at the mask, the nose
+    // or the regulator, one down at the hips rests or swims. `tip[1]` is body lengths below the
+    // shoulder line.
+    if gesture == Gesture::Me
+        && let Some([_, below]) = s.tip
+    {
+        let above_limit = cfg.me_tip_max_above > 0.0 && -below > cfg.me_tip_max_above;
+        let below_limit = cfg.me_tip_max_below > 0.0 && below > cfg.me_tip_max_below;
+        if above_limit || below_limit {
+            return Some("place");
+        }
     }
     let limit = if stop {
         cfg.stop_max_hold_motion
@@ -62,38 +83,79 @@ mod tests {
     const HELD: Stillness = Stillness {
         hand_motion: Some(0.03),
         turn: 1.1,
+        tip: None,
     };
     const WAVING: Stillness = Stillness {
         hand_motion: Some(0.4),
         turn: 1.1,
+        tip: None,
     };
     const SWIMMING: Stillness = Stillness {
         hand_motion: Some(0.05),
         turn: 6.0,
+        tip: None,
     };
 
     #[test]
     fn a_held_shape_passes_and_a_moving_one_is_held_back() {
         let c = cfg();
-        assert_eq!(failed_rule(&c, Kind::Static, false, &HELD), None);
-        assert_eq!(failed_rule(&c, Kind::Static, false, &WAVING), Some("hold"));
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Okay, &HELD), None);
+        assert_eq!(
+            failed_rule(&c, Kind::Static, Gesture::Okay, &WAVING),
+            Some("hold")
+        );
         // A dynamic sign moves the hand by definition: the hold rule is for static signs only.
-        assert_eq!(failed_rule(&c, Kind::Dynamic, false, &WAVING), None);
+        assert_eq!(failed_rule(&c, Kind::Dynamic, Gesture::Okay, &WAVING), None);
         // No hand measured is no evidence of movement.
         let unseen = Stillness {
             hand_motion: None,
             ..WAVING
         };
-        assert_eq!(failed_rule(&c, Kind::Static, false, &unseen), None);
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Okay, &unseen), None);
+    }
+
+    #[test]
+    fn me_is_given_at_the_chest() {
+        let c = cfg();
+        let at = |below: f32| Stillness {
+            tip: Some([0.1, below]),
+            ..HELD
+        };
+        // At the chest, and unmeasured: passes. At the face or down at the hips: held back.
+        for below in [0.6, 0.0, 1.0] {
+            assert_eq!(
+                failed_rule(&c, Kind::Static, Gesture::Me, &at(below)),
+                None,
+                "{below}"
+            );
+        }
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Me, &HELD), None);
+        for below in [-0.5, 1.4] {
+            assert_eq!(
+                failed_rule(&c, Kind::Static, Gesture::Me, &at(below)),
+                Some("place"),
+                "{below}"
+            );
+        }
+        // Only ME: other signs are given anywhere.
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Okay, &at(-0.5)), None);
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Stop, &at(1.4)), None);
+        // Off when both limits are 0.
+        let off = GateConfig {
+            me_tip_max_above: 0.0,
+            me_tip_max_below: 0.0,
+            ..c
+        };
+        assert_eq!(failed_rule(&off, Kind::Static, Gesture::Me, &at(-0.5)), None);
     }
 
     #[test]
     fn a_turning_body_holds_back_every_sign_but_stop() {
         let c = cfg();
         for kind in [Kind::Static, Kind::Dynamic] {
-            assert_eq!(failed_rule(&c, kind, false, &SWIMMING), Some("turn"));
+            assert_eq!(failed_rule(&c, kind, Gesture::Okay, &SWIMMING), Some("turn"));
         }
-        assert_eq!(failed_rule(&c, Kind::Static, true, &SWIMMING), None);
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Stop, &SWIMMING), None);
     }
 
     #[test]
@@ -102,13 +164,16 @@ mod tests {
         // Built in: STOP is exempt, held or waved.
         assert_eq!(c.stop_max_hold_motion, 0.0);
         for s in [HELD, WAVING, SWIMMING] {
-            assert_eq!(failed_rule(&c, Kind::Static, true, &s), None, "{s:?}");
+            assert_eq!(failed_rule(&c, Kind::Static, Gesture::Stop, &s), None, "{s:?}");
         }
         // With the limit set, a STOP held still still passes; only a moving hand is held back.
         c.stop_max_hold_motion = 0.25;
-        assert_eq!(failed_rule(&c, Kind::Static, true, &HELD), None);
-        assert_eq!(failed_rule(&c, Kind::Static, true, &SWIMMING), None);
-        assert_eq!(failed_rule(&c, Kind::Static, true, &WAVING), Some("hold"));
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Stop, &HELD), None);
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Stop, &SWIMMING), None);
+        assert_eq!(
+            failed_rule(&c, Kind::Static, Gesture::Stop, &WAVING),
+            Some("hold")
+        );
     }
 
     #[test]
@@ -117,8 +182,8 @@ mod tests {
         c.max_turn = 0.0;
         c.static_max_hold_motion = 0.0;
         for s in [WAVING, SWIMMING] {
-            assert_eq!(failed_rule(&c, Kind::Static, false, &s), None, "{s:?}");
-            assert_eq!(failed_rule(&c, Kind::Dynamic, false, &s), None, "{s:?}");
+            assert_eq!(failed_rule(&c, Kind::Static, Gesture::Okay, &s), None, "{s:?}");
+            assert_eq!(failed_rule(&c, Kind::Dynamic, Gesture::Okay, &s), None, "{s:?}");
         }
     }
 }

@@ -96,6 +96,10 @@ pub struct Args {
     /// Robustness sweep: hand drop-out 0..65% and jitter sigma 0..0.02 on the test split.
     #[arg(long)]
     sweep: bool,
+    /// Skip the held-out families check (the evaluated bundle, or the first run's, on synthetic
+    /// families it was not trained on; a few seconds; docs/evaluation.md).
+    #[arg(long)]
+    no_family_check: bool,
     /// Skip defective clips instead of failing.
     #[arg(long)]
     lenient: bool,
@@ -138,6 +142,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     opts.coords = args.coords.coords();
     opts.augment = args.augment.recipe();
     opts.sweep = args.sweep;
+    opts.family_check = !args.no_family_check;
     opts.lenient = args.lenient;
     if let Some(n) = args.synth_clips_per_class {
         opts.synthetic.clips_per_class = n;
@@ -198,6 +203,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "runs:   {} ({} test clips per run)\n",
         report.runs, report.test_clips
     );
+    if let Some(c) = &report.family_check {
+        println!(
+            "how far to trust it: the figures below come from this data's own divers, cameras and noise; \
+             the bundle on"
+        );
+        for line in c.lines() {
+            println!("  {line}");
+        }
+        println!();
+    }
     print_summary(&report.summary_table(), &report.notes, &args.out, report.seconds);
     if let Some(p) = &args.predictions {
         println!("predictions: {}", p.display());

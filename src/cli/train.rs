@@ -5,7 +5,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use diverlink::config::Config;
+use diverlink::eval::transfer::check;
 use diverlink::keypoints::{Coords, Layout};
+use diverlink::recognisers::Bundle;
 use diverlink::recognisers::{ModelKind, SttrPreset};
 use diverlink::sdg11::augment::Augment;
 use diverlink::sdg11::{self, LoadOptions};
@@ -144,6 +147,10 @@ pub struct Args {
     /// Train on this layout (holistic data can be reduced to hands).
     #[arg(long, value_enum)]
     layout: Option<LayoutArg>,
+    /// Skip the check on synthetic held-out families after training (a few seconds: the new bundle on
+    /// performances, cameras, noise and non-command activity it was not trained on; docs/models.md).
+    #[arg(long)]
+    no_family_check: bool,
     /// Hide the progress bar.
     #[arg(long)]
     quiet: bool,
@@ -284,6 +291,29 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &trained.warnings {
         println!("warning: {w}");
     }
+    if !args.no_family_check {
+        family_check(&args)?;
+    }
     println!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// How far to trust the test accuracy above, which comes from the training data's own divers,
+/// cameras and noise: the new bundle on synthetic families it has not seen, beside it.
+fn family_check(args: &Args) -> anyhow::Result<()> {
+    let bundle = Bundle::load(&args.out).with_context(|| format!("loading {}", args.out.display()))?;
+    let config = Config::for_bundle_dir(&args.out)?;
+    match check::maybe_run(&bundle, &config, args.seed, Some(&args.data))? {
+        Some(c) => {
+            println!(
+                "how far to trust it: the test accuracy above is in-family (the cameras, noise and ways of \
+                 signing of the training data); the new bundle on"
+            );
+            for line in c.lines() {
+                println!("  {line}");
+            }
+        }
+        None => println!("held-out families check: skipped (the engine needs both the ST-TR and the MLP)"),
+    }
+    Ok(())
 }

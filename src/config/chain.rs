@@ -162,7 +162,7 @@ pub(crate) mod tests {
                 e,
                 ChainError::StopPersistence {
                     persistence: 3,
-                    hold: 2,
+                    hold: 6,
                     ..
                 }
             ),
@@ -170,7 +170,7 @@ pub(crate) mod tests {
         );
         let msg = e.to_string();
         assert!(
-            msg.contains("`stop.persistence` = 3") && msg.contains("`policy.class.STOP.hold` = 2"),
+            msg.contains("`stop.persistence` = 3") && msg.contains("`policy.class.STOP.hold` = 6"),
             "{msg}"
         );
     }

@@ -236,6 +236,13 @@ pub struct GateConfig {
     /// The same for STOP (0 turns it off): STOP is held back only while the raised hand moves by more
     /// than this, and fires as before once it is held still.
     pub stop_max_hold_motion: f32,
+    /// ME is held back while the raised hand's index fingertip is more than this far above the shoulder
+    /// line (body lengths, `engine::hold`): ME is given at the chest, a hand up at the face is at the
+    /// mask or the nose. 0 turns it off.
+    pub me_tip_max_above: f32,
+    /// ME is held back while that fingertip is more than this far below the shoulder line: a hand at
+    /// the belt or the hips is resting or swimming, not pointing at the chest. 0 turns it off.
+    pub me_tip_max_below: f32,
 }
 
 /// Decision thresholds for one class.
@@ -310,16 +317,21 @@ impl Default for StreamConfig {
     }
 }
 
+// The built-in fusion, gate and policy are the ones the shipped bundle runs with (its engine.toml), so
+// that a bundle fresh from `diverlink train`, which has no engine.toml, is as quiet between signals:
+// on validation recordings of the training families the previous built-in values (MLP weight 0.65 with
+// confidence and coverage powers, hold 4, margin 0.2) fired 29 times as often in idle time
+// (docs/arbiter.md, "Built-in defaults").
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
             method: FusionMethod::KindAware,
             confidence: ConfidenceMeasure::MaxProb,
-            sttr_weight_static: 0.35,
-            sttr_weight_dynamic: 0.8,
-            confidence_power: 1.0,
-            coverage_power: 1.0,
-            mlp_span: 10,
+            sttr_weight_static: 0.1,
+            sttr_weight_dynamic: 0.3,
+            confidence_power: 0.0,
+            coverage_power: 0.0,
+            mlp_span: 5,
             mlp_min_usable: 3,
             mlp_pool: Pool::Mean,
         }
@@ -331,13 +343,15 @@ impl Default for GateConfig {
         GateConfig {
             sttr_min_fill: 1.0,
             sttr_min_real: 0.75,
-            dynamic_min_motion: 0.1,
+            dynamic_min_motion: 0.25,
             dynamic_needs_sttr: true,
             static_needs_mlp: true,
             static_sttr_veto: 0.95,
             max_turn: 2.0,
             static_max_hold_motion: 0.15,
             stop_max_hold_motion: 0.0,
+            me_tip_max_above: 0.3,
+            me_tip_max_below: 1.15,
         }
     }
 }
@@ -346,9 +360,9 @@ impl Default for ClassPolicy {
     fn default() -> Self {
         ClassPolicy {
             enter: 0.6,
-            exit: 0.35,
-            margin: 0.2,
-            hold: 4,
+            exit: 0.36,
+            margin: 0.05,
+            hold: 12,
             refractory_s: 2.0,
         }
     }
@@ -359,7 +373,8 @@ impl Default for PolicyConfig {
         // STOP is the safety gesture: it fires sooner (and, level-triggered, whenever it is held).
         let stop = ClassPolicyPatch {
             enter: Some(0.5),
-            hold: Some(2),
+            exit: Some(0.3),
+            hold: Some(6),
             ..ClassPolicyPatch::default()
         };
         PolicyConfig {

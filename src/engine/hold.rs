@@ -30,6 +30,9 @@ use super::motion::{body_frame, hand_point};
 /// tips (MediaPipe hand indices).
 pub const HOLD_LANDMARKS: [usize; 5] = [0, 4, 8, 12, 20];
 
+/// Position of the index fingertip in [`HOLD_LANDMARKS`].
+const INDEX_TIP: usize = 2;
+
 /// Frames the hold motion looks back over: a third of a second at 30 FPS, so that a hand that has just
 /// stopped counts as held that soon.
 pub const HOLD_FRAMES: usize = 10;
@@ -128,6 +131,15 @@ impl HoldRing {
                 raised = Some((y, h));
             }
         }
+        let tip = raised.map(|(_, h)| {
+            let mut at = [0.0f32; 2];
+            for (a, axis) in at.iter_mut().zip(0..2) {
+                scratch.clear();
+                scratch.extend(recent(HOLD_FRAMES).filter_map(|s| s.hands[h].map(|p| p[INDEX_TIP][axis])));
+                *a = median(scratch);
+            }
+            at
+        });
         let hand_motion = raised.map(|(_, h)| {
             // Each fingertip relative to the wrist: the hand's own shape and orientation, whatever the
             // wrist does (and whatever the pose model's shoulders do, which would add their noise).
@@ -159,7 +171,11 @@ impl HoldRing {
             let q = |x: f32| scratch[((scratch.len() - 1) as f32 * x).round() as usize];
             (q(0.9) / q(0.1)).max(1.0)
         };
-        Stillness { hand_motion, turn }
+        Stillness {
+            hand_motion,
+            turn,
+            tip,
+        }
     }
 }
 
@@ -234,6 +250,14 @@ mod tests {
         }));
         assert!(s.hand_motion.unwrap() < 1e-3, "{s:?}");
         assert!(s.turn < 1.01, "{s:?}");
+        // The raised (right) hand's index tip, 0.3 along its finger turned 0.1 rad from straight up,
+        // stays where it is against the body: at the shoulder line, 0.57 to the side.
+        let tip = s.tip.unwrap();
+        let want = [-0.6 + 0.3 * 0.1f32.sin(), 0.3 - 0.3 * 0.1f32.cos()];
+        assert!(
+            (tip[0] - want[0]).abs() < 1e-3 && (tip[1] - want[1]).abs() < 1e-3,
+            "{tip:?} against {want:?}"
+        );
     }
 
     #[test]

@@ -305,7 +305,7 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     // The bench video as the engine saw it: no hand, an ST-TR sure of RIGHT from the first step while
     // the window fills one real frame a step from 20 (window.min_frames) to 60, then stays full, the arm
     // moving (so that only the fill rule is under test).
-    let steps: Vec<_> = (20..=70)
+    let steps: Vec<_> = (20..=90)
         .map(|n: usize| (Some(Gesture::Right), None, n.min(60), n.min(60), 0.5))
         .collect();
     let mut c = Config::default();
@@ -313,11 +313,13 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     // holds a diver.
     c.fusion.confidence_power = 0.0;
     c.fusion.coverage_power = 0.0;
+    let hold = c.resolve().unwrap().policy[Gesture::Right.index()].hold as usize;
     let before = fires(&mut decider(&ungated(c.clone())), &steps);
     assert_eq!(
         before.first(),
-        Some(&(3, Gesture::Right)),
-        "fired at 23 real frames before"
+        Some(&(hold - 1, Gesture::Right)),
+        "fired at {} real frames before",
+        20 + hold - 1
     );
     let mut only_fill = ungated(c.clone());
     only_fill.gate.sttr_min_fill = c.gate.sttr_min_fill;
@@ -325,7 +327,6 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     let after = fires(&mut decider(&only_fill), &steps);
     let need = (c.gate.sttr_min_fill * 60.0).ceil() as usize;
     // Muted until `need` real frames, then it must hold for its `hold` steps.
-    let hold = c.resolve().unwrap().policy[Gesture::Right.index()].hold as usize;
     assert_eq!(after, [(need - 20 + hold - 1, Gesture::Right)]);
     // Detection gaps inside a full window count as missing too: a window of 40 real frames stays mute.
     let gappy: Vec<_> = (0..40)

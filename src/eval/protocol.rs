@@ -79,6 +79,8 @@ pub struct EvalOptions {
     /// Augmentation of the models trained per run (training protocol).
     pub augment: Augment,
     pub sweep: bool,
+    /// Also run the held-out families check (`eval::transfer::check`) on the evaluated bundle.
+    pub family_check: bool,
     /// Skip defective clips instead of failing.
     pub lenient: bool,
     /// Synthetic set used when `data` is `None`.
@@ -106,6 +108,7 @@ impl EvalOptions {
             coords: Coords::Body,
             augment: Augment::transfer(),
             sweep: false,
+            family_check: true,
             lenient: false,
             synthetic: synthetic_test_options(),
             out,

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::eval::transfer::check::FamilyCheck;
 use serde::{Deserialize, Serialize};
 
 use super::metrics::{Confusion, MeanStd};
@@ -255,6 +256,10 @@ pub struct Report {
     pub models: BTreeMap<String, ModelReport>,
     pub streams: Option<StreamsReport>,
     pub sweep: Option<SweepReport>,
+    /// The evaluated (or first run's) bundle on synthetic families it was not trained on: how far the
+    /// figures above carry to other divers, cameras and noise (`eval::transfer::check`).
+    #[serde(default)]
+    pub family_check: Option<FamilyCheck>,
     /// PNG files written next to the report.
     pub figures: Vec<String>,
     /// Things a reader must know (synthetic data, models left out, figures drawn without text, ...).
@@ -431,6 +436,18 @@ impl Report {
             let png = format!("confusion_{}.png", m.key());
             if self.figures.contains(&png) {
                 let _ = writeln!(s, "\n![{} confusion matrix]({png})", m.title());
+            }
+            let _ = writeln!(s);
+        }
+        if let Some(c) = &self.family_check {
+            let _ = writeln!(s, "## How far to trust these figures\n");
+            let _ = writeln!(
+                s,
+                "The figures above come from this data's own divers, cameras and noise. The same bundle on \
+                 synthetic families it was not trained on:\n"
+            );
+            for line in c.lines() {
+                let _ = writeln!(s, "    {line}");
             }
             let _ = writeln!(s);
         }

@@ -182,6 +182,7 @@ impl EngineSource {
             "held_by": d.held_by,
             "hand_motion": d.hand_motion,
             "turn": d.turn,
+            "tip": d.tip,
         });
         Decided {
             t: d.t,

@@ -40,6 +40,9 @@ pub struct SynthSummary {
     pub seconds: f64,
 }
 
+/// Name of the file under `--out` that says which families, forms and activities were drawn.
+pub const FAMILIES_FILE: &str = "families.json";
+
 /// `<out>/families.json`: which families, forms and activities every clip and recording drew.
 #[derive(Serialize)]
 struct FamiliesFile<'a> {
@@ -198,7 +201,7 @@ pub fn generate_with_progress(
         .collect::<Result<_, SynthError>>()?;
     let (stream_frames, recordings): (Vec<usize>, Vec<RecordingFamilies>) = streams.into_iter().unzip();
     let spec = opts.families.spec(opts.degrade);
-    let path = out.join("families.json");
+    let path = out.join(FAMILIES_FILE);
     let file = FamiliesFile {
         families: spec.clone(),
         clips: clip_families,

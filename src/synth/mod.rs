@@ -33,7 +33,7 @@ use crate::sdg11::{Clip, Recording};
 
 pub use degrade::{Degrade, Profile};
 pub use families::{Families, SpecError};
-pub use generate::{SynthSummary, generate, generate_with_progress, work_units};
+pub use generate::{FAMILIES_FILE, SynthSummary, generate, generate_with_progress, work_units};
 pub use stream::SynthRecording;
 
 use activity::Activity;

@@ -114,6 +114,16 @@ fn eval_trains_tests_and_reports() {
         v["streams"]
     );
     assert!(v["streams"]["events"].as_u64().unwrap() >= 1);
+    // How far to trust it: run 0's bundle on synthetic families its data (the classic ones) did not have.
+    let check = &v["family_check"];
+    assert!(
+        check["families"].as_str().unwrap().starts_with("perf=b/")
+            && (0.0..=1.0).contains(&check["fused"].as_f64().unwrap())
+            && check["clips"].as_u64().unwrap() == 88
+            && check["shared_with_training"].as_array().unwrap().is_empty(),
+        "{check}"
+    );
+    assert!(text.contains("how far to trust it"), "{text}");
     for key in ["false_commands_per_min", "flicker_per_min", "none_share"] {
         assert!(v["streams"][key].is_number(), "{key}: {}", v["streams"][key]);
     }
@@ -155,6 +165,7 @@ fn eval_trains_tests_and_reports() {
         "1",
         "--synth-streams",
         "0",
+        "--no-family-check",
         "--out",
         out2.to_str().unwrap(),
         "--quiet",
@@ -165,6 +176,7 @@ fn eval_trains_tests_and_reports() {
     let v: Value = serde_json::from_str(&std::fs::read_to_string(out2.join("report.json")).unwrap()).unwrap();
     assert_eq!(v["test_clips"], 11);
     assert!(v["streams"].is_null());
+    assert!(v["family_check"].is_null());
     assert!(
         v["notes"]
             .as_array()

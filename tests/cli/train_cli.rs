@@ -58,6 +58,16 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
         "{said}"
     );
     assert!(said.contains("warning: few clips per class (ASCEND 8"), "{said}");
+    // Beside the in-family test accuracy, the new bundle on families its data did not have; the data's
+    // families.json (classic families) shares none with them.
+    assert!(
+        said.contains("how far to trust it") && said.contains("synthetic held-out families (perf=b/"),
+        "{said}"
+    );
+    assert!(
+        said.contains("none of these families is in the training data"),
+        "{said}"
+    );
     let meta: Value = serde_json::from_slice(&std::fs::read(out.join("bundle.json")).unwrap()).unwrap();
     assert_eq!(meta["normaliser"]["coords"], "body", "{}", meta["normaliser"]);
     assert!(

@@ -6,6 +6,7 @@ use diverlink::Gesture;
 use diverlink::eval::metrics::Confusion;
 use diverlink::eval::report::{Model, ModelReport, Report, StreamsReport};
 use diverlink::eval::streams::{self, Step, StreamOptions};
+use diverlink::eval::transfer::check::FamilyCheck;
 use diverlink::sdg11::{Recording, Segment};
 use diverlink::{Frame, Layout};
 use serde_json::Value;
@@ -61,6 +62,20 @@ fn report() -> Report {
             .collect::<BTreeMap<_, _>>(),
         streams: Some(StreamsReport::new(&s, 1.0)),
         sweep: None,
+        family_check: Some(FamilyCheck {
+            families: "perf=b/camera=near".into(),
+            data_seed: 2000,
+            clips: 88,
+            recordings: 4,
+            fused: 0.625,
+            sttr: 0.5,
+            mlp: 0.25,
+            events: 30,
+            detected: 12,
+            false_commands_per_10min_idle: Some(4.5),
+            shared_with_training: Some(vec!["camera near".into()]),
+            seconds: 1.0,
+        }),
         figures: vec![],
         notes: vec![],
         seconds: 1.0,
@@ -130,7 +145,18 @@ fn report_json_has_the_agreed_schema_and_figures() {
         (s["signs"].as_u64(), s["edit_distance"].as_u64()),
         (Some(1), Some(1))
     );
+    let c = &v["family_check"];
+    assert_eq!(num(c, &["fused"]), 0.625);
+    assert_eq!(num(c, &["false_commands_per_10min_idle"]), 4.5);
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(
+        md.contains("## How far to trust these figures")
+            && md.contains("fused 0.625, ST-TR 0.500, MLP 0.250; 12 of 30 signs commanded, 4.5 false")
+            && md.contains(
+                "not all held out: the training data came from the same generator with camera near"
+            ),
+        "{md}"
+    );
     assert!(
         md.contains("| Fused engine |")
             && md.contains("BUDDY_UP")

@@ -48,7 +48,7 @@ fn weak_or_close_evidence_is_none() {
     let mut pol = policy();
     assert!(feed(&mut pol, &peaked(Gesture::Okay, 0.5), 0.0, 60).is_empty());
     let mut close = peaked(Gesture::Okay, 0.62);
-    close[Gesture::Level.index()] = 0.45;
+    close[Gesture::Level.index()] = 0.62 - Config::default().policy.default.margin / 2.0;
     assert!(feed(&mut pol, &close, 2.0, 60).is_empty());
     assert!(feed(&mut pol, &peaked(Gesture::None, 0.95), 4.0, 60).is_empty());
     let s = pol.step(&peaked(Gesture::None, 0.95), 6.0);
@@ -146,9 +146,10 @@ fn a_gesture_held_without_a_quiet_gap_fires_once_across_a_switch() {
     assert_eq!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30).len(), 1);
     let mut both = peaked(Gesture::Level, 0.6);
     both[Gesture::Okay.index()] = 0.38;
+    let hold = Config::default().policy.default.hold as f64;
     assert_eq!(
         feed(&mut pol, &both, 1.0, 30),
-        vec![(1.0 + 3.0 * DT, Gesture::Level)]
+        vec![(1.0 + (hold - 1.0) * DT, Gesture::Level)]
     );
     assert!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 2.0, 120).is_empty());
 }

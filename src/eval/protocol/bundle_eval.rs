@@ -9,6 +9,7 @@ use crate::eval::EvalError;
 use crate::eval::clips::{ClipEvaluator, evaluate_parallel};
 use crate::eval::report::{BundleInfo, Model, ModelReport, Report, StreamsReport};
 use crate::eval::streams::StreamOptions;
+use crate::eval::transfer::check;
 use crate::recognisers::Bundle;
 use crate::sdg11::{Clip, Recording};
 
@@ -59,6 +60,17 @@ pub(super) fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Re
         None
     };
 
+    let family_check = if opts.family_check {
+        let source = bundle
+            .meta
+            .data
+            .as_ref()
+            .map(|d| std::path::PathBuf::from(&d.source));
+        check::maybe_run(&bundle, &config, opts.seed, source.as_deref())?
+    } else {
+        None
+    };
+
     let models = results
         .confusion
         .iter()
@@ -90,6 +102,7 @@ pub(super) fn run_bundle(opts: &EvalOptions, dir: &Path, started: Instant) -> Re
         models,
         streams,
         sweep,
+        family_check,
         figures: Vec::new(),
         notes,
         seconds: 0.0,

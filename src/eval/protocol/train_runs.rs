@@ -13,6 +13,7 @@ use crate::eval::clips::evaluate_parallel;
 use crate::eval::metrics::Confusion;
 use crate::eval::report::{Model, ModelReport, Report, StreamsReport};
 use crate::eval::streams::{StreamMetrics, StreamOptions};
+use crate::eval::transfer::check;
 use crate::keypoints::Layout;
 use crate::recognisers::{Bundle, ModelKind};
 use crate::sdg11::{self, Clip, Dataset, LoadReport, Recording};
@@ -94,6 +95,7 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
     let stream_opts = StreamOptions::default();
     let mut trained = Vec::new();
     let mut sweep_report = None;
+    let mut family_check = None;
     let mut config_hashes = Vec::new();
     let mut config_source = String::new();
     let mut test_clips = 0;
@@ -156,6 +158,9 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
         if opts.sweep && run == 0 {
             sweep_report = Some(sweeps(&bundle, &config, &test, seed, &opts.progress)?);
         }
+        if opts.family_check && run == 0 {
+            family_check = check::maybe_run(&bundle, &config, seed, opts.data.as_deref())?;
+        }
     }
     let split = format!(
         "{} {:.0}/{:.0} split of {} clips, one per seed; recordings split {:.0}/{:.0} by the same seed; \
@@ -199,6 +204,7 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
             .collect(),
         streams: (stream_total.recordings > 0).then(|| StreamsReport::new(&stream_total, stream_opts.late_s)),
         sweep: sweep_report,
+        family_check,
         figures: Vec::new(),
         notes,
         seconds: 0.0,

@@ -9,6 +9,7 @@
 //! With a given bundle there is no training; the training families then say what the bundle was trained
 //! on (for the shipped one, the classic families). Everything is generated in memory from fixed seeds.
 
+pub mod check;
 mod idle;
 mod report;
 
@@ -18,7 +19,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 pub use self::idle::IdleTally;
-pub use self::report::{AxisSplit, FormRow, IdleRow, SetReport, TransferReport};
+pub use self::report::{AxisSplit, FormRow, IdleRow, SetReport, TransferReport, axis_splits};
 
 use super::EvalError;
 use super::clips::evaluate_parallel;
@@ -28,6 +29,7 @@ use super::streams::{self, Step, StreamMetrics, StreamOptions};
 use crate::config::Config;
 use crate::engine::Engine;
 use crate::keypoints::Layout;
+use crate::progress::Progress;
 use crate::recognisers::{Bundle, ModelKind};
 use crate::sdg11::{Clip, Dataset, LoadReport, Recording};
 use crate::synth::{self, Degrade, Families, SynthOptions, SynthRecording};
@@ -85,7 +87,7 @@ pub struct TestSet {
     pub held_out_axes: Vec<&'static str>,
 }
 
-fn differs(train: &Families, test: &Families, axis: &str) -> bool {
+pub(crate) fn differs(train: &Families, test: &Families, axis: &str) -> bool {
     match axis {
         "perf" => train.performances != test.performances,
         "camera" => train.cameras != test.cameras,
@@ -235,14 +237,15 @@ fn train_bundle(eval: &EvalOptions, t: &TransferOptions, dir: &std::path::Path) 
     Ok(started.elapsed().as_secs_f64())
 }
 
-fn evaluate_set(
-    eval: &EvalOptions,
+pub(crate) fn evaluate_set(
+    seed: u64,
+    progress: &Progress,
     t: &TransferOptions,
     set: &TestSet,
     bundle: &Bundle,
     config: &Config,
 ) -> Result<SetReport, EvalError> {
-    let opts = test_set(eval.seed, t, &set.families);
+    let opts = test_set(seed, t, &set.families);
     opts.validate()?;
     let layout = bundle.layout();
     let synth_clips = synth::synth_clips(&opts);
@@ -256,7 +259,7 @@ fn evaluate_set(
         })
         .collect();
     let refs: Vec<&Clip> = clips.iter().collect();
-    let pb = eval.progress.start(&set.name, refs.len() as u64);
+    let pb = progress.start(&set.name, refs.len() as u64);
     let results = evaluate_parallel(bundle, config, &refs, 0, &|| pb.advance(1))?;
     drop(pb);
     let models = results
@@ -278,7 +281,7 @@ fn evaluate_set(
         .collect();
     let plain: Vec<Recording> = recs.iter().map(|r| as_recording(r, layout)).collect();
     let sopts = StreamOptions::default();
-    let pb = eval.progress.start("streams", 1);
+    let pb = progress.start("streams", 1);
     let steps = stream_steps(bundle, config, &plain)?;
     drop(pb);
     let mut metrics = StreamMetrics::default();
@@ -339,7 +342,7 @@ pub fn run(eval: &EvalOptions, t: &TransferOptions) -> Result<TransferReport, Ev
     let sets = test_sets(t);
     let mut reports = Vec::with_capacity(sets.len());
     for set in &sets {
-        reports.push(evaluate_set(eval, t, set, &bundle, &config)?);
+        reports.push(evaluate_set(eval.seed, &eval.progress, t, set, &bundle, &config)?);
     }
     let mut notes = vec![
         "all data is synthetic, generated in memory from the seeds below; a held-out family is one the \

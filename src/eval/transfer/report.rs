@@ -169,7 +169,7 @@ pub(super) fn idle_rows(tallies: &[IdleTally], train: &Families) -> Vec<IdleRow>
 }
 
 /// The families on each side of every axis.
-pub(super) fn axis_splits(train: &Families, holdout: &Families) -> Vec<AxisSplit> {
+pub fn axis_splits(train: &Families, holdout: &Families) -> Vec<AxisSplit> {
     fn split(axis: &str, t: Vec<String>, h: Vec<String>) -> AxisSplit {
         let overlap = t.iter().filter(|x| h.contains(x)).cloned().collect();
         AxisSplit {
