@@ -103,7 +103,10 @@ fn c_program_decides_as_the_rust_engine() {
         "the recording should fire a command"
     );
 
+    // `cargo test` puts target/<profile> on LD_LIBRARY_PATH, ahead of the program's own run path, and
+    // the copy of the library there is only refreshed by `cargo build`: name the one just linked.
     let output = Command::new(&exe)
+        .env("LD_LIBRARY_PATH", library_dir())
         .current_dir(dir.path())
         .args([
             "-",
