@@ -192,6 +192,35 @@ pub fn gemm_ordered(isa: Isa, a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi:
     }
 }
 
+/// `c = epilogue(A B)` for `A` (m, k) given transposed: `at` is (k, m) row-major (a weight gradient's
+/// `G^T X` reads the output gradient `G` this way, without a transposed copy). AVX-512 CPUs run the
+/// AVX2 tiles here; the portable path is scalar.
+///
+/// Panics if an operand is too short for the shapes given.
+pub fn gemm_transposed_a(isa: Isa, at: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    let (m, n, k) = (at.cols, b.n(), at.rows);
+    assert_eq!(k, b.k(), "inner dimensions");
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(k == 0 || at.data.len() >= (k - 1) * at.stride + m, "A bounds");
+    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "C bounds");
+    if let Some(bias) = epi.bias {
+        assert_eq!(bias.len(), n, "bias length");
+    }
+    if k == 0 {
+        return portable::gemm_transposed_a(at, b, c, ldc, epi);
+    }
+    match isa.clamp() {
+        // SAFETY: `clamp` only returns a path whose features the CPU has (AVX-512 implies AVX2 and
+        // FMA here, see `detect`); the bounds of A and C were asserted above and `Panels` guarantees
+        // every panel row it describes is readable in full.
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 | Isa::Avx512 => unsafe { avx2::gemm_transposed_a(at, b, c, ldc, epi) },
+        _ => portable::gemm_transposed_a(at, b, c, ldc, epi),
+    }
+}
+
 /// How many columns of panel `p` lie inside `n` columns (1..=16).
 #[inline(always)]
 fn live_cols(n: usize, p: usize) -> usize {

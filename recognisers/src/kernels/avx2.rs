@@ -37,11 +37,14 @@ fn lane_mask(live: usize) -> __m256i {
     }
 }
 
+/// `AT`: A is read transposed, element `(r, kk)` at `a[kk * lda + r]` (the tile's rows of one step
+/// contiguous) instead of `a[r * lda + kk]`.
+///
 /// # Safety
 /// AVX2 and FMA must be available; pointer bounds as for the AVX-512 tile: `R` rows of A, `H / 2` panels
 /// (`H` = 2 per panel) of B with `k` readable rows of 16, the tile's live columns of C and of the bias (when not null).
 #[target_feature(enable = "avx2,fma")]
-unsafe fn tile<const R: usize, const H: usize>(t: Tile) {
+unsafe fn tile<const R: usize, const H: usize, const AT: bool>(t: Tile) {
     // SAFETY (whole body): the caller's contract above; stores past the live columns are masked off.
     unsafe {
         let mut acc = [[_mm256_setzero_ps(); H]; R];
@@ -51,7 +54,8 @@ unsafe fn tile<const R: usize, const H: usize>(t: Tile) {
                 *b = _mm256_loadu_ps(t.b.add((h / 2) * t.b_panel + kk * t.b_row + (h % 2) * 8));
             }
             for (r, accr) in acc.iter_mut().enumerate() {
-                let av = _mm256_broadcast_ss(&*t.a.add(r * t.lda + kk));
+                let at = if AT { kk * t.lda + r } else { r * t.lda + kk };
+                let av = _mm256_broadcast_ss(&*t.a.add(at));
                 for (x, b) in accr.iter_mut().zip(&bv) {
                     *x = _mm256_fmadd_ps(av, *b, *x);
                 }
@@ -115,14 +119,14 @@ unsafe fn epilogue(t: &Tile, tile: &[[f32; 8]; 16], rows: usize, halves: usize) 
 }
 
 macro_rules! rows {
-    ($r:expr, $t:expr) => {
+    ($r:expr, $t:expr, $at:expr) => {
         match $r {
-            1 => tile::<1, 2>($t),
-            2 => tile::<2, 2>($t),
-            3 => tile::<3, 2>($t),
-            4 => tile::<4, 2>($t),
-            5 => tile::<5, 2>($t),
-            _ => tile::<6, 2>($t),
+            1 => tile::<1, 2, $at>($t),
+            2 => tile::<2, 2, $at>($t),
+            3 => tile::<3, 2, $at>($t),
+            4 => tile::<4, 2, $at>($t),
+            5 => tile::<5, 2, $at>($t),
+            _ => tile::<6, 2, $at>($t),
         }
     };
 }
@@ -171,10 +175,10 @@ pub(super) unsafe fn gemm(a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epi
                 let np = ROW_PANELS.min(panels - p);
                 let t = at(p, np, 0);
                 match np {
-                    1 => tile::<1, 2>(t),
-                    2 => tile::<1, 4>(t),
-                    3 => tile::<1, 6>(t),
-                    _ => tile::<1, 8>(t),
+                    1 => tile::<1, 2, false>(t),
+                    2 => tile::<1, 4, false>(t),
+                    3 => tile::<1, 6, false>(t),
+                    _ => tile::<1, 8, false>(t),
                 }
                 p += np;
             }
@@ -184,7 +188,46 @@ pub(super) unsafe fn gemm(a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epi
             let mut i = 0;
             while i < m {
                 let r = MR.min(m - i);
-                rows!(r, at(p, 1, i));
+                rows!(r, at(p, 1, i), false);
+                i += r;
+            }
+        }
+    }
+}
+
+/// `c = epilogue(A B)` with A given transposed: `at` is (k, m) row-major, so A's rows are its columns
+/// (the left operand of a weight gradient, `dW = G^T X`, read without a transposed copy).
+///
+/// # Safety
+/// AVX2 and FMA must be available and the operands in bounds as [`super::gemm_transposed_a`] asserts.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn gemm_transposed_a(at: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    let (m, n, k) = (at.cols, b.n(), at.rows);
+    let panels = n.div_ceil(PANEL);
+    // SAFETY (the tile calls below): every tile covers A's columns i..i+r < m, panel p < panels, and C's
+    // rows i..i+r; `super::gemm_transposed_a` asserted the bounds of A, C and the bias.
+    unsafe {
+        for p in 0..panels {
+            let mut i = 0;
+            while i < m {
+                let r = MR.min(m - i);
+                let t = Tile {
+                    a: at.data.as_ptr().add(i),
+                    lda: at.stride,
+                    b: b.data().as_ptr().add(p * b.panel_stride()),
+                    b_row: b.row_stride(),
+                    b_panel: b.panel_stride(),
+                    k,
+                    c: c.as_mut_ptr().add(i * ldc + p * PANEL),
+                    ldc,
+                    bias: epi
+                        .bias
+                        .map_or(std::ptr::null(), |bias| bias.as_ptr().add(p * PANEL)),
+                    last_cols: live_cols(n, p),
+                    accumulate: epi.accumulate,
+                    relu: epi.relu,
+                };
+                rows!(r, t, true);
                 i += r;
             }
         }

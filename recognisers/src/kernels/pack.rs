@@ -62,6 +62,19 @@ impl<'a> Panels<'a> {
         )
     }
 
+    /// Rows `from..to` of this view (a block of the inner dimension).
+    pub fn rows(self, from: usize, to: usize) -> Panels<'a> {
+        assert!(from <= to && to <= self.k, "row range");
+        let start = from * self.row_stride;
+        Panels::checked(
+            &self.data[start.min(self.data.len())..],
+            to - from,
+            self.n,
+            self.row_stride,
+            self.panel_stride,
+        )
+    }
+
     pub fn k(&self) -> usize {
         self.k
     }
@@ -128,16 +141,15 @@ pub fn pack_transposed_into<'o>(
     for p in 0..panels_len(n) {
         let (j0, w) = (p * PANEL, super::live_cols(n, p));
         let block = &mut out[p * k * PANEL..][..k * PANEL];
-        for jj in 0..PANEL {
-            if jj < w {
-                let row = &src[(j0 + jj) * stride..][..k];
-                for (kk, v) in row.iter().enumerate() {
-                    block[kk * PANEL + jj] = *v;
-                }
-            } else {
-                for kk in 0..k {
-                    block[kk * PANEL + jj] = 0.0;
-                }
+        if w < PANEL {
+            block.fill(0.0);
+        }
+        // One source row into one column of the panel: iterating the panel's rows as chunks keeps the
+        // stores free of bounds tests (attention packs a head's keys this way for every window).
+        for jj in 0..w {
+            let row = &src[(j0 + jj) * stride..][..k];
+            for (dst, v) in block.chunks_exact_mut(PANEL).zip(row) {
+                dst[jj] = *v;
             }
         }
     }

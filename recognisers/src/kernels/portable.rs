@@ -7,7 +7,18 @@ use super::{Epilogue, Mat, PANEL, Panels, live_cols};
 const MR: usize = 4;
 
 pub(super) fn gemm(a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) {
-    let (m, n, k) = (a.rows, b.n(), a.cols);
+    product::<false>(a, b, c, ldc, epi);
+}
+
+/// [`gemm`] with A given transposed: `at` (k, m) row-major.
+pub(super) fn gemm_transposed_a(at: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    product::<true>(at, b, c, ldc, epi);
+}
+
+/// `AT`: element `(i, kk)` of A at `a.data[kk * a.stride + i]`, A being (a.cols, a.rows).
+fn product<const AT: bool>(a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) {
+    let (m, k) = if AT { (a.cols, a.rows) } else { (a.rows, a.cols) };
+    let n = b.n();
     for p in 0..n.div_ceil(PANEL) {
         let (j0, w) = (p * PANEL, live_cols(n, p));
         let mut i = 0;
@@ -20,7 +31,11 @@ pub(super) fn gemm(a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi: Epilogue) 
                     *v = b.at(kk, j0 + jj);
                 }
                 for (r, accr) in acc.iter_mut().enumerate().take(mr) {
-                    let av = a.data[(i + r) * a.stride + kk];
+                    let av = if AT {
+                        a.data[kk * a.stride + i + r]
+                    } else {
+                        a.data[(i + r) * a.stride + kk]
+                    };
                     for (x, bv) in accr.iter_mut().zip(&brow) {
                         *x += av * bv;
                     }
