@@ -8,6 +8,7 @@
 mod attention;
 mod cpu;
 mod dense;
+mod matmul;
 mod norm;
 #[cfg(test)]
 mod tests;

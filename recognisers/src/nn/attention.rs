@@ -12,7 +12,8 @@ use std::sync::{Arc, OnceLock};
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::cpu::{Mask, Mat, gemm, slice, softmax_rows, tensor, with_values};
+use super::cpu::{Mask, slice, softmax_rows, tensor, with_values};
+use super::matmul::{Mat, gemm};
 
 struct AttentionOp {
     heads: usize,

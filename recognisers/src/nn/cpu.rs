@@ -1,5 +1,5 @@
-//! Plumbing for the fused CPU ops: reading a tensor's values, a strided matrix product, fixed-order row
-//! reductions and the dropout masks.
+//! Plumbing for the fused CPU ops: reading a tensor's values, fixed-order row reductions and the dropout
+//! masks.
 //!
 //! Every parallel loop here splits work into pieces whose arithmetic does not depend on the number of
 //! threads (rows, batch items, fixed blocks of rows reduced in block order), so a seeded run gives the same
@@ -9,12 +9,10 @@ use candle_core::{CpuStorage, Layout, Result, Storage, Tensor};
 use rand::Rng;
 
 use super::TrainRng;
+use crate::kernels::{self, Isa};
 
 /// Rows per block of the column reductions; fixed so that the summation order never depends on threads.
 const REDUCE_BLOCK: usize = 256;
-
-/// Products smaller than this many multiply-adds run on the calling thread.
-const PAR_GEMM_MIN: usize = 1 << 20;
 
 /// The contiguous f32 values of a CPU storage seen through `layout`.
 pub fn slice<'a>(s: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
@@ -38,94 +36,6 @@ pub fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> Result<R>) -> Result
 /// A tensor on the CPU holding `values` in `shape`.
 pub fn tensor(values: Vec<f32>, shape: &[usize]) -> Result<Tensor> {
     Tensor::from_vec(values, shape, &candle_core::Device::Cpu)
-}
-
-/// A matrix operand: element (i, j) is `data[i * rs + j * cs]`.
-#[derive(Clone, Copy)]
-pub struct Mat<'a> {
-    pub data: &'a [f32],
-    pub rs: usize,
-    pub cs: usize,
-}
-
-impl<'a> Mat<'a> {
-    /// A row-major matrix with row stride `rs`.
-    pub fn rows(data: &'a [f32], rs: usize) -> Mat<'a> {
-        Mat { data, rs, cs: 1 }
-    }
-    /// The transpose of a row-major matrix with row stride `rs`.
-    pub fn cols(data: &'a [f32], rs: usize) -> Mat<'a> {
-        Mat { data, rs: 1, cs: rs }
-    }
-    fn check(&self, rows: usize, cols: usize) {
-        if rows > 0 && cols > 0 {
-            let last = (rows - 1) * self.rs + (cols - 1) * self.cs;
-            assert!(last < self.data.len(), "matrix operand out of bounds");
-        }
-    }
-}
-
-/// `dst (m x n, row stride dst_rs) = [dst +] scale * a (m x k) * b (k x n)`.
-#[allow(clippy::too_many_arguments)]
-pub fn gemm(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [f32],
-    dst_rs: usize,
-    accumulate: bool,
-    a: Mat,
-    b: Mat,
-    scale: f32,
-) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    assert!(
-        (m - 1) * dst_rs + n <= dst.len(),
-        "matrix product destination out of bounds"
-    );
-    a.check(m, k);
-    b.check(k, n);
-    if k == 0 {
-        if !accumulate {
-            for r in 0..m {
-                dst[r * dst_rs..r * dst_rs + n].fill(0.0);
-            }
-        }
-        return;
-    }
-    let threads = rayon::current_num_threads();
-    let parallelism = if threads > 1 && m * n * k >= PAR_GEMM_MIN {
-        gemm::Parallelism::Rayon(threads)
-    } else {
-        gemm::Parallelism::None
-    };
-    // SAFETY: the bounds of all three operands were checked above for the strides given, and `dst`
-    // is borrowed mutably, so it aliases neither operand.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            dst_rs as isize,
-            accumulate,
-            a.data.as_ptr(),
-            a.cs as isize,
-            a.rs as isize,
-            b.data.as_ptr(),
-            b.cs as isize,
-            b.rs as isize,
-            if accumulate { 1.0 } else { 0.0 },
-            scale,
-            false,
-            false,
-            false,
-            parallelism,
-        )
-    }
 }
 
 /// A pass over `rows` rows that writes `row_len` values per row into `out` and sums `width` values per
@@ -215,6 +125,11 @@ fn fill_mask_body(bits: &mut [u8], lo: u32, hi: u32, threshold: u32) {
 
 /// Softmax of each `t`-value row of `p` in place.
 pub fn softmax_rows(p: &mut [f32], t: usize) {
+    // On AVX2 the inference kernels' softmax (FMA exponentials, four rows interleaved); the AVX-512
+    // path keeps the loop below, which is what was measured there.
+    if Isa::best() == Isa::Avx2 {
+        return kernels::softmax_rows(Isa::Avx2, p, p.len() / t.max(1), t, t);
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).

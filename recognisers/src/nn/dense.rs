@@ -11,7 +11,8 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp3, Layout, Module, Result, Shape, Tensor};
 use candle_nn::VarBuilder;
 
-use super::cpu::{Mask, Mat, column_sums, gemm, slice, tensor, with_values};
+use super::cpu::{Mask, column_sums, slice, tensor, with_values};
+use super::matmul::{Mat, gemm};
 
 /// What the dense op does besides the product.
 #[derive(Debug, Clone, Default)]
@@ -81,23 +82,23 @@ impl CustomOp3 for DenseOp {
                 x.len()
             );
         }
-        let mut out = vec![0f32; m * n];
+        // The bias (and table) rows seed the product's destination, written once rather than zeroed
+        // first.
+        let mut out = Vec::with_capacity(m * n);
         match &self.extras.row_table {
             Some(table) => {
                 let period = table.len() / n.max(1);
                 if period == 0 || table.len() != period * n {
                     candle_core::bail!("dense: row table of {} values for {n} outputs", table.len());
                 }
-                for (r, row) in out.chunks_exact_mut(n).enumerate() {
+                for r in 0..m {
                     let t = &table[(r % period) * n..(r % period + 1) * n];
-                    for ((o, &bv), &tv) in row.iter_mut().zip(b).zip(t) {
-                        *o = bv + tv;
-                    }
+                    out.extend(b.iter().zip(t).map(|(&bv, &tv)| bv + tv));
                 }
             }
             None => {
-                for row in out.chunks_exact_mut(n) {
-                    row.copy_from_slice(b);
+                for _ in 0..m {
+                    out.extend_from_slice(b);
                 }
             }
         }

@@ -237,3 +237,139 @@ fn the_softmax_exponential_is_within_a_few_ulp() {
     assert_eq!(cpu::exp_nonpositive(0.0), 1.0);
     assert!(cpu::exp_nonpositive(-1000.0) < 1e-37);
 }
+
+/// `a (m x k) b (k x n)` in f64, operands given by their strides.
+#[allow(clippy::too_many_arguments)]
+fn naive_product(m: usize, n: usize, k: usize, a: &matmul::Mat, b: &matmul::Mat) -> Vec<f64> {
+    let mut c = vec![0f64; m * n];
+    for i in 0..m {
+        for j in 0..n {
+            c[i * n + j] = (0..k)
+                .map(|q| f64::from(a.data[i * a.rs + q * a.cs]) * f64::from(b.data[q * b.rs + j * b.cs]))
+                .sum();
+        }
+    }
+    c
+}
+
+fn values(n: usize, seed: u64) -> Vec<f32> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+/// The products' every path (the `gemm` crate and the packed kernels of each ISA this CPU runs)
+/// against an f64 reference: ragged shapes that hit every tile edge, inner dimensions past one block
+/// (`KC`), more rows than one row block (`MC`), both operands read by rows and by columns, padded row
+/// strides, accumulation and scaling.
+#[test]
+fn products_match_the_reference_on_every_path() {
+    let shapes = [
+        (1, 1, 1),
+        (7, 5, 3),
+        (13, 33, 17),
+        (60, 60, 16),
+        (60, 16, 60),
+        (64, 225, 300),
+        (100, 192, 64),
+        (200, 64, 520),
+    ];
+    let mut paths = vec![None];
+    paths.extend(crate::kernels::Isa::available().into_iter().map(Some));
+    for path in paths {
+        for &(m, n, k) in &shapes {
+            for (a_cols, b_cols, accumulate, scale) in [
+                (false, false, false, 1.0),
+                (true, false, true, 1.0),
+                (false, true, false, 0.25),
+                (true, true, true, 0.5),
+            ] {
+                // Row strides one past the width, so that a read past a row's end would show.
+                // B in place (a whole number of panels, unpadded) when accumulating, packed otherwise.
+                let brs = if accumulate { n } else { n + 1 };
+                let ars = if a_cols { m + 1 } else { k + 1 };
+                let av = values(if a_cols { k * ars } else { m * ars }, 1);
+                let bv = values(if b_cols { n * (k + 1) } else { k * brs }, 2);
+                let a = if a_cols {
+                    matmul::Mat::cols(&av, ars)
+                } else {
+                    matmul::Mat::rows(&av, ars)
+                };
+                let b = if b_cols {
+                    matmul::Mat::cols(&bv, k + 1)
+                } else {
+                    matmul::Mat::rows(&bv, brs)
+                };
+                let ldc = n + 3;
+                let before = values(m * ldc, 3);
+                let mut c = before.clone();
+                matmul::gemm_on(path, m, n, k, &mut c, ldc, accumulate, a, b, scale);
+                let want = naive_product(m, n, k, &a, &b);
+                for i in 0..m {
+                    for j in 0..n {
+                        let base = if accumulate {
+                            f64::from(before[i * ldc + j])
+                        } else {
+                            0.0
+                        };
+                        let w = base + f64::from(scale) * want[i * n + j];
+                        let g = f64::from(c[i * ldc + j]);
+                        assert!(
+                            (g - w).abs() < 1e-4 * (1.0 + w.abs()),
+                            "{path:?} {m}x{n}x{k} a_cols {a_cols} b_cols {b_cols}: [{i},{j}] {g} vs {w}"
+                        );
+                    }
+                    // The padding between destination rows is left alone.
+                    assert_eq!(
+                        c[i * ldc + n..(i * ldc + ldc).min(c.len())],
+                        before[i * ldc + n..(i * ldc + ldc).min(c.len())]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Threads split a product's rows, never its sums: one thread and two give the same bits.
+#[test]
+fn products_give_the_same_bits_on_one_thread_and_two() {
+    let (m, n, k) = (3840, 64, 192);
+    let (av, bv) = (values(k * m, 4), values(k * n, 5));
+    let mut paths = vec![None];
+    paths.extend(crate::kernels::Isa::available().into_iter().map(Some));
+    for path in paths {
+        let run = |threads: usize, a_cols: bool| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let a = if a_cols {
+                matmul::Mat::cols(&av, m)
+            } else {
+                matmul::Mat::rows(&av, k)
+            };
+            let mut c = vec![0f32; m * n];
+            pool.install(|| {
+                matmul::gemm_on(path, m, n, k, &mut c, n, false, a, matmul::Mat::rows(&bv, n), 1.0)
+            });
+            c
+        };
+        for a_cols in [false, true] {
+            assert_eq!(run(1, a_cols), run(2, a_cols), "{path:?}, a by columns {a_cols}");
+        }
+    }
+}
+
+/// A dense layer whose input width and batch rows both pass a block of the packed products.
+#[test]
+fn a_training_sized_dense_layer_matches_the_matmul() {
+    let (x, w, b) = (var(&[2, 150, 300], 21), var(&[70, 300], 22), var(&[70], 23));
+    check(
+        &[&x, &w, &b],
+        || Dense::from_parts(w.as_tensor().clone(), b.as_tensor().clone()).forward(x.as_tensor()),
+        || {
+            x.as_tensor()
+                .broadcast_matmul(&w.as_tensor().t()?)?
+                .broadcast_add(b.as_tensor())
+        },
+    );
+}
