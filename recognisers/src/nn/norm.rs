@@ -10,14 +10,37 @@ use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use super::cpu::{Mask, rows_with_sums, slice, tensor, with_values};
 
+/// Lanes of the row sums: independent partial sums, so that the adds of a 64-value row do not wait on
+/// each other (one running sum made the LayerNorm passes latency-bound).
+const LANES: usize = 8;
+
+/// `sum f(i)` for `i < n` in [`LANES`] partial sums, added in a fixed order (the same bits on any
+/// thread).
+#[inline(always)]
+fn lane_sum(n: usize, f: impl Fn(usize) -> f32) -> f32 {
+    let mut acc = [0f32; LANES];
+    let full = n / LANES * LANES;
+    for c in (0..full).step_by(LANES) {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(c + l);
+        }
+    }
+    for (a, i) in acc.iter_mut().zip(full..n) {
+        *a += f(i);
+    }
+    ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]))
+}
+
 /// Mean and 1/std of one row (biased variance, PyTorch's).
+#[inline(always)]
 fn moments(z: &[f32], eps: f32) -> (f32, f32) {
-    let d = z.len() as f32;
-    let mean = z.iter().sum::<f32>() / d;
-    let var = z.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d;
+    let d = z.len();
+    let mean = lane_sum(d, |i| z[i]) / d as f32;
+    let var = lane_sum(d, |i| (z[i] - mean) * (z[i] - mean)) / d as f32;
     (mean, 1.0 / (var + eps).sqrt())
 }
 
+#[inline(always)]
 fn normalise_row(z: &[f32], w: &[f32], b: &[f32], eps: f32, out: &mut [f32]) {
     let (mean, rstd) = moments(z, eps);
     for (((o, &v), &wv), &bv) in out.iter_mut().zip(z).zip(w).zip(b) {
@@ -26,22 +49,24 @@ fn normalise_row(z: &[f32], w: &[f32], b: &[f32], eps: f32, out: &mut [f32]) {
 }
 
 /// The gradient of one row: `dz` from `dy`, and the row's share of (dw, db) added into `acc` (2d).
+#[inline(always)]
 fn backward_row(z: &[f32], w: &[f32], dy: &[f32], eps: f32, dz: &mut [f32], acc: &mut [f32]) {
     let d = z.len();
+    let (w, dy, dz) = (&w[..d], &dy[..d], &mut dz[..d]);
     let (mean, rstd) = moments(z, eps);
-    let (mut a, mut bsum) = (0f32, 0f32);
-    for i in 0..d {
-        let xhat = (z[i] - mean) * rstd;
-        let g = dy[i] * w[i];
-        a += g;
-        bsum += g * xhat;
-        acc[i] += dy[i] * xhat;
-        acc[d + i] += dy[i];
+    // `dz` holds the normalised row until the last pass.
+    for (x, &v) in dz.iter_mut().zip(z) {
+        *x = (v - mean) * rstd;
     }
-    let (a, bsum) = (a / d as f32, bsum / d as f32);
-    for i in 0..d {
-        let xhat = (z[i] - mean) * rstd;
-        dz[i] = rstd * (dy[i] * w[i] - a - xhat * bsum);
+    let (dw, db) = acc.split_at_mut(d);
+    for (((a, b), &xhat), &g) in dw.iter_mut().zip(db.iter_mut()).zip(dz.iter()).zip(dy) {
+        *a += g * xhat;
+        *b += g;
+    }
+    let a = lane_sum(d, |i| dy[i] * w[i]) / d as f32;
+    let bsum = lane_sum(d, |i| dy[i] * w[i] * dz[i]) / d as f32;
+    for ((x, &g), &wv) in dz.iter_mut().zip(dy).zip(w) {
+        *x = rstd * (g * wv - a - *x * bsum);
     }
 }
 
@@ -53,7 +78,117 @@ struct NormOp {
 }
 
 impl NormOp {
+    /// Row `r` of the output, compiled for AVX2 where the CPU has it (no FMA, so AVX2 and SSE2 builds
+    /// give the same bits).
+    #[allow(clippy::too_many_arguments)]
+    fn forward_row(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        b: &[f32],
+        buf: &mut [f32],
+        o: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.forward_row_avx2(x, s, r, w, b, buf, o) };
+        }
+        self.forward_row_body(x, s, r, w, b, buf, o);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn forward_row_avx2(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        b: &[f32],
+        buf: &mut [f32],
+        o: &mut [f32],
+    ) {
+        self.forward_row_body(x, s, r, w, b, buf, o);
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn forward_row_body(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        b: &[f32],
+        buf: &mut [f32],
+        o: &mut [f32],
+    ) {
+        self.input(x, s, r, w.len(), buf);
+        normalise_row(buf, w, b, self.eps, o);
+    }
+
+    /// Row `r` of the backward pass (its `dz` and its share of the parameter gradients into `acc`),
+    /// compiled for AVX2 where the CPU has it, as [`NormOp::forward_row`].
+    #[allow(clippy::too_many_arguments)]
+    fn backward_row(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        dy: &[f32],
+        buf: &mut [f32],
+        dz: &mut [f32],
+        acc: &mut [f32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.backward_row_avx2(x, s, r, w, dy, buf, dz, acc) };
+        }
+        self.backward_row_body(x, s, r, w, dy, buf, dz, acc);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn backward_row_avx2(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        dy: &[f32],
+        buf: &mut [f32],
+        dz: &mut [f32],
+        acc: &mut [f32],
+    ) {
+        self.backward_row_body(x, s, r, w, dy, buf, dz, acc);
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn backward_row_body(
+        &self,
+        x: &[f32],
+        s: &[f32],
+        r: usize,
+        w: &[f32],
+        dy: &[f32],
+        buf: &mut [f32],
+        dz: &mut [f32],
+        acc: &mut [f32],
+    ) {
+        self.input(x, s, r, w.len(), buf);
+        backward_row(buf, w, dy, self.eps, dz, acc);
+    }
+
     /// The row that is normalised: `x` or `x + dropout(s)`.
+    #[inline(always)]
     fn input(&self, x: &[f32], s: &[f32], r: usize, d: usize, buf: &mut [f32]) {
         let xr = &x[r * d..(r + 1) * d];
         match &self.residual {
@@ -109,10 +244,7 @@ impl CustomOp3 for NormOp {
         let mut out = vec![0f32; x.len()];
         out.par_chunks_mut(d).with_min_len(64).enumerate().for_each_init(
             || vec![0f32; d],
-            |buf, (r, o)| {
-                self.input(x, s, r, d, buf);
-                normalise_row(buf, w, b, self.eps, o);
-            },
+            |buf, (r, o)| self.forward_row(x, s, r, w, b, buf, o),
         );
         Ok((CpuStorage::F32(out), xl.shape().clone()))
     }
@@ -133,8 +265,7 @@ impl CustomOp3 for NormOp {
                 with_values(grad, |gv| {
                     let w = &wbv[..d];
                     Ok(rows_with_sums(rows, d, &mut dz, 2 * d, |r, dzr, acc, buf| {
-                        self.input(xv, sv, r, d, buf);
-                        backward_row(buf, w, &gv[r * d..(r + 1) * d], self.eps, dzr, acc);
+                        self.backward_row(xv, sv, r, w, &gv[r * d..(r + 1) * d], buf, dzr, acc)
                     }))
                 })
             })
