@@ -1,13 +1,12 @@
 //! The matrix products of training: `dst = [dst +] scale * A B` on strided operands.
 //!
-//! On AVX2+FMA CPUs the products run on the project's own packed kernels (`kernels`, 6 x 16 FMA tiles):
-//! on the training shapes (a batch of 64 windows of 60 tokens, (3840 x 64) by (64 x 192) and the
-//! weight gradients' (192 x 3840) by (3840 x 64)) they reach about twice the GFLOPS of the `gemm`
-//! crate's AVX2 kernels. The right operand is packed into 16-column panels unless it already is one
-//! (row-major with a whole number of panels), the left one is read in place, by rows or, for a
-//! transposed operand, by columns; the inner dimension is cut into blocks of [`KC`] so that a panel's
-//! block stays in L1. Other CPUs (AVX-512, whose path here could not be tested on an AVX-512 machine,
-//! and CPUs without AVX2) keep the `gemm` crate.
+//! On AVX2+FMA CPUs the products run on the project's own packed kernels (`kernels`, 6 x 16 FMA tiles)
+//! instead of the `gemm` crate (the shapes: a batch of 64 windows of 60 tokens, (3840 x 64) by
+//! (64 x 192), the weight gradients' (192 x 3840) by (3840 x 64), and per-head products of 60 x 16 x 60;
+//! docs/performance.md has what each path measured). The right operand is packed into contiguous
+//! 16-column panels, the left one is read in place, by rows or, for a transposed operand, by columns;
+//! the inner dimension is cut into blocks of [`KC`] so that a panel's block stays in L1. Other CPUs (AVX-512, whose path could not be
+//! tested here, and CPUs without AVX2) keep the `gemm` crate.
 //!
 //! Bits do not depend on the number of threads: threads split the rows of the destination, and every
 //! element is the same chain of multiply-adds over the same blocks whichever rows a thread holds.
@@ -185,11 +184,11 @@ fn packed(
     SCRATCH.with(|s| s.set((bbuf, abuf)));
 }
 
-/// `b` as panels: in place when it is row-major with a whole number of panels, else packed into `buf`.
+/// `b` packed into contiguous panels in `buf`: read in place, a panel's rows lie a row stride apart,
+/// and strides of 256 or 512 bytes (64 or 128 columns, the training shapes) map a block's rows onto a
+/// few L1 sets that evict each other. Packing costs one pass over `b` against `m` multiply-adds per
+/// value.
 fn right_panels<'a>(b: Mat<'a>, k: usize, n: usize, buf: &'a mut Vec<f32>) -> Panels<'a> {
-    if b.cs == 1 && n.is_multiple_of(kernels::PANEL) {
-        return Panels::row_major(b.data, k, n, b.rs);
-    }
     let len = panels_len(n) * kernels::PANEL * k;
     buf.clear();
     buf.resize(len, 0.0);
