@@ -110,7 +110,7 @@ def train_bench(args):
             opt.step()
         secs.append(time.perf_counter() - t)
     print(json.dumps({"torch_train_epoch_s": sorted(secs)[len(secs) // 2], "clips": args.clips,
-                      "threads": args.threads, "epochs": args.epochs}))
+                      "threads": args.threads, "epochs": args.epochs, "epoch_s": secs}))
 
 
 def main():

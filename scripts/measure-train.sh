@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# ST-TR training per window, side by side: each round trains with every DiverLink binary given (one
+# thread, pinned to one core, `step_seconds` of its training log: forward, backward, Adam) and then runs
+# the authors' ActionTransformer in PyTorch on as many random windows (`scripts/peer_bench.py --train`,
+# which times only its optimisation loop), so the sides alternate under the same load.
+# docs/performance.md, "Training on AVX2".
+#
+#   bash scripts/measure-train.sh DATA PYTHON ROUNDS EPOCHS BIN [BIN...]
+#   e.g. bash scripts/measure-train.sh S/holistic /work/torchvenv/bin/python 3 5 target/release/diverlink
+#   (DATA from `diverlink synth --out S --seed 42 --degrade tank`; PYTHON with torch and numpy)
+set -euo pipefail
+data=$1 python=$2 rounds=$3 epochs=$4
+shift 4
+here=$(cd "$(dirname "$0")" && pwd)
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+per_window() { python3 -c '
+import json, statistics, sys
+name, n, secs = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
+print(f"{name:24s} median {1000 * statistics.median(secs) / n:.3f} ms/window, min {1000 * min(secs) / n:.3f}; "
+      "epochs " + " ".join(f"{s:.3f}" for s in secs) + f" s of {n}")' "$@"; }
+for round in $(seq "$rounds"); do
+  samples=0
+  for bin in "$@"; do
+    rm -rf "$out/run"
+    CANDLE_NUM_THREADS=1 taskset -c 1 "$bin" train --data "$data" --model sttr --epochs "$epochs" --threads 1 \
+      --out "$out/run" >/dev/null 2>&1
+    log="$out/run/train-log-sttr.csv"
+    samples=$(python3 -c 'import csv,sys; print(next(csv.DictReader(open(sys.argv[1])))["samples"])' "$log")
+    secs=$(python3 -c 'import csv,json,sys; print(json.dumps([float(r["step_seconds"]) for r in csv.DictReader(open(sys.argv[1]))]))' "$log")
+    losses=$(python3 -c 'import csv,sys; print(" ".join(r["train_loss"] for r in csv.DictReader(open(sys.argv[1]))))' "$log")
+    per_window "$bin" "$samples" "$secs"
+    echo "  train losses $losses"
+  done
+  secs=$(taskset -c 1 "$python" "$here/peer_bench.py" --train --clips "$samples" --epochs "$epochs" --threads 1 |
+    python3 -c 'import json,sys; print(json.dumps(json.load(sys.stdin)["epoch_s"]))')
+  per_window pytorch "$samples" "$secs"
+  echo "round $round done $(date -u +%H:%M:%S), load $(cut -d' ' -f1-3 /proc/loadavg)"
+done
