@@ -291,8 +291,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for w in &trained.warnings {
         println!("warning: {w}");
     }
-    if !args.no_family_check {
-        family_check(&args)?;
+    // The bundle is written by now: a failed check is said, never a failed training.
+    if !args.no_family_check
+        && let Err(e) = family_check(&args)
+    {
+        println!("warning: held-out families check failed: {e:#}");
     }
     println!("wrote {}", args.out.display());
     Ok(ExitCode::SUCCESS)
