@@ -10,10 +10,11 @@ use crate::{EvalError, message};
 /// Evaluate on an SDG11-layout folder `data` (None: the built-in synthetic test set) and return
 /// report.json as a dict; report.md, report.json and the figures are written into `out`. With `bundle`
 /// (or without data) the bundle is evaluated on every clip; with data and no bundle, `runs` models are
-/// trained and tested (the training protocol, minutes per run).
+/// trained and tested (the training protocol, minutes per run). `family_check`: also the bundle (or the
+/// first run's) on synthetic families it was not trained on, the report's `family_check` (a few seconds).
 #[pyfunction]
 #[pyo3(signature = (data=None, bundle=None, config=None, out=PathBuf::from("eval-report"), runs=5, seed=0,
-    epochs=40, mlp_epochs=15, sweep=false, lenient=false))]
+    epochs=40, mlp_epochs=15, sweep=false, lenient=false, family_check=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn eval<'py>(
     py: Python<'py>,
@@ -27,6 +28,7 @@ pub fn eval<'py>(
     mlp_epochs: usize,
     sweep: bool,
     lenient: bool,
+    family_check: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let mut opts = EvalOptions::new(out);
     opts.data = data;
@@ -38,6 +40,7 @@ pub fn eval<'py>(
     opts.mlp_epochs = mlp_epochs;
     opts.sweep = sweep;
     opts.lenient = lenient;
+    opts.family_check = family_check;
     opts.command = "diverlink.eval (Python)".to_string();
     let json = py.detach(|| {
         let evaluation = protocol::run(&opts).map_err(|e| EvalError::new_err(message(&e)))?;

@@ -158,5 +158,10 @@ def test_eval_returns_the_report_as_a_dict(reference, tmp_path):
     assert isinstance(report, dict)
     assert report == json.loads((out / "report.json").read_text())
     assert str(data) in report["data"]
+    # How far to trust it: the bundle on synthetic families it was not trained on, unless turned off.
+    assert 0.0 <= report["family_check"]["fused"] <= 1.0
+    assert report["family_check"]["families"].startswith("perf=b/")
+    quick = diverlink.eval(data=data, bundle=diverlink.default_bundle_dir(), out=out, family_check=False)
+    assert quick["family_check"] is None
     with pytest.raises(diverlink.EvalError):
         diverlink.eval(data=tmp_path / "nothing", bundle=diverlink.default_bundle_dir(), out=out)

@@ -101,11 +101,13 @@ def eval(
     mlp_epochs: int = 15,
     sweep: bool = False,
     lenient: bool = False,
+    family_check: bool = True,
 ) -> dict[str, Any]:
     """`diverlink eval` (standard protocol) on an SDG11-layout folder, or on the built-in synthetic test
     set without `data`; returns report.json as a dict and writes the report into `out`. With `bundle`
     (or without data) that bundle is evaluated; with data and no bundle, `runs` models are trained and
-    tested. Raises EvalError."""
+    tested. `family_check`: also how the bundle does on synthetic families it was not trained on (the
+    report's `family_check`, a few seconds). Raises EvalError."""
 
 class Session:
     """The control session: engine -> mission -> vehicle over MAVLink, stepped with numpy frames."""
