@@ -6,7 +6,7 @@
 # docs/performance.md, "Training on AVX2".
 #
 #   bash scripts/measure-train.sh DATA PYTHON ROUNDS EPOCHS BIN [BIN...]
-#   e.g. bash scripts/measure-train.sh S/holistic /work/torchvenv/bin/python 3 5 target/release/diverlink
+#   e.g. bash scripts/measure-train.sh S/holistic venv-torch/bin/python 3 5 target/release/diverlink
 #   (DATA from `diverlink synth --out S --seed 42 --degrade tank`; PYTHON with torch and numpy)
 set -euo pipefail
 data=$1 python=$2 rounds=$3 epochs=$4

@@ -23,7 +23,7 @@ mod portable;
 use std::sync::OnceLock;
 
 pub use elementwise::{add_rows, layer_norm, layer_norm_into, lstm_cell, softmax_rows};
-pub use pack::{PackedB, Panels, RowBlocks, pack_rows_into, pack_transposed_into, panels_len};
+pub use pack::{PackedB, Panels, RowBlocks, pack_rows_into, pack_transposed_into, packed_len, panels_len};
 
 /// Columns per panel of `B`: one zmm register, two ymm registers.
 pub const PANEL: usize = 16;
@@ -172,10 +172,7 @@ pub fn gemm_ordered(isa: Isa, a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi:
         return;
     }
     assert!(k == 0 || a.data.len() >= (m - 1) * a.stride + k, "A bounds");
-    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "C bounds");
-    if let Some(bias) = epi.bias {
-        assert_eq!(bias.len(), n, "bias length");
-    }
+    check_output(c, ldc, m, n, &epi);
     if k == 0 {
         // An empty sum: the tile is zero, only the epilogue remains.
         return portable::gemm(a, b, c, ldc, epi);
@@ -192,6 +189,14 @@ pub fn gemm_ordered(isa: Isa, a: Mat, b: Panels, c: &mut [f32], ldc: usize, epi:
     }
 }
 
+/// The bounds every path relies on for the (m, n) output `c` and the epilogue's bias.
+fn check_output(c: &[f32], ldc: usize, m: usize, n: usize, epi: &Epilogue) {
+    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "C bounds");
+    if let Some(bias) = epi.bias {
+        assert_eq!(bias.len(), n, "bias length");
+    }
+}
+
 /// `c = epilogue(A B)` for `A` (m, k) given transposed: `at` is (k, m) row-major (a weight gradient's
 /// `G^T X` reads the output gradient `G` this way, without a transposed copy). AVX-512 CPUs run the
 /// AVX2 tiles here; the portable path is scalar.
@@ -204,10 +209,7 @@ pub fn gemm_transposed_a(isa: Isa, at: Mat, b: Panels, c: &mut [f32], ldc: usize
         return;
     }
     assert!(k == 0 || at.data.len() >= (k - 1) * at.stride + m, "A bounds");
-    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "C bounds");
-    if let Some(bias) = epi.bias {
-        assert_eq!(bias.len(), n, "bias length");
-    }
+    check_output(c, ldc, m, n, &epi);
     if k == 0 {
         return portable::gemm_transposed_a(at, b, c, ldc, epi);
     }

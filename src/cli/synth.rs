@@ -129,7 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "  families {}; {} negative clips; per-clip families in {}",
         summary.families,
         summary.negatives,
-        args.out.join("families.json").display()
+        args.out.join(diverlink::synth::FAMILIES_FILE).display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -99,7 +99,7 @@ impl<'a> Panels<'a> {
 }
 
 /// Values a packed (k, n) matrix occupies.
-fn packed_len(k: usize, n: usize) -> usize {
+pub fn packed_len(k: usize, n: usize) -> usize {
     panels_len(n) * PANEL * k
 }
 

@@ -13,7 +13,7 @@
 
 use std::cell::Cell;
 
-use crate::kernels::{self, Epilogue, Isa, Panels, pack_rows_into, pack_transposed_into, panels_len};
+use crate::kernels::{self, Epilogue, Isa, Panels, pack_rows_into, pack_transposed_into, packed_len};
 
 /// Products smaller than this many multiply-adds run on the calling thread.
 const PAR_GEMM_MIN: usize = 1 << 20;
@@ -189,9 +189,11 @@ fn packed(
 /// few L1 sets that evict each other. Packing costs one pass over `b` against `m` multiply-adds per
 /// value.
 fn right_panels<'a>(b: Mat<'a>, k: usize, n: usize, buf: &'a mut Vec<f32>) -> Panels<'a> {
-    let len = panels_len(n) * kernels::PANEL * k;
-    buf.clear();
-    buf.resize(len, 0.0);
+    // Packing writes every value of the panels, padding included: the buffer only has to be long enough.
+    let len = packed_len(k, n);
+    if buf.len() < len {
+        buf.resize(len, 0.0);
+    }
     if b.cs == 1 {
         pack_rows_into(b.data, k, n, b.rs, buf)
     } else if b.rs == 1 {
