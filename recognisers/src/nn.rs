@@ -1,13 +1,15 @@
 //! Differentiable building blocks shared by the candle models.
 //!
 //! Training speed on the CPU comes from doing each layer's work in few passes: the linear layers, the
-//! LayerNorms (with the residual and dropout of a post-norm layer) and multi-head attention are fused ops
+//! feed-forward block, the LayerNorms (with the residual and dropout of a post-norm layer) and multi-head
+//! attention are fused ops
 //! with hand-written backward passes (candle-nn's fused `layer_norm` and `softmax_last_dim` have none),
 //! tested against the composed candle ops in `nn/tests.rs`.
 
 mod attention;
 mod cpu;
 mod dense;
+mod feed_forward;
 mod matmul;
 mod norm;
 #[cfg(test)]
@@ -23,9 +25,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::ParamSpec;
-pub use attention::attention;
+pub use attention::multi_head_attention;
 pub use cpu::Mask;
 pub use dense::{Dense, DenseExtras};
+pub use feed_forward::feed_forward;
 pub use norm::{add_layer_norm, layer_norm};
 
 /// The training-time random source (dropout masks). candle's CPU generator cannot be seeded, so every

@@ -11,7 +11,10 @@ use candle_core::{DType, Device, Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
 use super::config::{Pooling, SttrConfig, positional_encoding};
-use super::nn::{Dense, DenseExtras, LayerNorm, TrainRng, apply_dropout, attention, dropout, dropout_mask};
+use super::nn::{
+    Dense, DenseExtras, LayerNorm, TrainRng, apply_dropout, dropout, dropout_mask, feed_forward,
+    multi_head_attention,
+};
 
 /// PyTorch's `nn.MultiheadAttention` with a packed input projection, self-attention only.
 struct SelfAttention {
@@ -43,9 +46,8 @@ impl SelfAttention {
     /// `x`: (B, T, d).
     fn forward(&self, x: &Tensor, drop: f32, rng: Option<&TrainRng>) -> Result<Tensor> {
         let (b, t, _) = x.dims3()?;
-        let qkv = self.in_proj.forward(x)?;
         let mask = dropout_mask(&[b, self.heads, t, t], drop, rng);
-        self.out_proj.forward(&attention(&qkv, self.heads, mask)?)
+        multi_head_attention(x, self.in_proj.parts(), self.out_proj.parts(), self.heads, mask)
     }
 }
 
@@ -76,19 +78,13 @@ impl EncoderLayer {
 
     /// `linear2(dropout(relu(linear1(x))))`, before the block's own output dropout.
     fn feed_forward(&self, x: &Tensor, rng: Option<&TrainRng>) -> Result<Tensor> {
-        let relu = DenseExtras {
-            relu: true,
-            ..DenseExtras::default()
-        };
-        let h = self.linear1.forward_with(x, relu)?;
-        let input_mask = dropout_mask(h.dims(), self.dropout, rng);
-        self.linear2.forward_with(
-            &h,
-            DenseExtras {
-                input_mask,
-                ..DenseExtras::default()
-            },
-        )
+        let (ff, _) = self.linear1.parts().0.dims2()?;
+        let mut hidden = x.dims().to_vec();
+        if let Some(last) = hidden.last_mut() {
+            *last = ff;
+        }
+        let mask = dropout_mask(&hidden, self.dropout, rng);
+        feed_forward(x, self.linear1.parts(), self.linear2.parts(), mask)
     }
 
     fn forward(&self, x: &Tensor, rng: Option<&TrainRng>) -> Result<Tensor> {

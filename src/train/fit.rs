@@ -6,7 +6,9 @@ use std::cell::RefCell;
 use std::time::Instant;
 
 use candle_core::{D, DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use candle_nn::{ParamsAdamW, VarMap};
+
+use super::adam::AdamW;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -256,7 +258,7 @@ pub fn fit(
         },
         ..ParamsAdamW::default()
     };
-    let mut opt = AdamW::new(vars.iter().map(|(_, v)| v.clone()).collect(), params)?;
+    let mut opt = AdamW::new(vars.iter().map(|(_, v)| v.clone()).collect(), params);
     let rng = RefCell::new(ChaCha8Rng::seed_from_u64(opts.seed ^ 0x5eed));
     let mut shuffle_rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(31).wrapping_add(7));
     let shape = model.sample_shape();

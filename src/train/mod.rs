@@ -9,6 +9,7 @@
 //! so that model selection and calibration see None too without any idle recording, and the test side
 //! its own for the figures. Everything is seeded.
 
+mod adam;
 pub mod checks;
 pub mod data;
 pub mod fit;

@@ -114,10 +114,23 @@ pub fn pack_rows_into<'o>(src: &[f32], k: usize, n: usize, stride: usize, out: &
     );
     for p in 0..panels_len(n) {
         let (j0, w) = (p * PANEL, super::live_cols(n, p));
-        for kk in 0..k {
-            let dst = &mut out[(p * k + kk) * PANEL..][..PANEL];
-            dst[..w].copy_from_slice(&src[kk * stride + j0..][..w]);
-            dst[w..].fill(0.0);
+        let block = &mut out[p * k * PANEL..][..k * PANEL];
+        if w == PANEL {
+            // A whole panel row as one fixed-size copy: a slice copy of run-time length is a call to
+            // memmove per 64 bytes, which was 4 % of a training step (packing the activations of a
+            // weight gradient).
+            for (kk, dst) in block.chunks_exact_mut(PANEL).enumerate() {
+                let row: &[f32; PANEL] = src[kk * stride + j0..][..PANEL]
+                    .try_into()
+                    .expect("a panel row is 16 values");
+                let dst: &mut [f32; PANEL] = dst.try_into().expect("a panel row is 16 values");
+                *dst = *row;
+            }
+        } else {
+            for (kk, dst) in block.chunks_exact_mut(PANEL).enumerate() {
+                dst[..w].copy_from_slice(&src[kk * stride + j0..][..w]);
+                dst[w..].fill(0.0);
+            }
         }
     }
     Panels::checked(&out[..len], k, n, PANEL, PANEL * k)

@@ -1,28 +1,21 @@
-//! Multi-head scaled dot-product self-attention as one op with a hand-written backward.
+//! PyTorch's `nn.MultiheadAttention` (self-attention) as one op with a hand-written backward.
 //!
-//! Input: the packed projection `qkv` (B, T, 3d) of `nn.MultiheadAttention` (queries, keys, values, each
-//! split into `heads` blocks of d / heads columns); output: the heads' results side by side (B, T, d), ready
-//! for the output projection. Per batch item and head: `P = softmax(Q K^T / sqrt(dk))`, dropout on `P`,
-//! `Y = P V`. Composed in candle this is two transposed copies, a 4-D batched matmul that issues one small
-//! product per (item, head), a softmax of five ops and a dropout, with gradient buffers for each; here the
-//! products read the heads in place through strides, and the probabilities are kept for the backward pass.
+//! The packed input projection gives `qkv` (B, T, 3d): queries, keys and values, each split into `heads`
+//! blocks of d / heads columns. Per batch item and head: `P = softmax(Q K^T / sqrt(dk))`, dropout on `P`,
+//! `Y = P V`; the heads' results side by side (B, T, d) go through the output projection. Composed in
+//! candle the core alone is two transposed copies, a 4-D batched matmul that issues one small product per
+//! (item, head), a softmax of five ops and a dropout, with gradient buffers for each; here the products
+//! read the heads in place through strides, the probabilities are kept for the backward pass, and the
+//! projection and the heads' results never become tensors of their own.
 
 use std::sync::{Arc, OnceLock};
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::cpu::{Mask, slice, softmax_rows, tensor, with_values};
+use super::cpu::{Mask, slice, softmax_backward_rows, softmax_rows, tensor, with_values};
+use super::dense::{linear, linear_backward};
 use super::matmul::{Mat, gemm};
-
-struct AttentionOp {
-    heads: usize,
-    /// Dropout on the attention probabilities, (B, heads, T, T).
-    mask: Option<Arc<Mask>>,
-    /// Softmax probabilities of the forward pass (before dropout), kept when a backward pass may follow.
-    probs: OnceLock<Vec<f32>>,
-    keep_probs: bool,
-}
 
 struct Dims {
     b: usize,
@@ -34,11 +27,9 @@ struct Dims {
 }
 
 impl Dims {
-    fn of(shape: &Shape, heads: usize) -> Result<Dims> {
-        let (b, t, d3) = shape.dims3()?;
-        let d = d3 / 3;
-        if d3 != 3 * d || heads == 0 || !d.is_multiple_of(heads) {
-            candle_core::bail!("attention: packed width {d3} does not split into 3 x {heads} heads");
+    fn new(b: usize, t: usize, d: usize, heads: usize) -> Result<Dims> {
+        if heads == 0 || !d.is_multiple_of(heads) {
+            candle_core::bail!("attention: width {d} does not split into {heads} heads");
         }
         let dk = d / heads;
         Ok(Dims {
@@ -75,161 +66,269 @@ fn dropped<'a>(p: &'a [f32], mask: Option<&Mask>, at: usize, out: &'a mut [f32])
     }
 }
 
-impl CustomOp1 for AttentionOp {
-    fn name(&self) -> &'static str {
-        "self-attention"
+/// The heads' results (B, T, d) and the softmax probabilities (B, heads, T, T) of the packed projection
+/// `qkv` (B, T, 3d), with `mask` on the probabilities.
+fn forward(qkv: &[f32], dm: &Dims, mask: Option<&Mask>) -> (Vec<f32>, Vec<f32>) {
+    let (t, d, heads) = (dm.t, dm.d, dm.heads);
+    let tt = t * t;
+    let mut y = vec![0f32; dm.b * t * d];
+    let mut probs = vec![0f32; dm.b * heads * tt];
+    if !y.is_empty() {
+        y.par_chunks_mut(t * d)
+            .zip(probs.par_chunks_mut(heads * tt))
+            .enumerate()
+            .for_each_init(
+                || vec![0f32; tt],
+                |scratch, (bi, (yb, pb))| {
+                    let xb = &qkv[bi * t * 3 * d..(bi + 1) * t * 3 * d];
+                    for h in 0..heads {
+                        let p = &mut pb[h * tt..(h + 1) * tt];
+                        head_probs(xb, dm, h, p);
+                        let a = dropped(p, mask, (bi * heads + h) * tt, scratch);
+                        let v = Mat::rows(&xb[2 * d + h * dm.dk..], 3 * d);
+                        gemm(
+                            t,
+                            dm.dk,
+                            t,
+                            &mut yb[h * dm.dk..],
+                            d,
+                            false,
+                            Mat::rows(a, t),
+                            v,
+                            1.0,
+                        );
+                    }
+                },
+            );
+    }
+    (y, probs)
+}
+
+/// The gradient of the packed projection (B, T, 3d) from that of the heads' results `dy` (B, T, d), given
+/// the forward pass's probabilities.
+fn backward(qkv: &[f32], dy: &[f32], probs: &[f32], dm: &Dims, mask: Option<&Mask>) -> Vec<f32> {
+    let (t, d, dk, heads) = (dm.t, dm.d, dm.dk, dm.heads);
+    let tt = t * t;
+    let mut dqkv = vec![0f32; dm.b * t * 3 * d];
+    dqkv.par_chunks_mut(t * 3 * d).enumerate().for_each_init(
+        || (vec![0f32; tt], vec![0f32; tt]),
+        |(abuf, da), (bi, gb)| {
+            let xb = &qkv[bi * t * 3 * d..(bi + 1) * t * 3 * d];
+            let dyb = &dy[bi * t * d..(bi + 1) * t * d];
+            for h in 0..heads {
+                let at = (bi * heads + h) * tt;
+                let p = &probs[at..at + tt];
+                let a = dropped(p, mask, at, abuf);
+                let dyh = Mat::rows(&dyb[h * dk..], d);
+                // dV = A^T dY
+                gemm(
+                    t,
+                    dk,
+                    t,
+                    &mut gb[2 * d + h * dk..],
+                    3 * d,
+                    false,
+                    Mat::cols(a, t),
+                    dyh,
+                    1.0,
+                );
+                // dA = dY V^T, then through the dropout: dP = dA * mask
+                let vt = Mat::cols(&xb[2 * d + h * dk..], 3 * d);
+                gemm(t, t, dk, da, t, false, dyh, vt, 1.0);
+                if let Some(m) = &mask {
+                    let bits = &m.bits[at..at + tt];
+                    for (g, &bit) in da.iter_mut().zip(bits) {
+                        *g *= f32::from(bit) * m.keep;
+                    }
+                }
+                // dS = P * (dP - rowsum(dP * P))
+                softmax_backward_rows(da, p, t);
+                // dQ = scale dS K, dK = scale dS^T Q
+                let k = Mat::rows(&xb[d + h * dk..], 3 * d);
+                gemm(
+                    t,
+                    dk,
+                    t,
+                    &mut gb[h * dk..],
+                    3 * d,
+                    false,
+                    Mat::rows(da, t),
+                    k,
+                    dm.scale,
+                );
+                let q = Mat::rows(&xb[h * dk..], 3 * d);
+                gemm(
+                    t,
+                    dk,
+                    t,
+                    &mut gb[d + h * dk..],
+                    3 * d,
+                    false,
+                    Mat::cols(da, t),
+                    q,
+                    dm.scale,
+                );
+            }
+        },
+    );
+    dqkv
+}
+
+/// `nn.MultiheadAttention` whole: the packed input projection, the heads and the output projection as
+/// one op, so that the projection (B, T, 3d) and the heads' results (B, T, d) stay inside it and their
+/// gradients never become candle tensors (each was a zero-filled buffer and an addition in candle's
+/// backward pass). The four parameters travel as one flat tensor, `w_in | b_in | w_out | b_out`.
+struct SelfAttentionOp {
+    heads: usize,
+    mask: Option<Arc<Mask>>,
+    /// What the backward pass needs: the projection, the probabilities and the heads' results.
+    kept: OnceLock<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+    keep: bool,
+}
+
+/// The flat parameters of width `d` split into `(w_in (3d, d), b_in, w_out (d, d), b_out)`.
+fn split_params(p: &[f32], d: usize) -> (&[f32], &[f32], &[f32], &[f32]) {
+    let (w_in, rest) = p.split_at(3 * d * d);
+    let (b_in, rest) = rest.split_at(3 * d);
+    let (w_out, b_out) = rest.split_at(d * d);
+    (w_in, b_in, w_out, b_out)
+}
+
+impl SelfAttentionOp {
+    fn dims(&self, x: &Layout) -> Result<Dims> {
+        let (b, t, d) = x.shape().dims3()?;
+        Dims::new(b, t, d, self.heads)
     }
 
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let dm = Dims::of(l.shape(), self.heads)?;
-        let qkv = slice(s, l, "attention input")?;
-        let (t, d, heads) = (dm.t, dm.d, dm.heads);
-        let tt = t * t;
+    /// The projection, the probabilities, the heads' results and the output.
+    fn run(&self, x: &[f32], p: &[f32], dm: &Dims) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (w_in, b_in, w_out, b_out) = split_params(p, dm.d);
+        let m = dm.b * dm.t;
+        let qkv = linear(x, w_in, b_in, m, dm.d);
+        let (a, probs) = forward(&qkv, dm, self.mask.as_deref());
+        let y = linear(&a, w_out, b_out, m, dm.d);
+        (qkv, probs, a, y)
+    }
+}
+
+impl CustomOp2 for SelfAttentionOp {
+    fn name(&self) -> &'static str {
+        "multi-head-attention"
+    }
+
+    fn cpu_fwd(
+        &self,
+        xs: &CpuStorage,
+        xl: &Layout,
+        ps: &CpuStorage,
+        pl: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let dm = self.dims(xl)?;
+        let x = slice(xs, xl, "attention input")?;
+        let p = slice(ps, pl, "attention parameters")?;
+        let d = dm.d;
+        if p.len() != 4 * d * d + 4 * d {
+            candle_core::bail!(
+                "attention: {} parameters for width {d}, expected {}",
+                p.len(),
+                4 * d * d + 4 * d
+            );
+        }
         if let Some(m) = &self.mask
-            && m.bits.len() != dm.b * heads * tt
+            && m.bits.len() != dm.b * dm.heads * dm.t * dm.t
         {
             candle_core::bail!("attention: dropout mask does not match (B, heads, T, T)");
         }
-        let mut y = vec![0f32; dm.b * t * d];
-        let mut probs = vec![0f32; dm.b * heads * tt];
-        if !y.is_empty() {
-            y.par_chunks_mut(t * d)
-                .zip(probs.par_chunks_mut(heads * tt))
-                .enumerate()
-                .for_each_init(
-                    || vec![0f32; tt],
-                    |scratch, (bi, (yb, pb))| {
-                        let xb = &qkv[bi * t * 3 * d..(bi + 1) * t * 3 * d];
-                        for h in 0..heads {
-                            let p = &mut pb[h * tt..(h + 1) * tt];
-                            head_probs(xb, &dm, h, p);
-                            let a = dropped(p, self.mask.as_deref(), (bi * heads + h) * tt, scratch);
-                            let v = Mat::rows(&xb[2 * d + h * dm.dk..], 3 * d);
-                            gemm(
-                                t,
-                                dm.dk,
-                                t,
-                                &mut yb[h * dm.dk..],
-                                d,
-                                false,
-                                Mat::rows(a, t),
-                                v,
-                                1.0,
-                            );
-                        }
-                    },
-                );
+        let (qkv, probs, a, y) = self.run(x, p, &dm);
+        if self.keep {
+            let _ = self.kept.set((qkv, probs, a));
         }
-        if self.keep_probs {
-            let _ = self.probs.set(probs);
-        }
-        Ok((CpuStorage::F32(y), Shape::from((dm.b, t, d))))
+        Ok((CpuStorage::F32(y), xl.shape().clone()))
     }
 
-    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
-        let dm = Dims::of(arg.shape(), self.heads)?;
-        let (t, d, dk, heads) = (dm.t, dm.d, dm.dk, dm.heads);
-        let tt = t * t;
-        let mut dqkv = vec![0f32; dm.b * t * 3 * d];
-        with_values(arg, |qkv| {
-            with_values(grad, |dy| {
-                let kept = self.probs.get();
-                dqkv.par_chunks_mut(t * 3 * d).enumerate().for_each_init(
-                    || (vec![0f32; tt], vec![0f32; tt], vec![0f32; tt]),
-                    |(pbuf, abuf, da), (bi, gb)| {
-                        let xb = &qkv[bi * t * 3 * d..(bi + 1) * t * 3 * d];
-                        let dyb = &dy[bi * t * d..(bi + 1) * t * d];
-                        for h in 0..heads {
-                            let at = (bi * heads + h) * tt;
-                            let p: &[f32] = match kept {
-                                Some(all) => &all[at..at + tt],
-                                None => {
-                                    head_probs(xb, &dm, h, pbuf);
-                                    pbuf
-                                }
-                            };
-                            let a = dropped(p, self.mask.as_deref(), at, abuf);
-                            let dyh = Mat::rows(&dyb[h * dk..], d);
-                            // dV = A^T dY
-                            gemm(
-                                t,
-                                dk,
-                                t,
-                                &mut gb[2 * d + h * dk..],
-                                3 * d,
-                                false,
-                                Mat::cols(a, t),
-                                dyh,
-                                1.0,
-                            );
-                            // dA = dY V^T, then through the dropout: dP = dA * mask
-                            let vt = Mat::cols(&xb[2 * d + h * dk..], 3 * d);
-                            gemm(t, t, dk, da, t, false, dyh, vt, 1.0);
-                            if let Some(m) = &self.mask {
-                                let bits = &m.bits[at..at + tt];
-                                for (g, &bit) in da.iter_mut().zip(bits) {
-                                    *g *= f32::from(bit) * m.keep;
-                                }
-                            }
-                            // dS = P * (dP - rowsum(dP * P))
-                            for (gr, pr) in da.chunks_exact_mut(t).zip(p.chunks_exact(t)) {
-                                let dot: f32 = gr.iter().zip(pr).map(|(g, p)| g * p).sum();
-                                for (g, &pv) in gr.iter_mut().zip(pr) {
-                                    *g = pv * (*g - dot);
-                                }
-                            }
-                            // dQ = scale dS K, dK = scale dS^T Q
-                            let k = Mat::rows(&xb[d + h * dk..], 3 * d);
-                            gemm(
-                                t,
-                                dk,
-                                t,
-                                &mut gb[h * dk..],
-                                3 * d,
-                                false,
-                                Mat::rows(da, t),
-                                k,
-                                dm.scale,
-                            );
-                            let q = Mat::rows(&xb[h * dk..], 3 * d);
-                            gemm(
-                                t,
-                                dk,
-                                t,
-                                &mut gb[d + h * dk..],
-                                3 * d,
-                                false,
-                                Mat::cols(da, t),
-                                q,
-                                dm.scale,
-                            );
+    fn bwd(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (b, t, d) = x.dims3()?;
+        let dm = Dims::new(b, t, d, self.heads)?;
+        let m = b * t;
+        let (dx, dp) = with_values(x, |xv| {
+            with_values(p, |pv| {
+                with_values(grad, |g| {
+                    let recomputed;
+                    let (qkv, probs, a) = match self.kept.get() {
+                        Some((qkv, probs, a)) => (qkv.as_slice(), probs.as_slice(), a.as_slice()),
+                        None => {
+                            recomputed = self.run(xv, pv, &dm);
+                            (
+                                recomputed.0.as_slice(),
+                                recomputed.1.as_slice(),
+                                recomputed.2.as_slice(),
+                            )
                         }
-                    },
-                );
-                Ok(())
+                    };
+                    let (w_in, _, w_out, _) = split_params(pv, d);
+                    let mut dp = vec![0f32; pv.len()];
+                    let (dw_in, rest) = dp.split_at_mut(3 * d * d);
+                    let (db_in, rest) = rest.split_at_mut(3 * d);
+                    let (dw_out, db_out) = rest.split_at_mut(d * d);
+                    let da = linear_backward(a, w_out, g, (m, d), (dw_out, db_out), true).unwrap_or_default();
+                    let dqkv = backward(qkv, &da, probs, &dm, self.mask.as_deref());
+                    let dx = linear_backward(xv, w_in, &dqkv, (m, d), (dw_in, db_in), x.track_op());
+                    Ok((dx, dp))
+                })
             })
         })?;
-        Ok(Some(tensor(dqkv, arg.dims())?))
+        let dx = dx.map(|v| tensor(v, x.dims())).transpose()?;
+        Ok((dx, Some(tensor(dp, p.dims())?)))
     }
 }
 
-/// Self-attention of the packed projection `qkv` (B, T, 3d) with `heads` heads, dropout `mask` on the
-/// attention probabilities (B, heads, T, T) when training. Returns (B, T, d).
-pub fn attention(qkv: &Tensor, heads: usize, mask: Option<Arc<Mask>>) -> Result<Tensor> {
-    attention_keeping(qkv, heads, mask, qkv.track_op())
-}
-
-/// [`attention`], keeping the probabilities for the backward pass or not (then it recomputes them).
-pub(super) fn attention_keeping(
-    qkv: &Tensor,
+/// PyTorch's `nn.MultiheadAttention` (self-attention, packed input projection) of `x` (B, T, d) as one
+/// op: `in_proj` (weight (3d, d), bias (3d)), `heads` heads with dropout `mask` on the probabilities
+/// (B, heads, T, T), `out_proj` (weight (d, d), bias (d)).
+pub fn multi_head_attention(
+    x: &Tensor,
+    (w_in, b_in): (&Tensor, &Tensor),
+    (w_out, b_out): (&Tensor, &Tensor),
     heads: usize,
     mask: Option<Arc<Mask>>,
-    keep_probs: bool,
 ) -> Result<Tensor> {
-    qkv.contiguous()?.apply_op1(AttentionOp {
-        heads,
-        mask,
-        probs: OnceLock::new(),
-        keep_probs,
-    })
+    let (_, _, d) = x.dims3()?;
+    if w_in.dims() != [3 * d, d] || b_in.dims() != [3 * d] || w_out.dims() != [d, d] || b_out.dims() != [d] {
+        candle_core::bail!(
+            "attention: projections {:?} / {:?} and biases {:?} / {:?} do not fit width {d}",
+            w_in.dims(),
+            w_out.dims(),
+            b_in.dims(),
+            b_out.dims()
+        );
+    }
+    let params = Tensor::cat(&[&w_in.flatten_all()?, b_in, &w_out.flatten_all()?, b_out], 0)?;
+    let keep = x.track_op() || params.track_op();
+    multi_head_attention_keeping(x, &params, heads, mask, keep)
+}
+
+/// [`multi_head_attention`] on the flat parameters, keeping what the backward pass needs or not (then
+/// it recomputes it).
+pub(super) fn multi_head_attention_keeping(
+    x: &Tensor,
+    params: &Tensor,
+    heads: usize,
+    mask: Option<Arc<Mask>>,
+    keep: bool,
+) -> Result<Tensor> {
+    x.contiguous()?.apply_op2(
+        params,
+        SelfAttentionOp {
+            heads,
+            mask,
+            kept: OnceLock::new(),
+            keep,
+        },
+    )
 }

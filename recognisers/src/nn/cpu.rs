@@ -160,6 +160,48 @@ fn softmax_rows_body(p: &mut [f32], t: usize) {
     }
 }
 
+/// The softmax's backward pass on each `t`-value row, in place: `g = p * (g - sum(g * p))`, where `g`
+/// enters as the gradient of the probabilities `p`.
+pub fn softmax_backward_rows(g: &mut [f32], p: &[f32], t: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { softmax_backward_rows_avx2(g, p, t) };
+    }
+    softmax_backward_rows_body(g, p, t);
+}
+
+/// The same loops compiled for AVX2 (no FMA, the same order of sums: the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn softmax_backward_rows_avx2(g: &mut [f32], p: &[f32], t: usize) {
+    softmax_backward_rows_body(g, p, t);
+}
+
+#[inline(always)]
+fn softmax_backward_rows_body(g: &mut [f32], p: &[f32], t: usize) {
+    for (gr, pr) in g.chunks_exact_mut(t).zip(p.chunks_exact(t)) {
+        // Eight running sums in a fixed order: one sum down the row is a chain of dependent adds that
+        // no compiler may reorder, and it was most of the attention backward's own time.
+        let mut lanes = [0f32; 8];
+        let (gh, gt) = gr.split_at(t - t % 8);
+        let (ph, pt) = pr.split_at(t - t % 8);
+        for (gc, pc) in gh.chunks_exact(8).zip(ph.chunks_exact(8)) {
+            for i in 0..8 {
+                lanes[i] += gc[i] * pc[i];
+            }
+        }
+        let mut dot =
+            ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
+        for (gv, pv) in gt.iter().zip(pt) {
+            dot += gv * pv;
+        }
+        for (gv, &pv) in gr.iter_mut().zip(pr) {
+            *gv = pv * (*gv - dot);
+        }
+    }
+}
+
 /// Chris Wellons' `triple32` integer hash: a bijection on u32 with near-ideal avalanche.
 #[inline(always)]
 fn triple32(mut x: u32) -> u32 {

@@ -151,45 +151,59 @@ impl CustomOp3 for DenseOp {
                 None
             };
             let g: &[f32] = masked.as_deref().unwrap_or(gv);
-            let db = column_sums(m, n, |r, acc| {
-                for (a, &v) in acc.iter_mut().zip(&g[r * n..(r + 1) * n]) {
-                    *a += v;
-                }
-            });
-            let dw = with_values(x, |xv| {
-                let mut scratch = Vec::new();
-                let xin = self.input(xv, &mut scratch);
-                let mut dw = vec![0f32; n * k];
-                gemm(
-                    n,
-                    k,
-                    m,
-                    &mut dw,
-                    k,
-                    false,
-                    Mat::cols(g, n),
-                    Mat::rows(xin, k),
-                    1.0,
-                );
-                Ok(dw)
-            })?;
-            let dx = if x.track_op() {
-                Some(with_values(w, |wv| {
-                    let mut dx = vec![0f32; m * k];
-                    gemm(m, k, n, &mut dx, k, false, Mat::rows(g, n), Mat::rows(wv, k), 1.0);
-                    if let Some(mask) = &self.extras.input_mask {
-                        mask.apply_in_place(&mut dx);
+            let (mut dw, mut db) = (vec![0f32; n * k], vec![0f32; n]);
+            let dx = with_values(x, |xv| {
+                with_values(w, |wv| {
+                    let mut scratch = Vec::new();
+                    let xin = self.input(xv, &mut scratch);
+                    let mut dx = linear_backward(xin, wv, g, (m, k), (&mut dw, &mut db), x.track_op());
+                    if let (Some(dx), Some(mask)) = (&mut dx, &self.extras.input_mask) {
+                        mask.apply_in_place(dx);
                     }
                     Ok(dx)
-                })?)
-            } else {
-                None
-            };
+                })
+            })?;
             Ok((dx, dw, db))
         })?;
         let dx = dx.map(|v| tensor(v, x.dims())).transpose()?;
         Ok((dx, Some(tensor(dw, &[n, k])?), Some(tensor(db, &[n])?)))
     }
+}
+
+/// `x W^T + b` for `x` (m, k) and a PyTorch-layout `w` (n, k).
+pub(super) fn linear(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize) -> Vec<f32> {
+    let n = b.len();
+    // The bias rows seed the product's destination, written once rather than zeroed first.
+    let mut y = Vec::with_capacity(m * n);
+    for _ in 0..m {
+        y.extend_from_slice(b);
+    }
+    gemm(m, n, k, &mut y, n, true, Mat::rows(x, k), Mat::cols(w, k), 1.0);
+    y
+}
+
+/// The gradients of a linear layer `y = x W^T + b` (`x` (m, k)) from `g` (m, n): `(dW, db)` written into
+/// the given slices, and `dx` when asked for.
+pub(super) fn linear_backward(
+    x: &[f32],
+    w: &[f32],
+    g: &[f32],
+    (m, k): (usize, usize),
+    (dw, db): (&mut [f32], &mut [f32]),
+    want_dx: bool,
+) -> Option<Vec<f32>> {
+    let n = db.len();
+    db.copy_from_slice(&column_sums(m, n, |r, acc| {
+        for (a, &v) in acc.iter_mut().zip(&g[r * n..(r + 1) * n]) {
+            *a += v;
+        }
+    }));
+    gemm(n, k, m, dw, k, false, Mat::cols(g, n), Mat::rows(x, k), 1.0);
+    want_dx.then(|| {
+        let mut dx = vec![0f32; m * k];
+        gemm(m, k, n, &mut dx, k, false, Mat::rows(g, n), Mat::rows(w, k), 1.0);
+        dx
+    })
 }
 
 /// A linear layer with PyTorch's parameter names (`weight` (out, in), `bias` (out)), run as one fused op.
@@ -214,6 +228,11 @@ impl Dense {
 
     pub fn from_parts(weight: Tensor, bias: Tensor) -> Dense {
         Dense { weight, bias }
+    }
+
+    /// The weight (out, in) and the bias (out).
+    pub fn parts(&self) -> (&Tensor, &Tensor) {
+        (&self.weight, &self.bias)
     }
 
     /// `act(dropout(x) W^T + b [+ table])` over the last dimension of `x`.

@@ -183,27 +183,101 @@ fn composed_attention(qkv: &Tensor, heads: usize, mask: Option<&Tensor>) -> Resu
     att.matmul(&v)?.transpose(1, 2)?.reshape((b, t, d))
 }
 
+/// `x W^T + b` composed from candle ops.
+fn composed_linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
+    x.broadcast_matmul(&w.t()?)?.broadcast_add(b)
+}
+
 #[test]
 fn attention_matches_the_composed_one() {
     let (b, t, d, heads) = (3, 7, 8, 2);
-    let qkv = var(&[b, t, 3 * d], 12);
+    let x = var(&[b, t, d], 12);
+    let (w_in, b_in) = (var(&[3 * d, d], 14), var(&[3 * d], 15));
+    let (w_out, b_out) = (var(&[d, d], 16), var(&[d], 17));
+    let vars = [&x, &w_in, &b_in, &w_out, &b_out];
     let mask = Arc::new(Mask::draw(&rng(13), b * heads * t * t, 0.2));
     let m = mask_tensor(&mask, &[b, heads, t, t]);
+    let fused = |mask: Option<Arc<Mask>>| {
+        multi_head_attention(
+            x.as_tensor(),
+            (w_in.as_tensor(), b_in.as_tensor()),
+            (w_out.as_tensor(), b_out.as_tensor()),
+            heads,
+            mask,
+        )
+    };
+    let composed = |mask: Option<&Tensor>| {
+        let qkv = composed_linear(x.as_tensor(), w_in.as_tensor(), b_in.as_tensor())?;
+        let a = composed_attention(&qkv, heads, mask)?;
+        composed_linear(&a, w_out.as_tensor(), b_out.as_tensor())
+    };
+    check(&vars, || fused(Some(mask.clone())), || composed(Some(&m)));
+    check(&vars, || fused(None), || composed(None));
+    // Without what the forward pass kept, the backward pass recomputes it.
     check(
-        &[&qkv],
-        || attention(qkv.as_tensor(), heads, Some(mask.clone())),
-        || composed_attention(qkv.as_tensor(), heads, Some(&m)),
+        &vars,
+        || {
+            let params = Tensor::cat(
+                &[
+                    &w_in.as_tensor().flatten_all()?,
+                    b_in.as_tensor(),
+                    &w_out.as_tensor().flatten_all()?,
+                    b_out.as_tensor(),
+                ],
+                0,
+            )?;
+            attention::multi_head_attention_keeping(x.as_tensor(), &params, heads, Some(mask.clone()), false)
+        },
+        || composed(Some(&m)),
     );
-    check(
-        &[&qkv],
-        || attention(qkv.as_tensor(), heads, None),
-        || composed_attention(qkv.as_tensor(), heads, None),
+    // Shapes that do not chain are an error, not a panic.
+    assert!(
+        multi_head_attention(
+            x.as_tensor(),
+            (w_out.as_tensor(), b_in.as_tensor()),
+            (w_out.as_tensor(), b_out.as_tensor()),
+            heads,
+            None
+        )
+        .is_err()
     );
-    // Without kept probabilities the backward pass recomputes them.
-    check(
-        &[&qkv],
-        || attention::attention_keeping(qkv.as_tensor(), heads, Some(mask.clone()), false),
-        || composed_attention(qkv.as_tensor(), heads, Some(&m)),
+}
+
+#[test]
+fn feed_forward_matches_the_composed_one() {
+    let (b, t, d, ff) = (3, 5, 8, 12);
+    let x = var(&[b, t, d], 21);
+    let (w1, b1) = (var(&[ff, d], 22), var(&[ff], 23));
+    let (w2, b2) = (var(&[d, ff], 24), var(&[d], 25));
+    let vars = [&x, &w1, &b1, &w2, &b2];
+    let mask = Arc::new(Mask::draw(&rng(26), b * t * ff, 0.2));
+    let m = mask_tensor(&mask, &[b, t, ff]);
+    let fused = |mask: Option<Arc<Mask>>| {
+        feed_forward(
+            x.as_tensor(),
+            (w1.as_tensor(), b1.as_tensor()),
+            (w2.as_tensor(), b2.as_tensor()),
+            mask,
+        )
+    };
+    let composed = |mask: Option<&Tensor>| {
+        let h = composed_linear(x.as_tensor(), w1.as_tensor(), b1.as_tensor())?.relu()?;
+        let h = match mask {
+            Some(m) => (h * m)?,
+            None => h,
+        };
+        composed_linear(&h, w2.as_tensor(), b2.as_tensor())
+    };
+    check(&vars, || fused(Some(mask.clone())), || composed(Some(&m)));
+    check(&vars, || fused(None), || composed(None));
+    assert!(
+        feed_forward(
+            x.as_tensor(),
+            (w2.as_tensor(), b1.as_tensor()),
+            (w2.as_tensor(), b2.as_tensor()),
+            None
+        )
+        .is_err()
     );
 }
 
