@@ -14,7 +14,7 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::cpu::{Mask, slice, softmax_backward_rows, softmax_rows, tensor, with_values};
-use super::dense::{linear, linear_backward};
+use super::dense::{linear, linear_backward, linear_input_grad};
 use super::matmul::{Mat, gemm};
 
 struct Dims {
@@ -276,7 +276,8 @@ impl CustomOp2 for SelfAttentionOp {
                     let (dw_in, rest) = dp.split_at_mut(3 * d * d);
                     let (db_in, rest) = rest.split_at_mut(3 * d);
                     let (dw_out, db_out) = rest.split_at_mut(d * d);
-                    let da = linear_backward(a, w_out, g, (m, d), (dw_out, db_out), true).unwrap_or_default();
+                    linear_backward(a, w_out, g, (m, d), (dw_out, db_out), false);
+                    let da = linear_input_grad(g, w_out, m, d);
                     let dqkv = backward(qkv, &da, probs, &dm, self.mask.as_deref());
                     let dx = linear_backward(xv, w_in, &dqkv, (m, d), (dw_in, db_in), x.track_op());
                     Ok((dx, dp))

@@ -183,7 +183,7 @@ pub(super) fn linear(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize) -> Vec
 }
 
 /// The gradients of a linear layer `y = x W^T + b` (`x` (m, k)) from `g` (m, n): `(dW, db)` written into
-/// the given slices, and `dx` when asked for.
+/// the given slices, and `dx = G W` when asked for.
 pub(super) fn linear_backward(
     x: &[f32],
     w: &[f32],
@@ -199,11 +199,15 @@ pub(super) fn linear_backward(
         }
     }));
     gemm(n, k, m, dw, k, false, Mat::cols(g, n), Mat::rows(x, k), 1.0);
-    want_dx.then(|| {
-        let mut dx = vec![0f32; m * k];
-        gemm(m, k, n, &mut dx, k, false, Mat::rows(g, n), Mat::rows(w, k), 1.0);
-        dx
-    })
+    want_dx.then(|| linear_input_grad(g, w, m, k))
+}
+
+/// `dx = G W` (m, k) for a linear layer with a PyTorch-layout weight `w` (n, k) and output gradient `g` (m, n).
+pub(super) fn linear_input_grad(g: &[f32], w: &[f32], m: usize, k: usize) -> Vec<f32> {
+    let n = w.len() / k.max(1);
+    let mut dx = vec![0f32; m * k];
+    gemm(m, k, n, &mut dx, k, false, Mat::rows(g, n), Mat::rows(w, k), 1.0);
+    dx
 }
 
 /// A linear layer with PyTorch's parameter names (`weight` (out, in), `bias` (out)), run as one fused op.

@@ -12,7 +12,7 @@ use std::sync::{Arc, OnceLock};
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::cpu::{Mask, slice, tensor, with_values};
-use super::dense::{linear, linear_backward};
+use super::dense::{linear, linear_backward, linear_input_grad};
 
 struct FeedForwardOp {
     /// Input width (d) and hidden width (ff).
@@ -134,7 +134,8 @@ impl CustomOp2 for FeedForwardOp {
                     let mut dh = {
                         let mut scratch = Vec::new();
                         let hin = self.dropped(h, &mut scratch);
-                        linear_backward(hin, w2, g, (m, ff), (dw2, db2), true).unwrap_or_default()
+                        linear_backward(hin, w2, g, (m, ff), (dw2, db2), false);
+                        linear_input_grad(g, w2, m, ff)
                     };
                     if let Some(mask) = &self.mask {
                         mask.apply_in_place(&mut dh);
