@@ -14,7 +14,7 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
 use super::cpu::{Mask, slice, softmax_backward_rows, softmax_rows, tensor, with_values};
-use super::dense::{linear, linear_backward, linear_input_grad};
+use super::dense::{TwoLinears, linear, linear_backward, linear_input_grad};
 use super::matmul::{Mat, gemm};
 
 struct Dims {
@@ -186,12 +186,12 @@ struct SelfAttentionOp {
     keep: bool,
 }
 
-/// The flat parameters of width `d` split into `(w_in (3d, d), b_in, w_out (d, d), b_out)`.
-fn split_params(p: &[f32], d: usize) -> (&[f32], &[f32], &[f32], &[f32]) {
-    let (w_in, rest) = p.split_at(3 * d * d);
-    let (b_in, rest) = rest.split_at(3 * d);
-    let (w_out, b_out) = rest.split_at(d * d);
-    (w_in, b_in, w_out, b_out)
+/// The layout of the flat parameters of width `d`: `in_proj` (3d, d), then `out_proj` (d, d).
+pub(super) fn projections(d: usize) -> TwoLinears {
+    TwoLinears {
+        first: (3 * d, d),
+        second: (d, d),
+    }
 }
 
 impl SelfAttentionOp {
@@ -202,7 +202,7 @@ impl SelfAttentionOp {
 
     /// The projection, the probabilities, the heads' results and the output.
     fn run(&self, x: &[f32], p: &[f32], dm: &Dims) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
-        let (w_in, b_in, w_out, b_out) = split_params(p, dm.d);
+        let (w_in, b_in, w_out, b_out) = projections(dm.d).split(p);
         let m = dm.b * dm.t;
         let qkv = linear(x, w_in, b_in, m, dm.d);
         let (a, probs) = forward(&qkv, dm, self.mask.as_deref());
@@ -227,11 +227,11 @@ impl CustomOp2 for SelfAttentionOp {
         let x = slice(xs, xl, "attention input")?;
         let p = slice(ps, pl, "attention parameters")?;
         let d = dm.d;
-        if p.len() != 4 * d * d + 4 * d {
+        if p.len() != projections(d).len() {
             candle_core::bail!(
                 "attention: {} parameters for width {d}, expected {}",
                 p.len(),
-                4 * d * d + 4 * d
+                projections(d).len()
             );
         }
         if let Some(m) = &self.mask
@@ -271,11 +271,9 @@ impl CustomOp2 for SelfAttentionOp {
                             )
                         }
                     };
-                    let (w_in, _, w_out, _) = split_params(pv, d);
+                    let (w_in, _, w_out, _) = projections(d).split(pv);
                     let mut dp = vec![0f32; pv.len()];
-                    let (dw_in, rest) = dp.split_at_mut(3 * d * d);
-                    let (db_in, rest) = rest.split_at_mut(3 * d);
-                    let (dw_out, db_out) = rest.split_at_mut(d * d);
+                    let (dw_in, db_in, dw_out, db_out) = projections(d).split_mut(&mut dp);
                     linear_backward(a, w_out, g, (m, d), (dw_out, db_out), false);
                     let da = linear_input_grad(g, w_out, m, d);
                     let dqkv = backward(qkv, &da, probs, &dm, self.mask.as_deref());
@@ -300,16 +298,7 @@ pub fn multi_head_attention(
     mask: Option<Arc<Mask>>,
 ) -> Result<Tensor> {
     let (_, _, d) = x.dims3()?;
-    if w_in.dims() != [3 * d, d] || b_in.dims() != [3 * d] || w_out.dims() != [d, d] || b_out.dims() != [d] {
-        candle_core::bail!(
-            "attention: projections {:?} / {:?} and biases {:?} / {:?} do not fit width {d}",
-            w_in.dims(),
-            w_out.dims(),
-            b_in.dims(),
-            b_out.dims()
-        );
-    }
-    let params = Tensor::cat(&[&w_in.flatten_all()?, b_in, &w_out.flatten_all()?, b_out], 0)?;
+    let params = projections(d).flatten((w_in, b_in), (w_out, b_out), "attention")?;
     let keep = x.track_op() || params.track_op();
     multi_head_attention_keeping(x, &params, heads, mask, keep)
 }

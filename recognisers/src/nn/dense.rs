@@ -82,39 +82,25 @@ impl CustomOp3 for DenseOp {
                 x.len()
             );
         }
-        // The bias (and table) rows seed the product's destination, written once rather than zeroed
-        // first.
-        let mut out = Vec::with_capacity(m * n);
-        match &self.extras.row_table {
+        let mut scratch = Vec::new();
+        let xin = self.input(x, &mut scratch);
+        let mut out = match &self.extras.row_table {
             Some(table) => {
                 let period = table.len() / n.max(1);
                 if period == 0 || table.len() != period * n {
                     candle_core::bail!("dense: row table of {} values for {n} outputs", table.len());
                 }
+                // As in `linear`, with each row's table row added to the bias that seeds it.
+                let mut out = Vec::with_capacity(m * n);
                 for r in 0..m {
                     let t = &table[(r % period) * n..(r % period + 1) * n];
                     out.extend(b.iter().zip(t).map(|(&bv, &tv)| bv + tv));
                 }
+                add_product(&mut out, xin, w, m, k);
+                out
             }
-            None => {
-                for _ in 0..m {
-                    out.extend_from_slice(b);
-                }
-            }
-        }
-        let mut scratch = Vec::new();
-        let xin = self.input(x, &mut scratch);
-        gemm(
-            m,
-            n,
-            k,
-            &mut out,
-            n,
-            true,
-            Mat::rows(xin, k),
-            Mat::cols(w, k),
-            1.0,
-        );
+            None => linear(xin, w, b, m, k),
+        };
         if self.extras.relu {
             for v in &mut out {
                 *v = v.max(0.0);
@@ -170,16 +156,86 @@ impl CustomOp3 for DenseOp {
     }
 }
 
+/// The parameters of two linear layers laid end to end as one flat vector, `w1 | b1 | w2 | b2`
+/// (PyTorch layouts, `w` (out, in)): how the fused blocks take them, a candle op having at most three
+/// inputs.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TwoLinears {
+    /// (out, in) of the first and of the second layer.
+    pub first: (usize, usize),
+    pub second: (usize, usize),
+}
+
+impl TwoLinears {
+    /// The flat tensor of the two layers' `(weight, bias)`, checked against this layout.
+    pub fn flatten(
+        &self,
+        (w1, b1): (&Tensor, &Tensor),
+        (w2, b2): (&Tensor, &Tensor),
+        what: &str,
+    ) -> Result<Tensor> {
+        let ((n1, k1), (n2, k2)) = (self.first, self.second);
+        if w1.dims() != [n1, k1] || b1.dims() != [n1] || w2.dims() != [n2, k2] || b2.dims() != [n2] {
+            candle_core::bail!(
+                "{what}: weights {:?} / {:?} and biases {:?} / {:?}, expected [{n1}, {k1}] / [{n2}, {k2}] and [{n1}] / [{n2}]",
+                w1.dims(),
+                w2.dims(),
+                b1.dims(),
+                b2.dims()
+            );
+        }
+        Tensor::cat(&[&w1.flatten_all()?, b1, &w2.flatten_all()?, b2], 0)
+    }
+
+    pub fn len(&self) -> usize {
+        let ((n1, k1), (n2, k2)) = (self.first, self.second);
+        n1 * k1 + n1 + n2 * k2 + n2
+    }
+
+    /// The starts of `b1`, `w2` and `b2`.
+    fn cuts(&self) -> [usize; 3] {
+        let ((n1, k1), (n2, k2)) = (self.first, self.second);
+        let b1 = n1 * k1;
+        [b1, b1 + n1, b1 + n1 + n2 * k2]
+    }
+
+    /// `(w1, b1, w2, b2)` of a flat vector of [`TwoLinears::len`] values.
+    pub fn split<'a>(&self, p: &'a [f32]) -> (&'a [f32], &'a [f32], &'a [f32], &'a [f32]) {
+        let [c1, c2, c3] = self.cuts();
+        let (w1, rest) = p.split_at(c1);
+        let (b1, rest) = rest.split_at(c2 - c1);
+        let (w2, b2) = rest.split_at(c3 - c2);
+        (w1, b1, w2, b2)
+    }
+
+    /// [`TwoLinears::split`] for writing (the parameters' gradients).
+    pub fn split_mut<'a>(
+        &self,
+        p: &'a mut [f32],
+    ) -> (&'a mut [f32], &'a mut [f32], &'a mut [f32], &'a mut [f32]) {
+        let [c1, c2, c3] = self.cuts();
+        let (w1, rest) = p.split_at_mut(c1);
+        let (b1, rest) = rest.split_at_mut(c2 - c1);
+        let (w2, b2) = rest.split_at_mut(c3 - c2);
+        (w1, b1, w2, b2)
+    }
+}
+
 /// `x W^T + b` for `x` (m, k) and a PyTorch-layout `w` (n, k).
 pub(super) fn linear(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize) -> Vec<f32> {
-    let n = b.len();
     // The bias rows seed the product's destination, written once rather than zeroed first.
-    let mut y = Vec::with_capacity(m * n);
+    let mut y = Vec::with_capacity(m * b.len());
     for _ in 0..m {
         y.extend_from_slice(b);
     }
-    gemm(m, n, k, &mut y, n, true, Mat::rows(x, k), Mat::cols(w, k), 1.0);
+    add_product(&mut y, x, w, m, k);
     y
+}
+
+/// `y += x W^T` for `x` (m, k), a PyTorch-layout `w` (n, k) and `y` (m, n).
+fn add_product(y: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize) {
+    let n = w.len() / k.max(1);
+    gemm(m, n, k, y, n, true, Mat::rows(x, k), Mat::cols(w, k), 1.0);
 }
 
 /// The gradients of a linear layer `y = x W^T + b` (`x` (m, k)) from `g` (m, n): `(dW, db)` written into

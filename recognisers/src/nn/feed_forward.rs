@@ -12,7 +12,7 @@ use std::sync::{Arc, OnceLock};
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::cpu::{Mask, slice, tensor, with_values};
-use super::dense::{linear, linear_backward, linear_input_grad};
+use super::dense::{TwoLinears, linear, linear_backward, linear_input_grad};
 
 struct FeedForwardOp {
     /// Input width (d) and hidden width (ff).
@@ -25,17 +25,12 @@ struct FeedForwardOp {
     keep_hidden: bool,
 }
 
-/// The flat parameters split into `(w1, b1, w2, b2)`.
-fn split(p: &[f32], d: usize, ff: usize) -> (&[f32], &[f32], &[f32], &[f32]) {
-    let (w1, rest) = p.split_at(ff * d);
-    let (b1, rest) = rest.split_at(ff);
-    let (w2, b2) = rest.split_at(d * ff);
-    (w1, b1, w2, b2)
-}
-
 impl FeedForwardOp {
-    fn params_len(&self) -> usize {
-        2 * self.d * self.ff + self.ff + self.d
+    fn params(&self) -> TwoLinears {
+        TwoLinears {
+            first: (self.ff, self.d),
+            second: (self.d, self.ff),
+        }
     }
 
     /// `relu(x W1^T + b1)` (m x ff).
@@ -76,11 +71,11 @@ impl CustomOp2 for FeedForwardOp {
         let x = slice(xs, xl, "feed-forward input")?;
         let p = slice(ps, pl, "feed-forward parameters")?;
         let xd = xl.shape().dims().last().copied().unwrap_or(0);
-        if xd != d || p.len() != self.params_len() {
+        if xd != d || p.len() != self.params().len() {
             candle_core::bail!(
                 "feed-forward: input width {xd} and {} parameters, expected {d} and {}",
                 p.len(),
-                self.params_len()
+                self.params().len()
             );
         }
         let m = x.len() / d.max(1);
@@ -93,7 +88,7 @@ impl CustomOp2 for FeedForwardOp {
                 m * ff
             );
         }
-        let (w1, b1, w2, b2) = split(p, d, ff);
+        let (w1, b1, w2, b2) = self.params().split(p);
         let h = self.hidden(x, w1, b1, m);
         let mut scratch = Vec::new();
         let hin = self.dropped(&h, &mut scratch);
@@ -116,7 +111,7 @@ impl CustomOp2 for FeedForwardOp {
         let (dx, dp) = with_values(x, |xv| {
             with_values(p, |pv| {
                 with_values(grad, |g| {
-                    let (w1, b1, w2, _) = split(pv, d, ff);
+                    let (w1, b1, w2, _) = self.params().split(pv);
                     let recomputed;
                     let h: &[f32] = match self.hidden.get() {
                         Some(h) => h,
@@ -125,10 +120,8 @@ impl CustomOp2 for FeedForwardOp {
                             &recomputed
                         }
                     };
-                    let mut dp = vec![0f32; self.params_len()];
-                    let (dw1, rest) = dp.split_at_mut(ff * d);
-                    let (db1, rest) = rest.split_at_mut(ff);
-                    let (dw2, db2) = rest.split_at_mut(d * ff);
+                    let mut dp = vec![0f32; self.params().len()];
+                    let (dw1, db1, dw2, db2) = self.params().split_mut(&mut dp);
                     // The second layer, then back through the dropout and the ReLU:
                     // dH = (G W2) * mask * [h > 0].
                     let mut dh = {
@@ -164,16 +157,11 @@ pub fn feed_forward(
     mask: Option<Arc<Mask>>,
 ) -> Result<Tensor> {
     let (ff, d) = w1.dims2()?;
-    if w2.dims2()? != (d, ff) || b1.dims() != [ff] || b2.dims() != [d] {
-        candle_core::bail!(
-            "feed-forward: weights {:?} / {:?} and biases {:?} / {:?} do not chain",
-            w1.dims(),
-            w2.dims(),
-            b1.dims(),
-            b2.dims()
-        );
-    }
-    let params = Tensor::cat(&[&w1.flatten_all()?, b1, &w2.flatten_all()?, b2], 0)?;
+    let layout = TwoLinears {
+        first: (ff, d),
+        second: (d, ff),
+    };
+    let params = layout.flatten((w1, b1), (w2, b2), "feed-forward")?;
     let keep_hidden = x.track_op() || params.track_op();
     x.contiguous()?.apply_op2(
         &params,

@@ -106,11 +106,7 @@ fn dense_matches_matmul_bias_relu_and_dropout() {
     check(
         &[&x2, &w, &b],
         || Dense::from_parts(w.as_tensor().clone(), b.as_tensor().clone()).forward(x2.as_tensor()),
-        || {
-            x2.as_tensor()
-                .matmul(&w.as_tensor().t()?)?
-                .broadcast_add(b.as_tensor())
-        },
+        || composed_linear(x2.as_tensor(), w.as_tensor(), b.as_tensor()),
     );
 }
 
@@ -217,14 +213,10 @@ fn attention_matches_the_composed_one() {
     check(
         &vars,
         || {
-            let params = Tensor::cat(
-                &[
-                    &w_in.as_tensor().flatten_all()?,
-                    b_in.as_tensor(),
-                    &w_out.as_tensor().flatten_all()?,
-                    b_out.as_tensor(),
-                ],
-                0,
+            let params = attention::projections(d).flatten(
+                (w_in.as_tensor(), b_in.as_tensor()),
+                (w_out.as_tensor(), b_out.as_tensor()),
+                "test",
             )?;
             attention::multi_head_attention_keeping(x.as_tensor(), &params, heads, Some(mask.clone()), false)
         },
@@ -440,10 +432,6 @@ fn a_training_sized_dense_layer_matches_the_matmul() {
     check(
         &[&x, &w, &b],
         || Dense::from_parts(w.as_tensor().clone(), b.as_tensor().clone()).forward(x.as_tensor()),
-        || {
-            x.as_tensor()
-                .broadcast_matmul(&w.as_tensor().t()?)?
-                .broadcast_add(b.as_tensor())
-        },
+        || composed_linear(x.as_tensor(), w.as_tensor(), b.as_tensor()),
     );
 }
