@@ -101,8 +101,8 @@ pub fn column_sums(rows: usize, width: usize, f: impl Fn(usize, &mut [f32]) + Sy
 /// Keep (1) / drop (0) decisions of the seeded hash stream into `bits`.
 fn fill_mask(bits: &mut [u8], lo: u32, hi: u32, threshold: u32) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
+    if Isa::best() >= Isa::Avx2 {
+        // SAFETY: `Isa::best()` is at most what the CPU runs, so the CPU has AVX2.
         return unsafe { fill_mask_avx2(bits, lo, hi, threshold) };
     }
     fill_mask_body(bits, lo, hi, threshold);
@@ -131,8 +131,8 @@ pub fn softmax_rows(p: &mut [f32], t: usize) {
         return kernels::softmax_rows(Isa::Avx2, p, p.len() / t.max(1), t, t);
     }
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
+    if Isa::best() >= Isa::Avx2 {
+        // SAFETY: `Isa::best()` is at most what the CPU runs, so the CPU has AVX2.
         return unsafe { softmax_rows_avx2(p, t) };
     }
     softmax_rows_body(p, t);
@@ -164,8 +164,8 @@ fn softmax_rows_body(p: &mut [f32], t: usize) {
 /// enters as the gradient of the probabilities `p`.
 pub fn softmax_backward_rows(g: &mut [f32], p: &[f32], t: usize) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 (checked just above).
+    if Isa::best() >= Isa::Avx2 {
+        // SAFETY: `Isa::best()` is at most what the CPU runs, so the CPU has AVX2.
         return unsafe { softmax_backward_rows_avx2(g, p, t) };
     }
     softmax_backward_rows_body(g, p, t);

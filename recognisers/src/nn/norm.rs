@@ -92,8 +92,8 @@ impl NormOp {
         o: &mut [f32],
     ) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
+        if crate::kernels::Isa::best() >= crate::kernels::Isa::Avx2 {
+            // SAFETY: `Isa::best()` is at most what the CPU runs, so the CPU has AVX2.
             return unsafe { self.forward_row_avx2(x, s, r, w, b, buf, o) };
         }
         self.forward_row_body(x, s, r, w, b, buf, o);
@@ -146,8 +146,8 @@ impl NormOp {
         acc: &mut [f32],
     ) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
+        if crate::kernels::Isa::best() >= crate::kernels::Isa::Avx2 {
+            // SAFETY: `Isa::best()` is at most what the CPU runs, so the CPU has AVX2.
             return unsafe { self.backward_row_avx2(x, s, r, w, dy, buf, dz, acc) };
         }
         self.backward_row_body(x, s, r, w, dy, buf, dz, acc);
