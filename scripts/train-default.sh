@@ -10,8 +10,8 @@
 # it, the families the bundle is judged on (docs/evaluation.md, "Held-out families"): cameras near +
 # above, noise flicker + silt, social and look-alike activity. The committed engine.toml is left as it
 # is (not re-tuned for this bundle); TUNE=1 fits a new one on other divers (seed 101, the same families,
-# with recordings: the thresholds need idle time to be tuned against). About 16 minutes on a 2-core AMD
-# EPYC VM (the ST-TR about 9 s an epoch).
+# with recordings: the thresholds need idle time to be tuned against). About 11 to 16 minutes on a 2-core AMD
+# EPYC VM (the ST-TR 6 to 9 s an epoch).
 #   bash scripts/train-default.sh [EXTRA TRAIN ARGS...]
 # Environment: EPOCHS, MLP_EPOCHS, TUNE, FAMILIES, CLIPS (per class), DIVERS, NEGATIVES, OUT (default
 # models/default), DATA and VAL (where the synthetic sets go), DIVERLINK_BIN (a prebuilt binary; otherwise
