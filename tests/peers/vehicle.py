@@ -160,6 +160,7 @@ def main():
     records = []
     events = []
     heartbeats_sent = 0
+    last_heartbeat = None  # when the last one went out: a loaded peer may send it late
     mode_set_at = None
     armed_at = None
     gcs_address = [None]  # where the GCS is, for the second socket
@@ -174,7 +175,8 @@ def main():
         return args.silent_after is not None and first_gcs is not None and now - first_gcs >= args.silent_after
 
     def heartbeat():
-        nonlocal heartbeats_sent
+        nonlocal heartbeats_sent, last_heartbeat
+        last_heartbeat = time.time()
         base = CUSTOM | (ARMED if armed else 0)
         m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_SUBMARINE, mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                              base, mode, mavutil.mavlink.MAV_STATE_ACTIVE)
@@ -355,6 +357,7 @@ def main():
                             "silent_from": (first_gcs + args.silent_after)
                             if (args.silent_after is not None and first_gcs) else None,
                             "armed": armed, "armed_at": last_armed_at, "mode": mode, "heartbeats_sent": heartbeats_sent,
+                            "last_heartbeat": last_heartbeat,
                             "side_sent": side_sent[0], "side_received": side_received[0],
                             "own_port": own_port,
                             "side_port": side.getsockname()[1] if side else None}) + "\n")

@@ -207,9 +207,19 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
     let silent_from = t.silent_from.expect("the peer went silent");
     let lost_at = lost_at.expect("link loss detected");
     let detect = lost_at - silent_from;
-    // The last heartbeat came up to 1 s before the silence, the timeout is 1 s.
+    // The timeout runs from the last heartbeat heard: never before it ends, soon after. That heartbeat
+    // is due up to 1 s before the silence, but a peer slowed by a loaded machine may send it later
+    // or skip it, so the silence itself only bounds the detection from above.
+    let last_heartbeat = t.summary["last_heartbeat"]
+        .as_f64()
+        .expect("the peer's last heartbeat time");
+    let since_heartbeat = lost_at - last_heartbeat;
     assert!(
-        (0.0..=1.2).contains(&detect),
+        (0.95..=1.5).contains(&since_heartbeat),
+        "link loss seen {since_heartbeat:.2} s after the last heartbeat (timeout 1 s)"
+    );
+    assert!(
+        detect <= 1.2,
         "link loss seen {detect:.2} s after the vehicle fell silent"
     );
     assert!(states.contains(&"Search"), "mission states {states:?}");
@@ -866,9 +876,18 @@ fn link_loss_after_arming_disarms_a_vehicle_that_still_hears_us() {
         .map(|r| r.t)
         .collect();
     let first = *disarms.first().expect("no disarm after link loss");
-    // Last heartbeat at most 1 s before the silence; timeout 1 s, then 0.5 s.
+    // Timeout 1 s from the last heartbeat heard, then 0.5 s: never sooner. That heartbeat is due at most
+    // 1 s before the silence (a loaded peer may send it later or skip it), which bounds the disarm above.
+    let last_heartbeat = t.summary["last_heartbeat"]
+        .as_f64()
+        .expect("the peer's last heartbeat time");
     assert!(
-        first > silent + 0.4 && first < silent + 1.5 + 0.3,
+        first > last_heartbeat + 1.4,
+        "disarm {:.2} s after the last heartbeat",
+        first - last_heartbeat
+    );
+    assert!(
+        first < silent + 1.5 + 0.3,
         "disarm {:.2} s after the silence",
         first - silent
     );
