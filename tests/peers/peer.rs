@@ -76,6 +76,9 @@ pub struct Transcript {
     pub records: Vec<Record>,
     /// When the peer went silent (`--silent-after`), Unix seconds.
     pub silent_from: Option<f64>,
+    /// When the peer last sent a heartbeat (`--vehicle`), Unix seconds: a loaded peer sends it late or
+    /// skips it, so a link timeout runs from this, not from `silent_from`.
+    pub last_heartbeat: Option<f64>,
     pub bad_data: usize,
     /// Whether the vehicle was armed when the peer stopped (`--vehicle`).
     pub armed_at_end: bool,
@@ -211,7 +214,7 @@ impl Peer {
         }
         let text = std::fs::read_to_string(&self.out).expect("peer transcript");
         let mut records = Vec::new();
-        let (mut silent_from, mut bad_data) = (None, 0);
+        let (mut silent_from, mut last_heartbeat, mut bad_data) = (None, None, 0);
         let (mut armed_at_end, mut armed_at) = (false, None);
         let (mut events, mut summary) = (Vec::new(), Value::Null);
         for line in text.lines() {
@@ -220,6 +223,7 @@ impl Peer {
             match kind.as_str() {
                 "SUMMARY" => {
                     silent_from = v["silent_from"].as_f64();
+                    last_heartbeat = v["last_heartbeat"].as_f64();
                     armed_at_end = v["armed"].as_bool().unwrap_or(false);
                     armed_at = v["armed_at"].as_f64();
                     summary = v;
@@ -240,6 +244,7 @@ impl Peer {
         Transcript {
             records,
             silent_from,
+            last_heartbeat,
             bad_data,
             armed_at_end,
             armed_at,

@@ -210,9 +210,7 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
     // The timeout runs from the last heartbeat heard: never before it ends, soon after. That heartbeat
     // is due up to 1 s before the silence, but a peer slowed by a loaded machine may send it later
     // or skip it, so the silence itself only bounds the detection from above.
-    let last_heartbeat = t.summary["last_heartbeat"]
-        .as_f64()
-        .expect("the peer's last heartbeat time");
+    let last_heartbeat = t.last_heartbeat.expect("the peer's last heartbeat time");
     let since_heartbeat = lost_at - last_heartbeat;
     assert!(
         (0.95..=1.5).contains(&since_heartbeat),
@@ -878,9 +876,7 @@ fn link_loss_after_arming_disarms_a_vehicle_that_still_hears_us() {
     let first = *disarms.first().expect("no disarm after link loss");
     // Timeout 1 s from the last heartbeat heard, then 0.5 s: never sooner. That heartbeat is due at most
     // 1 s before the silence (a loaded peer may send it later or skip it), which bounds the disarm above.
-    let last_heartbeat = t.summary["last_heartbeat"]
-        .as_f64()
-        .expect("the peer's last heartbeat time");
+    let last_heartbeat = t.last_heartbeat.expect("the peer's last heartbeat time");
     assert!(
         first > last_heartbeat + 1.4,
         "disarm {:.2} s after the last heartbeat",
