@@ -122,7 +122,7 @@ pub(crate) mod tests {
         );
         // The alias the file uses is the key named; without an override the default's key is.
         let msg = check_chain(
-            &engine("[policy.class.stop]\nenter = 0.45\n"),
+            &engine("[policy.class.stop]\nenter = 0.45\nexit = 0.3\n"),
             &MissionConfig::default(),
         )
         .unwrap_err()

@@ -317,11 +317,13 @@ impl Default for StreamConfig {
     }
 }
 
-// The built-in fusion, gate and policy are the ones the shipped bundle runs with (its engine.toml), so
-// that a bundle fresh from `diverlink train`, which has no engine.toml, is as quiet between signals:
-// on validation recordings of the training families the previous built-in values (MLP weight 0.65 with
-// confidence and coverage powers, hold 4, margin 0.2) fired 29 times as often in idle time
-// (docs/arbiter.md, "Built-in defaults").
+// The built-in fusion and gate are the ones the shipped bundle runs with (its engine.toml), so that a
+// bundle fresh from `diverlink train`, which has no engine.toml, is as quiet between signals: on
+// validation recordings of the training families the previous built-in values (MLP weight 0.65 with
+// confidence and coverage powers, hold 4, margin 0.2) fired 29 times as often in idle time. The policy
+// stays the patient one (0.6, 12 steps) that the shipped engine.toml had before its own was tuned for its
+// bundle (0.8, 4 steps): for a bundle never tuned, trained on clips alone, the shorter showing bought
+// latency on validation recordings but no quiet (docs/arbiter.md, "Built-in defaults").
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {

@@ -61,7 +61,13 @@ fn hysteresis_and_refractory() {
     let mut pol = policy();
     assert_eq!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30).len(), 1);
     // A dip between exit and enter keeps it active.
-    feed(&mut pol, &peaked(Gesture::Okay, 0.45), 1.0, 10);
+    let d = Config::default().policy.default;
+    feed(
+        &mut pol,
+        &peaked(Gesture::Okay, (d.exit + d.enter) / 2.0),
+        1.0,
+        10,
+    );
     assert_eq!(pol.active(), Some(Gesture::Okay));
     // Dropping below exit releases; coming straight back does not fire twice.
     feed(&mut pol, &peaked(Gesture::None, 0.9), 1.5, 5);
@@ -75,8 +81,11 @@ fn hysteresis_and_refractory() {
 #[test]
 fn stop_is_faster_and_switching_fires_the_new_gesture() {
     let mut pol = policy();
-    let stop_hold = resolved().policy[STOP].hold;
-    assert!(stop_hold < Config::default().policy.default.hold);
+    let stop = resolved().policy[STOP];
+    let stop_hold = stop.hold;
+    // Never more steps, and a lower bar, than any other gesture.
+    assert!(stop_hold <= Config::default().policy.default.hold);
+    assert!(stop.enter < Config::default().policy.default.enter);
     feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30);
     let fired = feed(&mut pol, &peaked(Gesture::Stop, 0.55), 1.0, 30);
     assert_eq!(fired.len(), 1);
@@ -141,12 +150,15 @@ fn stop_fires_again_at_once_with_no_refractory() {
 #[test]
 fn a_gesture_held_without_a_quiet_gap_fires_once_across_a_switch() {
     // OKAY fires, LEVEL takes over while OKAY stays above its exit level, OKAY leads again: the same
-    // showing, so no second OKAY.
-    let mut pol = policy();
+    // showing, so no second OKAY. Levels set here: with an enter above 0.52 plus its exit (the shipped
+    // engine.toml's 0.8 and 0.48) no distribution has both.
+    let mut cfg = Config::default();
+    (cfg.policy.default.enter, cfg.policy.default.exit) = (0.6, 0.36);
+    let mut pol = Policy::new(&cfg.resolve().unwrap());
     assert_eq!(feed(&mut pol, &peaked(Gesture::Okay, 0.9), 0.0, 30).len(), 1);
     let mut both = peaked(Gesture::Level, 0.6);
     both[Gesture::Okay.index()] = 0.38;
-    let hold = Config::default().policy.default.hold as f64;
+    let hold = cfg.policy.default.hold as f64;
     assert_eq!(
         feed(&mut pol, &both, 1.0, 30),
         vec![(1.0 + (hold - 1.0) * DT, Gesture::Level)]

@@ -15,7 +15,10 @@
 //! - [`NegativeKind::Scrambled`]: a dynamic sign cut into pieces of at most [`MAX_FRAGMENT`] of the
 //!   window put back in another order: the hand shapes of the sign without its movement;
 //! - [`NegativeKind::Rest`]: the clip with both hands brought down to the hips (the hand shapes and
-//!   fidgeting stay, the sign's place in front of the body goes).
+//!   fidgeting stay, the sign's place in front of the body goes);
+//! - [`NegativeKind::Swim`]: a still body with the arms tucked at the hips that turns side-on, pitches
+//!   prone and travels across the picture: a diver swimming off between signals, whose whole body moves
+//!   against the camera (a window the ST-TR otherwise reads as LEFT or RIGHT).
 //!
 //! A still frame of a *static* sign is that sign (a static sign is a held hand shape), so every still
 //! body made from a static clip has its hands hidden or brought to rest ([`still`]); a dynamic sign's
@@ -32,6 +35,7 @@ use serde::{Deserialize, Serialize};
 use super::geometry::{ARMS, Arm, View, clip_centre};
 use crate::gesture::Kind;
 use crate::keypoints::layout::pose;
+use crate::keypoints::normalise::ASPECT;
 use crate::keypoints::{Frame, Part};
 
 /// The longest share of a clip's window that a negative may take from the clip unchanged and in order.
@@ -48,10 +52,11 @@ pub enum NegativeKind {
     CameraMotion,
     Scrambled,
     Rest,
+    Swim,
 }
 
 impl NegativeKind {
-    pub const ALL: [NegativeKind; 7] = [
+    pub const ALL: [NegativeKind; 8] = [
         NegativeKind::Onset,
         NegativeKind::Offset,
         NegativeKind::Frozen,
@@ -59,6 +64,7 @@ impl NegativeKind {
         NegativeKind::CameraMotion,
         NegativeKind::Scrambled,
         NegativeKind::Rest,
+        NegativeKind::Swim,
     ];
 
     pub fn name(self) -> &'static str {
@@ -70,6 +76,7 @@ impl NegativeKind {
             NegativeKind::CameraMotion => "camera-motion",
             NegativeKind::Scrambled => "scrambled",
             NegativeKind::Rest => "rest",
+            NegativeKind::Swim => "swim",
         }
     }
 
@@ -195,6 +202,17 @@ pub fn build(kind: NegativeKind, frames: &[Frame], sign: Kind, rng: &mut impl Rn
             let drop = rng.random_range(0.0..0.15);
             let out: Vec<Frame> = frames.iter().map(|f| at_rest(f, outward, drop)).collect();
             (out, (0..w).map(Some).collect())
+        }
+        NegativeKind::Swim => {
+            // A body to turn: a frame with a pose (none in the clip, nothing to swim).
+            let posed: Vec<usize> = (0..w).filter(|&i| frames[i].is_present(Part::Pose)).collect();
+            let &i = posed.get(rng.random_range(0..posed.len().max(1)))?;
+            let body = at_rest(
+                &frames[i],
+                rng.random_range(0.0..0.15),
+                rng.random_range(0.0..0.1),
+            );
+            (swimming(&body, w, rng), vec![Some(i); w])
         }
     };
     Some(Negative {
@@ -343,6 +361,83 @@ pub fn camera_motion(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Fra
             };
             let mut f = body.clone();
             view.apply(&mut f);
+            f
+        })
+        .collect()
+}
+
+/// `frames` copies of `body` (arms at rest) swimming off: over a stroke that may start before the window
+/// or end after it, the body turns side-on (a yaw of 45 to 90 degrees either way about the hips), pitches
+/// prone (up to 1.25 rad, the generator's swimming pitch, as a foreshortening of its height) and travels
+/// up to a third of the picture across, easing in and out, with a kick's bob. The hands go with their
+/// wrists and are hidden on half of the windows (a swimmer's hands are seldom found).
+pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
+    let Some(p) = body.part(Part::Pose) else {
+        return vec![body.clone(); frames];
+    };
+    let mid = |a: [f32; 3], b: [f32; 3]| [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0, (a[2] + b[2]) / 2.0];
+    let hips = mid(pt(p, pose::LEFT_HIP), pt(p, pose::RIGHT_HIP));
+    let heading = if rng.random_bool(0.5) { 1.0 } else { -1.0 } * rng.random_range(0.5f32..1.0);
+    let pitch = rng.random_range(0.3f32..1.25);
+    let start = rng.random_range(-0.6f32..0.4);
+    let length = rng.random_range(0.8f32..1.8);
+    let travel = [
+        heading.signum() * rng.random_range(0.05f32..0.33),
+        rng.random_range(-0.08f32..0.08),
+    ];
+    let bob = rng.random_range(0.0f32..0.01);
+    let mut base = body.clone();
+    if rng.random_bool(0.5) {
+        base.clear_part(Part::LeftHand);
+        base.clear_part(Part::RightHand);
+    }
+    (0..frames)
+        .map(|i| {
+            let t = if frames > 1 {
+                i as f32 / (frames - 1) as f32
+            } else {
+                0.0
+            };
+            let s = ((t - start) / length).clamp(0.0, 1.0);
+            let turn = (std::f32::consts::PI * s).sin().max(0.0).powf(0.3);
+            let along = s * s * (3.0 - 2.0 * s);
+            let (ys, yc) = (heading * std::f32::consts::FRAC_PI_2 * turn).sin_cos();
+            let fore = (pitch * turn).cos();
+            let shift = [
+                travel[0] * along,
+                travel[1] * along + bob * (std::f32::consts::TAU * 1.2 * t * 2.0).sin(),
+            ];
+            // The body turned about its hips, in width units (y scaled by ASPECT), z on the scale of x.
+            let place = |q: [f32; 3]| {
+                let (dx, dy, dz) = (q[0] - hips[0], (q[1] - hips[1]) * ASPECT, q[2] - hips[2]);
+                [
+                    hips[0] + yc * dx + ys * dz + shift[0],
+                    hips[1] + (dy * fore) / ASPECT + shift[1],
+                    hips[2] - ys * dx + yc * dz,
+                ]
+            };
+            let pv: Vec<f32> = p
+                .chunks_exact(3)
+                .flat_map(|q| place([q[0], q[1], q[2]]))
+                .collect();
+            let mut f = base.clone();
+            for s in &SIDES {
+                // A hand's z is relative to its own wrist: it follows the wrist, foreshortened with the body.
+                let Some(h) = base.part(s.arm.hand) else { continue };
+                let (w0, w1) = (pt(p, s.arm.wrist), pt(&pv, s.arm.wrist));
+                let hv: Vec<f32> = h
+                    .chunks_exact(3)
+                    .flat_map(|q| {
+                        [
+                            w1[0] + (q[0] - w0[0]) * yc.abs().max(0.2),
+                            w1[1] + (q[1] - w0[1]) * fore.max(0.2),
+                            q[2],
+                        ]
+                    })
+                    .collect();
+                f.set_part(s.arm.hand, &hv);
+            }
+            f.set_part(Part::Pose, &pv);
             f
         })
         .collect()

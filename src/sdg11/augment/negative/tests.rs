@@ -274,3 +274,38 @@ fn a_static_still_frame_has_its_hands_hidden_or_at_rest() {
         }
     }
 }
+
+#[test]
+fn swim_turns_the_body_side_on_and_carries_it_across_with_the_arms_at_rest() {
+    let clip = &clips(Gesture::Okay)[0];
+    let ratio = |f: &Frame| {
+        let p = f.part(Part::Pose).unwrap();
+        let d = |a: usize, b: usize| {
+            let (x, y) = (pt(p, a), pt(p, b));
+            ((x[0] - y[0]).powi(2) + ((x[1] - y[1]) * ASPECT).powi(2)).sqrt()
+        };
+        d(pose::LEFT_SHOULDER, pose::RIGHT_SHOULDER) / d(pose::LEFT_SHOULDER, pose::LEFT_HIP)
+    };
+    let mut turned = 0;
+    for seed in 0..20 {
+        let n = build(NegativeKind::Swim, clip, Kind::Static, &mut rng(seed)).unwrap();
+        assert_eq!(n.frames.len(), clip.len());
+        let i = n.source[0].unwrap();
+        assert!(n.source.iter().all(|s| *s == Some(i)), "one still body");
+        // The signing hand is down beside the hip in every frame: OKAY's hand shape is not where OKAY is shown.
+        for f in &n.frames {
+            let p = f.part(Part::Pose).unwrap();
+            for side in &SIDES {
+                let (w, hip, sh) = (pt(p, side.arm.wrist), pt(p, side.hip), pt(p, side.arm.shoulder));
+                assert!(w[1] > sh[1] + 0.5 * (hip[1] - sh[1]), "a wrist below the waist");
+            }
+        }
+        // Somewhere in the window the body is side-on or prone against how it started or ended.
+        let r: Vec<f32> = n.frames.iter().map(ratio).collect();
+        let (lo, hi) = r.iter().fold((f32::MAX, 0f32), |(a, b), &v| (a.min(v), b.max(v)));
+        if hi / lo > 1.5 {
+            turned += 1;
+        }
+    }
+    assert!(turned >= 14, "{turned} of 20 windows turned the body");
+}
