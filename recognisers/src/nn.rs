@@ -85,17 +85,11 @@ impl CustomOp1 for DropoutOp {
                 x.len()
             );
         }
-        let mut out = vec![0f32; x.len()];
-        self.0.apply(x, &mut out);
-        Ok((CpuStorage::F32(out), l.shape().clone()))
+        Ok((CpuStorage::F32(self.0.applied(x)), l.shape().clone()))
     }
 
     fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
-        let g = cpu::with_values(grad, |g| {
-            let mut out = vec![0f32; g.len()];
-            self.0.apply(g, &mut out);
-            Ok(out)
-        })?;
+        let g = cpu::with_values(grad, |g| Ok(self.0.applied(g)))?;
         Ok(Some(cpu::tensor(g, grad.dims())?))
     }
 }

@@ -266,12 +266,14 @@ impl Mask {
         }
     }
 
-    /// `x * mask` into `out`.
-    pub fn apply(&self, x: &[f32], out: &mut [f32]) {
+    /// `x * mask`, written in one pass (no zero-filled buffer first: these are the widest
+    /// activations of a step).
+    pub fn applied(&self, x: &[f32]) -> Vec<f32> {
         let keep = self.keep;
-        for ((o, &v), &b) in out.iter_mut().zip(x).zip(&self.bits) {
-            *o = v * (f32::from(b) * keep);
-        }
+        x.iter()
+            .zip(&self.bits)
+            .map(|(&v, &b)| v * (f32::from(b) * keep))
+            .collect()
     }
 
     /// `x *= mask`.

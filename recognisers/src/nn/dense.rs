@@ -34,8 +34,7 @@ impl DenseOp {
     fn input<'a>(&self, x: &'a [f32], scratch: &'a mut Vec<f32>) -> &'a [f32] {
         match &self.extras.input_mask {
             Some(m) => {
-                scratch.resize(x.len(), 0.0);
-                m.apply(x, scratch);
+                *scratch = m.applied(x);
                 scratch
             }
             None => x,

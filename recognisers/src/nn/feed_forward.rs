@@ -20,7 +20,8 @@ struct FeedForwardOp {
     ff: usize,
     /// Dropout on the hidden activations.
     mask: Option<Arc<Mask>>,
-    /// The hidden activations after the ReLU (before dropout), kept when a backward pass may follow.
+    /// The hidden activations the second product saw (after the ReLU and the dropout), kept when a
+    /// backward pass may follow.
     hidden: OnceLock<Vec<f32>>,
     keep_hidden: bool,
 }
@@ -33,25 +34,23 @@ impl FeedForwardOp {
         }
     }
 
-    /// `relu(x W1^T + b1)` (m x ff).
+    /// `dropout(relu(x W1^T + b1))` (m x ff), the ReLU and the dropout in one pass over the product.
     fn hidden(&self, x: &[f32], w1: &[f32], b1: &[f32], m: usize) -> Vec<f32> {
         let mut h = linear(x, w1, b1, m, self.d);
-        for v in &mut h {
-            *v = v.max(0.0);
+        match &self.mask {
+            Some(mask) => {
+                let keep = mask.keep;
+                for (v, &bit) in h.iter_mut().zip(&mask.bits) {
+                    *v = v.max(0.0) * (f32::from(bit) * keep);
+                }
+            }
+            None => {
+                for v in &mut h {
+                    *v = v.max(0.0);
+                }
+            }
         }
         h
-    }
-
-    /// The hidden activations the second product sees (after dropout).
-    fn dropped<'a>(&self, h: &'a [f32], scratch: &'a mut Vec<f32>) -> &'a [f32] {
-        match &self.mask {
-            Some(m) => {
-                scratch.resize(h.len(), 0.0);
-                m.apply(h, scratch);
-                scratch
-            }
-            None => h,
-        }
     }
 }
 
@@ -90,9 +89,7 @@ impl CustomOp2 for FeedForwardOp {
         }
         let (w1, b1, w2, b2) = self.params().split(p);
         let h = self.hidden(x, w1, b1, m);
-        let mut scratch = Vec::new();
-        let hin = self.dropped(&h, &mut scratch);
-        let y = linear(hin, w2, b2, m, ff);
+        let y = linear(&h, w2, b2, m, ff);
         if self.keep_hidden {
             let _ = self.hidden.set(h);
         }
@@ -122,21 +119,14 @@ impl CustomOp2 for FeedForwardOp {
                     };
                     let mut dp = vec![0f32; self.params().len()];
                     let (dw1, db1, dw2, db2) = self.params().split_mut(&mut dp);
-                    // The second layer, then back through the dropout and the ReLU:
-                    // dH = (G W2) * mask * [h > 0].
-                    let mut dh = {
-                        let mut scratch = Vec::new();
-                        let hin = self.dropped(h, &mut scratch);
-                        linear_backward(hin, w2, g, (m, ff), (dw2, db2), false);
-                        linear_input_grad(g, w2, m, ff)
-                    };
-                    if let Some(mask) = &self.mask {
-                        mask.apply_in_place(&mut dh);
-                    }
+                    // The second layer, then back through the dropout and the ReLU in one pass:
+                    // dH = (G W2) * mask * [relu > 0]. A kept hidden value is positive exactly where
+                    // both let the gradient through, and there the mask's factor is `keep`.
+                    linear_backward(h, w2, g, (m, ff), (dw2, db2), false);
+                    let mut dh = linear_input_grad(g, w2, m, ff);
+                    let keep = self.mask.as_ref().map_or(1.0, |mask| mask.keep);
                     for (gv, &hv) in dh.iter_mut().zip(h) {
-                        if hv <= 0.0 {
-                            *gv = 0.0;
-                        }
+                        *gv = if hv > 0.0 { *gv * keep } else { 0.0 };
                     }
                     let dx = linear_backward(xv, w1, &dh, (m, d), (dw1, db1), x.track_op());
                     Ok((dx, dp))

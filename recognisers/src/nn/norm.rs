@@ -276,13 +276,9 @@ impl CustomOp3 for NormOp {
         })?;
         let ds = match &self.residual {
             None => None,
-            Some(mask) => {
-                let mut ds = dz.clone();
-                if let Some(m) = mask {
-                    m.apply_in_place(&mut ds);
-                }
-                Some(tensor(ds, s.dims())?)
-            }
+            // The residual's gradient through its dropout, written in one pass.
+            Some(Some(m)) => Some(tensor(m.applied(&dz), s.dims())?),
+            Some(None) => Some(tensor(dz.clone(), s.dims())?),
         };
         Ok((Some(tensor(dz, x.dims())?), ds, Some(tensor(dwb, &[2 * d])?)))
     }
