@@ -8,6 +8,8 @@
 mod peer;
 mod run_common;
 
+mod link_common;
 mod mavlink_link;
 mod mavlink_run;
 mod mavlink_run_engine;
+mod mavlink_vehicle;

@@ -386,6 +386,8 @@ pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
         rng.random_range(-0.08f32..0.08),
     ];
     let bob = rng.random_range(0.0f32..0.01);
+    // The fin kick's bob at 1.2 Hz over the window's seconds at 30 FPS.
+    let secs = frames as f32 / 30.0;
     let mut base = body.clone();
     if rng.random_bool(0.5) {
         base.clear_part(Part::LeftHand);
@@ -405,7 +407,7 @@ pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
             let fore = (pitch * turn).cos();
             let shift = [
                 travel[0] * along,
-                travel[1] * along + bob * (std::f32::consts::TAU * 1.2 * t * 2.0).sin(),
+                travel[1] * along + bob * (std::f32::consts::TAU * 1.2 * t * secs).sin(),
             ];
             // The body turned about its hips, in width units (y scaled by ASPECT), z on the scale of x.
             let place = |q: [f32; 3]| {
@@ -421,10 +423,12 @@ pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
                 .flat_map(|q| place([q[0], q[1], q[2]]))
                 .collect();
             let mut f = base.clone();
-            for s in &SIDES {
+            for side in &SIDES {
                 // A hand's z is relative to its own wrist: it follows the wrist, foreshortened with the body.
-                let Some(h) = base.part(s.arm.hand) else { continue };
-                let (w0, w1) = (pt(p, s.arm.wrist), pt(&pv, s.arm.wrist));
+                let Some(h) = base.part(side.arm.hand) else {
+                    continue;
+                };
+                let (w0, w1) = (pt(p, side.arm.wrist), pt(&pv, side.arm.wrist));
                 let hv: Vec<f32> = h
                     .chunks_exact(3)
                     .flat_map(|q| {
@@ -435,7 +439,7 @@ pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
                         ]
                     })
                     .collect();
-                f.set_part(s.arm.hand, &hv);
+                f.set_part(side.arm.hand, &hv);
             }
             f.set_part(Part::Pose, &pv);
             f
