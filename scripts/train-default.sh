@@ -9,7 +9,7 @@
 # seed 0, up to 100 ST-TR epochs (stopping after 40 without a better validation accuracy). Held out of
 # it, the families the bundle is judged on (docs/evaluation.md, "Held-out families"): cameras near +
 # above, noise flicker + silt, social and look-alike activity. The committed engine.toml is left as it
-# is (its policy is TUNE=1's thresholds for this bundle, STOP's kept; docs/arbiter.md); TUNE=1 fits a new
+# is (its policy is TUNE=1's thresholds for this bundle, STOP's enter and exit kept, hold 4; docs/arbiter.md); TUNE=1 fits a new
 # one on other divers (seed 101, the same families, with recordings: the thresholds need idle time to be
 # tuned against). About 11 to 16 minutes on a 2-core AMD
 # EPYC VM (the ST-TR 6 to 9 s an epoch).
