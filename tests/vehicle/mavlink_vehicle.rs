@@ -10,7 +10,7 @@ use crate::peer;
 use std::time::{Duration, Instant};
 
 use crate::link_common::{assert_well_formed, hold, udpout};
-use diverlink::ardusub::{Link, LinkError, Mode, Options, Override, ThrottleParams};
+use diverlink::ardusub::{Link, LinkError, LinkStatus, Mode, Options, Override, ThrottleParams};
 use diverlink::fsm::{Command, Event, Gesture, Mission, MissionConfig, Operator};
 use peer::{Peer, Transcript, median_gap, unix_now};
 
@@ -192,10 +192,9 @@ fn assert_neutral_after(t: &Transcript, at: f64) {
     );
 }
 
-#[test]
-fn a_vehicle_that_leaves_alt_hold_gets_only_neutral_and_no_mode_requests() {
-    // ArduSub drops to MANUAL on a depth-sensor failure; the peer does it 1 s after ALT_HOLD.
-    let peer = Peer::start(&["--vehicle", "--switch-mode-after", "1.0", "--duration", "12"]);
+/// Arm the vehicle of `peer`, set ALT_HOLD and climb and turn for 3 s under a watching mission, however
+/// the vehicle changes meanwhile: the mission's states, the link's status at the end, the transcript.
+fn armed_in_alt_hold_and_driven(peer: Peer) -> (Vec<&'static str>, LinkStatus, Transcript) {
     let opts = Options {
         control_hz: 20.0,
         ..Options::default()
@@ -207,7 +206,14 @@ fn a_vehicle_that_leaves_alt_hold_gets_only_neutral_and_no_mode_requests() {
     let states = drive_and_watch(&link, CLIMB_AND_TURN, Duration::from_millis(3000));
     let s = link.link_status();
     link.close();
-    let t = peer.finish();
+    (states, s, peer.finish())
+}
+
+#[test]
+fn a_vehicle_that_leaves_alt_hold_gets_only_neutral_and_no_mode_requests() {
+    // ArduSub drops to MANUAL on a depth-sensor failure; the peer does it 1 s after ALT_HOLD.
+    let peer = Peer::start(&["--vehicle", "--switch-mode-after", "1.0", "--duration", "12"]);
+    let (states, s, t) = armed_in_alt_hold_and_driven(peer);
     let at = t.event("mode").expect("the vehicle changed mode");
     assert_neutral_after(&t, at);
     assert_eq!(
@@ -229,18 +235,7 @@ fn a_vehicle_that_leaves_alt_hold_gets_only_neutral_and_no_mode_requests() {
 #[test]
 fn a_vehicle_disarmed_by_its_pilot_gets_only_neutral() {
     let peer = Peer::start(&["--vehicle", "--disarm-after", "1.5", "--duration", "12"]);
-    let opts = Options {
-        control_hz: 20.0,
-        ..Options::default()
-    };
-    let link = Link::connect(&udpout(&peer), opts).expect("connect");
-    link.wait_for_vehicle(Duration::from_secs(5)).expect("vehicle");
-    link.arm().expect("arm");
-    link.set_mode(Mode::AltHold).expect("ALT_HOLD");
-    let states = drive_and_watch(&link, CLIMB_AND_TURN, Duration::from_millis(3000));
-    let s = link.link_status();
-    link.close();
-    let t = peer.finish();
+    let (states, s, t) = armed_in_alt_hold_and_driven(peer);
     let at = t.event("disarmed").expect("the vehicle disarmed");
     assert_neutral_after(&t, at);
     assert_eq!(s.overridden, Some(Override::Disarmed));

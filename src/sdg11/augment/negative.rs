@@ -320,6 +320,15 @@ pub fn at_rest(f: &Frame, outward: f32, drop: f32) -> Frame {
     out
 }
 
+/// Where frame `i` of a `frames`-frame window lies in it, 0 at the first frame and 1 at the last.
+fn window_time(i: usize, frames: usize) -> f32 {
+    if frames > 1 {
+        i as f32 / (frames - 1) as f32
+    } else {
+        0.0
+    }
+}
+
 /// `frames` copies of `body` seen by a camera that moves the whole picture rigidly: a pan of up to a
 /// fifth of the picture, a zoom of up to 1.4x either way and a roll of up to 25 degrees over the
 /// window, each on or off, plus a shake (a random walk of up to 1% of the picture per frame) on half.
@@ -343,11 +352,7 @@ pub fn camera_motion(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Fra
     let mut walk = [0f32; 2];
     (0..frames)
         .map(|i| {
-            let t = if frames > 1 {
-                i as f32 / (frames - 1) as f32
-            } else {
-                0.0
-            };
+            let t = window_time(i, frames);
             if shake > 0.0 {
                 walk[0] += rng.random_range(-shake..shake);
                 walk[1] += rng.random_range(-shake..shake);
@@ -395,11 +400,7 @@ pub fn swimming(body: &Frame, frames: usize, rng: &mut impl Rng) -> Vec<Frame> {
     }
     (0..frames)
         .map(|i| {
-            let t = if frames > 1 {
-                i as f32 / (frames - 1) as f32
-            } else {
-                0.0
-            };
+            let t = window_time(i, frames);
             let s = ((t - start) / length).clamp(0.0, 1.0);
             let turn = (std::f32::consts::PI * s).sin().max(0.0).powf(0.3);
             let along = s * s * (3.0 - 2.0 * s);
