@@ -56,10 +56,7 @@ fn head_probs(qkv: &[f32], dm: &Dims, h: usize, p: &mut [f32]) {
 fn dropped<'a>(p: &'a [f32], mask: Option<&Mask>, at: usize, out: &'a mut [f32]) -> &'a [f32] {
     match mask {
         Some(m) => {
-            let bits = &m.bits[at..at + p.len()];
-            for ((o, &v), &bit) in out.iter_mut().zip(p).zip(bits) {
-                *o = v * (f32::from(bit) * m.keep);
-            }
+            m.apply_from(at, p, out);
             out
         }
         None => p,
@@ -136,10 +133,7 @@ fn backward(qkv: &[f32], dy: &[f32], probs: &[f32], dm: &Dims, mask: Option<&Mas
                 let vt = Mat::cols(&xb[2 * d + h * dk..], 3 * d);
                 gemm(t, t, dk, da, t, false, dyh, vt, 1.0);
                 if let Some(m) = &mask {
-                    let bits = &m.bits[at..at + tt];
-                    for (g, &bit) in da.iter_mut().zip(bits) {
-                        *g *= f32::from(bit) * m.keep;
-                    }
+                    m.apply_in_place_from(at, da);
                 }
                 // dS = P * (dP - rowsum(dP * P))
                 softmax_backward_rows(da, p, t);

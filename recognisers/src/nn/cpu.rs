@@ -278,9 +278,22 @@ impl Mask {
 
     /// `x *= mask`.
     pub fn apply_in_place(&self, x: &mut [f32]) {
+        self.apply_in_place_from(0, x);
+    }
+
+    /// `x *= mask` for the part of the mask from element `at` on (one attention head's block).
+    pub fn apply_in_place_from(&self, at: usize, x: &mut [f32]) {
         let keep = self.keep;
-        for (v, &b) in x.iter_mut().zip(&self.bits) {
+        for (v, &b) in x.iter_mut().zip(&self.bits[at..]) {
             *v *= f32::from(b) * keep;
+        }
+    }
+
+    /// `x * mask` into `out`, for the part of the mask from element `at` on.
+    pub fn apply_from(&self, at: usize, x: &[f32], out: &mut [f32]) {
+        let keep = self.keep;
+        for ((o, &v), &b) in out.iter_mut().zip(x).zip(&self.bits[at..]) {
+            *o = v * (f32::from(b) * keep);
         }
     }
 }
