@@ -2,10 +2,11 @@
 //! normalisation.
 //!
 //! - [`Augment::transfer`] (the default of `diverlink train` and `eval`) covers what changes between
-//!   cameras and divers: the mirror image (the other hand; LEFT and RIGHT swap labels), the view (camera
-//!   roll, distance, position in the picture, foreshortening), the diver's build (shoulder width, arm
-//!   segments, hand size), tempo and onset, 15 FPS footage, bursty hand drop-out and detector noise on
-//!   the scale of each part. See [`geometry`].
+//!   cameras and divers: the mirror image (the other hand; LEFT and RIGHT swap labels), the diver seen
+//!   from another direction (a turn in depth: a camera above her or beside her, [`turn`]), the view
+//!   (camera roll, distance, position in the picture, foreshortening), the diver's build (shoulder
+//!   width, arm segments, hand size), tempo and onset, 15 FPS footage, bursty hand drop-out
+//!   ([`dropout`]) and detector noise on the scale of each part. See [`geometry`].
 //! - [`Augment::paper`] is exactly the paper's recipe (Gaussian jitter sigma 0.01, global scale
 //!   0.9..1.1, time warp by 0.9 or 1.1 interpolated back to the clip length); [`Augment::underwater`]
 //!   adds bursty hand drop-out and 15 FPS duplication to it.
@@ -15,27 +16,23 @@
 //! the generator passed in, and a step that is switched off draws nothing, so a recipe's output is a
 //! function of its settings, the clip and the seed.
 
+pub mod dropout;
 pub mod geometry;
 pub mod negative;
+pub mod turn;
 
 use rand::Rng;
 use rand::seq::IndexedRandom;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+pub use self::dropout::HandDropout;
+use self::dropout::hand_dropout;
 use self::geometry::{BuildRange, ViewRange, mirror, mirror_label};
+pub use self::turn::TurnRange;
 use super::length::sample_at;
 use crate::gesture::Gesture;
-use crate::keypoints::{Frame, Part};
-
-/// Bursty drop-out of each hand independently, like a detector losing a hand for several frames.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct HandDropout {
-    /// Probability per frame that a burst starts (for a hand that is currently seen).
-    pub start_prob: f64,
-    /// Mean burst length in frames (geometric).
-    pub mean_burst: f64,
-}
+use crate::keypoints::Frame;
 
 /// Tempo and onset of a clip: the clip is played `factor` times slower (log-uniform in `range`) about
 /// its centre and moved by up to `max_shift` of its length earlier or later, then sampled back at its
@@ -79,6 +76,9 @@ pub struct Augment {
     /// (shoulder width, palm length; 0 disables).
     #[serde(default)]
     pub relative_jitter: f32,
+    /// The diver seen from another direction (a turn in depth), before the view.
+    #[serde(default)]
+    pub turn: Option<TurnRange>,
 }
 
 impl Default for Augment {
@@ -145,6 +145,10 @@ impl Augment {
                 start_prob: 0.03,
                 mean_burst: 8.0,
             }),
+            turn: Some(TurnRange {
+                max_pitch_deg: 30.0,
+                max_yaw_deg: 20.0,
+            }),
             ..Augment::none()
         }
     }
@@ -163,6 +167,7 @@ impl Augment {
             view: None,
             tempo: None,
             relative_jitter: 0.0,
+            turn: None,
         }
     }
 
@@ -195,6 +200,9 @@ impl Augment {
         if self.relative_jitter > 0.0 {
             s += &format!(", relative_jitter: {:?}", self.relative_jitter);
         }
+        if let Some(t) = &self.turn {
+            s += &format!(", turn: {t:?}");
+        }
         s + " }"
     }
 
@@ -205,7 +213,7 @@ impl Augment {
     }
 
     /// An augmented copy of a clip of `label`, same length, and the label it now shows (the mirror
-    /// image of LEFT is RIGHT). Steps: mirror, build, view; then the paper's jitter, scale and warp;
+    /// image of LEFT is RIGHT). Steps: mirror, build, turn, view; then the paper's jitter, scale and warp;
     /// tempo, relative noise, 15 FPS duplication and drop-out.
     pub fn apply_labelled(
         &self,
@@ -238,6 +246,10 @@ impl Augment {
         if let Some(range) = self.build {
             let build = range.sample(rng);
             out.iter_mut().for_each(|f| build.apply(f));
+        }
+        if let Some(range) = self.turn {
+            let turn = range.sample(&out, rng);
+            out.iter_mut().for_each(|f| turn.apply(f));
         }
         if let Some(range) = self.view {
             let view = range.sample(&out, rng);
@@ -332,28 +344,10 @@ pub fn duplicate_15fps(frames: &[Frame]) -> Vec<Frame> {
     (0..frames.len()).map(|i| frames[i - i % 2].clone()).collect()
 }
 
-fn hand_dropout(frames: &mut [Frame], d: HandDropout, rng: &mut impl Rng) {
-    let end_prob = (1.0 / d.mean_burst.max(1.0)).min(1.0);
-    let start_prob = d.start_prob.clamp(0.0, 1.0);
-    for part in [Part::LeftHand, Part::RightHand] {
-        let mut in_burst = false;
-        for f in frames.iter_mut() {
-            in_burst = if in_burst {
-                !rng.random_bool(end_prob)
-            } else {
-                rng.random_bool(start_prob)
-            };
-            if in_burst {
-                f.clear_part(part);
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keypoints::{Coverage, Layout};
+    use crate::keypoints::{Coverage, Layout, Part};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

@@ -76,23 +76,23 @@ pub fn mirror(f: &Frame) -> Frame {
 }
 
 /// A point in isotropic coordinates: x, y in image widths, z as MediaPipe gives it (on the scale of x).
-type P3 = [f32; 3];
+pub(super) type P3 = [f32; 3];
 
-fn get(v: &[f32], l: usize) -> P3 {
+pub(super) fn get(v: &[f32], l: usize) -> P3 {
     [v[l * 3], v[l * 3 + 1] * ASPECT, v[l * 3 + 2]]
 }
 
-fn put(v: &mut [f32], l: usize, p: P3) {
+pub(super) fn put(v: &mut [f32], l: usize, p: P3) {
     v[l * 3] = p[0];
     v[l * 3 + 1] = p[1] / ASPECT;
     v[l * 3 + 2] = p[2];
 }
 
-fn sub(a: P3, b: P3) -> P3 {
+pub(super) fn sub(a: P3, b: P3) -> P3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-fn add(a: P3, b: P3) -> P3 {
+pub(super) fn add(a: P3, b: P3) -> P3 {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
 
@@ -186,7 +186,7 @@ fn log_uniform(rng: &mut impl Rng, (lo, hi): (f32, f32)) -> f32 {
     }
 }
 
-fn symmetric(rng: &mut impl Rng, max: f32) -> f32 {
+pub(super) fn symmetric(rng: &mut impl Rng, max: f32) -> f32 {
     if max > 0.0 {
         rng.random_range(-max..max)
     } else {
