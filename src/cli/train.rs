@@ -16,9 +16,10 @@ use diverlink::train::{self, FitOptions, OptimiserKind, Schedule, SplitPolicy, T
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum AugmentArg {
-    /// What changes between cameras and divers: mirror image (LEFT/RIGHT swap labels), build, camera
-    /// roll, distance and position, tempo and onset, 15 FPS footage, hand drop-out, noise on each part's
-    /// scale (the default; docs/models.md).
+    /// What changes between cameras and divers: mirror image (LEFT/RIGHT swap labels), build, the
+    /// diver seen from another direction (camera pitch and yaw), camera roll, distance and position,
+    /// tempo and onset, 15 FPS footage, hand drop-out, noise on each part's scale (the default;
+    /// docs/models.md).
     Transfer,
     /// Jitter 0.01, scale 0.9..1.1, time warp 0.9 or 1.1 (the paper's recipe).
     Paper,
