@@ -5,5 +5,7 @@
 mod vision_common;
 
 mod vision_extract;
+mod vision_motion;
 mod vision_parity;
+mod vision_rtp;
 mod vision_run;

@@ -101,3 +101,11 @@ pub fn write_drifting_video(path: &Path, frames: usize) -> (i32, i32) {
     assert_eq!(writer.finish().expect("finish"), frames as u64);
     (w, h)
 }
+
+/// Seconds since the Unix epoch, as the run journal stamps its lines.
+pub fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
