@@ -12,4 +12,5 @@ mod link_common;
 mod mavlink_link;
 mod mavlink_run;
 mod mavlink_run_engine;
+mod mavlink_signals;
 mod mavlink_vehicle;

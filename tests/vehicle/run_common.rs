@@ -1,10 +1,12 @@
 //! Helpers shared by the `mavlink_run*` integration tests: start `diverlink run` with a deadline, read its
 //! JSONL log, and summarise what the pymavlink peer decoded. The test crate declares `mod peer` itself.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use diverlink::keypoints::{Frame, Layout, Part};
+use diverlink::sdg11::write_array_npy;
 use serde_json::Value;
 
 use crate::peer::Transcript;
@@ -76,4 +78,48 @@ pub fn assert_in_range(t: &Transcript) {
         );
         assert_eq!((r.int("target"), r.int("buttons")), (1, 0), "{r:?}");
     }
+}
+
+/// A diver whose pose fills the box [0.35, 0.65]²: centred, size 0.30 (the mission's follow target), so
+/// the box controller asks for no motion and Approach hands over to Engaged at once.
+pub fn diver_frame() -> Frame {
+    let mut f = Frame::empty(Layout::Holistic);
+    let pose: Vec<f32> = (0..33)
+        .flat_map(|i| {
+            let x = if i % 2 == 0 { 0.35 } else { 0.65 };
+            let y = if (i / 2) % 2 == 0 { 0.35 } else { 0.65 };
+            [x, y, 0.0]
+        })
+        .collect();
+    f.set_part(Part::Pose, &pose);
+    f
+}
+
+/// A recording of `secs` seconds at 30 fps with the diver in view from `diver_from` seconds on (never
+/// when `None`), with a ground-truth CSV beside it.
+pub fn recording(dir: &Path, secs: f64, diver_from: Option<f64>, csv: &str) -> PathBuf {
+    let streams = dir.join("streams");
+    std::fs::create_dir_all(&streams).expect("mkdir");
+    let n = (secs * FPS).round() as usize;
+    let frames: Vec<Frame> = (0..n)
+        .map(|i| match diver_from {
+            Some(t0) if i as f64 / FPS >= t0 => diver_frame(),
+            _ => Frame::empty(Layout::Holistic),
+        })
+        .collect();
+    let npy = streams.join("scripted.npy");
+    write_array_npy(&npy, &frames).expect("write recording");
+    std::fs::write(
+        npy.with_extension("csv"),
+        format!("start_frame,end_frame,label\n{csv}"),
+    )
+    .expect("csv");
+    npy
+}
+
+/// A decision file of these JSON lines (`diverlink run --decisions`).
+pub fn decisions(dir: &Path, lines: &[&str]) -> PathBuf {
+    let p = dir.join("decisions.jsonl");
+    std::fs::write(&p, lines.join("\n") + "\n").expect("write decisions");
+    p
 }
