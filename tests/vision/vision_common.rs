@@ -109,3 +109,17 @@ pub fn unix_now() -> f64 {
         .map(|d| d.as_secs_f64())
         .unwrap_or(0.0)
 }
+
+/// `diverlink run` on `source` as the tests here run it: a dry run (no vehicle link, nothing armed) with
+/// the converted models, ending with the last frame. Callers add what they check (log, config, outputs).
+pub fn dry_run(source: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_diverlink"));
+    c.arg("run")
+        .arg("--source")
+        .arg(source)
+        .arg("--models")
+        .arg(model_dir())
+        .args(["--dry-run", "--no-arm", "--linger", "0"])
+        .stdin(std::process::Stdio::null());
+    c
+}

@@ -3,13 +3,12 @@
 //! `diverlink run --dry-run --log` with the shipped bundle, and no command may fire.
 
 use std::path::Path;
-use std::process::Command;
 
 use opencv::core::Mat;
 use opencv::prelude::*;
 use serde_json::Value;
 
-use crate::vision_common::model_dir;
+use crate::vision_common::{dry_run, model_dir};
 
 /// How a virtual camera looks at a photograph at time `t` (0..1 over the video): the source point at
 /// the centre of the picture, source pixels per output pixel, roll and orbit (yaw about the subject,
@@ -106,7 +105,6 @@ fn shake(i: usize, px: f64, rad: f64) -> (f64, f64, f64) {
 #[test]
 fn people_not_signalling_under_camera_motion_fire_no_command() {
     const FRAMES: usize = 150;
-    let models = model_dir();
     let dir = tempfile::tempdir().expect("tempdir");
     type CameraPath = fn(f64, usize) -> Camera;
     let videos: [(&str, &str, CameraPath); 5] = [
@@ -158,16 +156,10 @@ fn people_not_signalling_under_camera_motion_fire_no_command() {
         let video = dir.path().join(format!("{name}.mp4"));
         let log = dir.path().join(format!("{name}.jsonl"));
         write_camera_video(&video, photo, FRAMES, camera);
-        let o = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-            .arg("run")
-            .arg("--source")
-            .arg(&video)
+        let o = dry_run(&video)
             .arg("--log")
             .arg(&log)
-            .arg("--models")
-            .arg(&models)
-            .args(["--dry-run", "--no-arm", "--speed", "1000", "--linger", "0"])
-            .stdin(std::process::Stdio::null())
+            .args(["--speed", "1000"])
             .output()
             .expect("start diverlink");
         assert!(

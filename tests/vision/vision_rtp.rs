@@ -13,7 +13,7 @@ use opencv::core::{Mat, Scalar};
 use opencv::prelude::*;
 use serde_json::Value;
 
-use crate::vision_common::{model_dir, unix_now, write_drifting_video};
+use crate::vision_common::{dry_run, unix_now, write_drifting_video};
 
 /// The elements the sender, the run and the receiver use.
 const ELEMENTS: [&str; 10] = [
@@ -106,7 +106,6 @@ fn rtp_from_a_gstreamer_sender_gives_decisions_then_the_stall_and_neutral_when_i
     if !gstreamer_ready() {
         return;
     }
-    let models = model_dir();
     let dir = tempfile::tempdir().expect("tempdir");
     let video = dir.path().join("diver.mp4");
     let log = dir.path().join("run.jsonl");
@@ -127,18 +126,11 @@ fn rtp_from_a_gstreamer_sender_gives_decisions_then_the_stall_and_neutral_when_i
     std::fs::write(&config, patched).expect("engine.toml");
 
     let port = free_port();
-    let mut run = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-        .arg("run")
-        .arg("--source")
-        .arg(format!("rtp:{port}"))
+    let mut run = dry_run(format!("rtp:{port}"))
         .arg("--config")
         .arg(&config)
         .arg("--log")
         .arg(&log)
-        .arg("--models")
-        .arg(&models)
-        .args(["--dry-run", "--no-arm", "--linger", "0"])
-        .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -323,7 +315,6 @@ fn the_annotated_video_goes_out_as_rtp_and_a_gstreamer_receiver_decodes_it() {
     if !gstreamer_ready() {
         return;
     }
-    let models = model_dir();
     let dir = tempfile::tempdir().expect("tempdir");
     let video = dir.path().join("white.mp4");
     let received = dir.path().join("received");
@@ -362,16 +353,9 @@ fn the_annotated_video_goes_out_as_rtp_and_a_gstreamer_receiver_decodes_it() {
     }
     std::thread::spawn(move || std::io::copy(&mut out, &mut std::io::sink()));
 
-    let o = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-        .arg("run")
-        .arg("--source")
-        .arg(&video)
+    let o = dry_run(&video)
         .arg("--stream-out")
         .arg(format!("rtp://127.0.0.1:{port}"))
-        .arg("--models")
-        .arg(&models)
-        .args(["--dry-run", "--no-arm", "--linger", "0"])
-        .stdin(Stdio::null())
         .output()
         .expect("start diverlink");
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();

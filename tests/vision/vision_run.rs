@@ -6,14 +6,13 @@ use crate::vision_common;
 
 use std::io::Write;
 use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use serde_json::Value;
-use vision_common::{model_dir, unix_now, write_drifting_video};
+use vision_common::{dry_run, unix_now, write_drifting_video};
 
 const FRAMES: usize = 12;
 
@@ -35,25 +34,18 @@ fn decode(path: &Path) -> (usize, Vec<(i32, i32)>) {
 
 #[test]
 fn run_on_video_writes_one_annotated_frame_per_engine_step() {
-    let models = model_dir();
     let dir = tempfile::tempdir().expect("tempdir");
     let video = dir.path().join("diver.mp4");
     let out = dir.path().join("annotated.mp4");
     let log = dir.path().join("run.jsonl");
     let (w, h) = write_drifting_video(&video, FRAMES);
 
-    let o = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-        .arg("run")
-        .arg("--source")
-        .arg(&video)
+    let o = dry_run(&video)
         .arg("--annotate")
         .arg(&out)
         .arg("--log")
         .arg(&log)
-        .arg("--models")
-        .arg(&models)
-        .args(["--dry-run", "--no-arm", "--speed", "1000", "--linger", "0"])
-        .stdin(std::process::Stdio::null())
+        .args(["--speed", "1000"])
         .output()
         .expect("start diverlink");
     let text = format!(
@@ -109,7 +101,6 @@ fn a_camera_that_falls_silent_gives_the_stall_and_neutral_on_time() {
         diverlink::vision::source::has_gstreamer(),
         "this test needs an OpenCV built with GStreamer"
     );
-    let models = model_dir();
     let dir = tempfile::tempdir().expect("tempdir");
     let log = dir.path().join("run.jsonl");
     let config = dir.path().join("engine.toml");
@@ -153,18 +144,11 @@ fn a_camera_that_falls_silent_gives_the_stall_and_neutral_on_time() {
         "gst:tcpclientsrc host=127.0.0.1 port={port} ! rawvideoparse width={W} height={H} format=bgr \
          framerate=30/1 ! videoconvert ! appsink sync=false"
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_diverlink"))
-        .arg("run")
-        .arg("--source")
-        .arg(&pipeline)
+    let o = dry_run(&pipeline)
         .arg("--config")
         .arg(&config)
         .arg("--log")
         .arg(&log)
-        .arg("--models")
-        .arg(&models)
-        .args(["--dry-run", "--no-arm", "--linger", "0"])
-        .stdin(std::process::Stdio::null())
         .output()
         .expect("start diverlink");
     let text = format!(
