@@ -28,33 +28,19 @@ fn vehicle_silence_is_link_loss_failsafe_and_neutral() {
     link.set_mode(Mode::AltHold).expect("ALT_HOLD");
 
     // The mission drives the link: Start, a live decision stream, Search turns in place.
-    let mut mission = Mission::new(MissionConfig::default()).expect("default mission");
+    let mut watched = Watched::new();
     let t0 = Instant::now();
     let mut lost_at = None;
-    let mut states = Vec::new();
     while t0.elapsed() < Duration::from_secs(5) {
-        let now = t0.elapsed().as_secs_f64();
-        mission.handle(&Event::Tick { now });
-        mission.handle(&Event::Vehicle(link.status()));
-        mission.handle(&Event::Decision {
-            gesture: Gesture::None,
-            confidence: 0.9,
-            fired: None,
-        });
-        if states.is_empty() {
-            mission.handle(&Event::Operator(Operator::Start));
-        }
-        let name = mission.state_name();
-        if states.last() != Some(&name) {
-            states.push(name);
-        }
-        link.set_command(mission.command());
+        watched.step(&link, t0.elapsed().as_secs_f64());
+        link.set_command(watched.mission.command());
         if lost_at.is_none() && !link.status().link_alive {
             lost_at = Some(unix_now());
         }
         std::thread::sleep(Duration::from_millis(30));
     }
-    let final_command = mission.command();
+    let final_command = watched.mission.command();
+    let states = watched.states;
     let stats = link.stats();
     link.close();
     let t = peer.finish();
@@ -131,34 +117,53 @@ fn the_link_fails_safe_on_its_own_when_the_caller_stops() {
 
 // ---- the vehicle's own state (issue #10 item 5) ----
 
-/// Drive `link` with `motion` for `d` while a mission watches `link.status()`; returns the mission's states
-/// in order.
-fn drive_and_watch(link: &Link, motion: Command, d: Duration) -> Vec<&'static str> {
-    let mut mission = Mission::new(MissionConfig::default()).expect("default mission");
-    let t0 = Instant::now();
-    let mut states: Vec<&'static str> = Vec::new();
-    while t0.elapsed() < d {
-        mission.handle(&Event::Tick {
-            now: t0.elapsed().as_secs_f64(),
-        });
+/// A mission watching `link.status()`, stepped as `diverlink run` steps it: a tick, the vehicle's status, a
+/// live decision stream of None, and the operator's Start on the first step; the states it passes
+/// through, in order.
+struct Watched {
+    mission: Mission,
+    states: Vec<&'static str>,
+}
+
+impl Watched {
+    fn new() -> Watched {
+        Watched {
+            mission: Mission::new(MissionConfig::default()).expect("default mission"),
+            states: Vec::new(),
+        }
+    }
+
+    fn step(&mut self, link: &Link, now: f64) {
+        let mission = &mut self.mission;
+        mission.handle(&Event::Tick { now });
         mission.handle(&Event::Vehicle(link.status()));
         mission.handle(&Event::Decision {
             gesture: Gesture::None,
             confidence: 0.9,
             fired: None,
         });
-        if states.is_empty() {
+        if self.states.is_empty() {
             mission.handle(&Event::Operator(Operator::Start));
         }
         let name = mission.state_name();
-        if states.last() != Some(&name) {
-            states.push(name);
+        if self.states.last() != Some(&name) {
+            self.states.push(name);
         }
+    }
+}
+
+/// Drive `link` with `motion` for `d` while a mission watches `link.status()`; returns the mission's states
+/// in order.
+fn drive_and_watch(link: &Link, motion: Command, d: Duration) -> Vec<&'static str> {
+    let mut watched = Watched::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < d {
+        watched.step(link, t0.elapsed().as_secs_f64());
         // The caller keeps asking for motion: the link alone must stop it.
         link.set_command(motion);
         std::thread::sleep(Duration::from_millis(20));
     }
-    states
+    watched.states
 }
 
 const CLIMB_AND_TURN: Command = Command::Wrench {
