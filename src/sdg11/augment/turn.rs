@@ -45,36 +45,21 @@ pub struct Turn {
     pub yaw: f32,
 }
 
-impl Turn {
-    fn rotate(&self, p: P3) -> P3 {
-        let c = [self.centre[0], self.centre[1] * ASPECT, 0.0];
-        let d = sub(p, c);
-        let (sy, cy) = self.yaw.sin_cos();
-        let (x, z) = (cy * d[0] + sy * d[2], -sy * d[0] + cy * d[2]);
-        let (sp, cp) = self.pitch.sin_cos();
-        let (y, z) = (cp * d[1] - sp * z, sp * d[1] + cp * z);
-        add([x, y, z], c)
-    }
+/// A [`Turn`] ready to apply: its centre in isotropic coordinates and the sines and cosines of its
+/// angles, worked out once per frame rather than per landmark.
+struct Rotation {
+    centre: P3,
+    yaw: (f32, f32),
+    pitch: (f32, f32),
+}
 
-    /// Turn every present part of `f` (module docs).
-    pub fn apply(&self, f: &mut Frame) {
-        let mut wrist_depth = [0.0f32; 2];
-        if let Some(v) = f.part(Part::Pose) {
-            let mut v = v.to_vec();
-            wrist_depth = [pose::LEFT_WRIST, pose::RIGHT_WRIST].map(|l| v[l * 3 + 2]);
-            self.turn_part(&mut v, 0.0);
-            let hips = (v[pose::LEFT_HIP * 3 + 2] + v[pose::RIGHT_HIP * 3 + 2]) / 2.0;
-            v.chunks_exact_mut(3).for_each(|p| p[2] -= hips);
-            f.set_part(Part::Pose, &v);
-        }
-        for (part, depth) in [Part::LeftHand, Part::RightHand].into_iter().zip(wrist_depth) {
-            let Some(v) = f.part(part) else { continue };
-            let mut v = v.to_vec();
-            self.turn_part(&mut v, depth);
-            let wrist = v[2];
-            v.chunks_exact_mut(3).for_each(|p| p[2] -= wrist);
-            f.set_part(part, &v);
-        }
+impl Rotation {
+    fn rotate(&self, p: P3) -> P3 {
+        let d = sub(p, self.centre);
+        let ((sy, cy), (sp, cp)) = (self.yaw, self.pitch);
+        let (x, z) = (cy * d[0] + sy * d[2], -sy * d[0] + cy * d[2]);
+        let (y, z) = (cp * d[1] - sp * z, sp * d[1] + cp * z);
+        add([x, y, z], self.centre)
     }
 
     /// Turn one part's landmarks whose depths are relative to `depth` (against the hip centre).
@@ -83,6 +68,34 @@ impl Turn {
             let mut p = get(v, l);
             p[2] += depth;
             put(v, l, self.rotate(p));
+        }
+    }
+}
+
+impl Turn {
+    /// Turn every present part of `f` (module docs).
+    pub fn apply(&self, f: &mut Frame) {
+        let r = Rotation {
+            centre: [self.centre[0], self.centre[1] * ASPECT, 0.0],
+            yaw: self.yaw.sin_cos(),
+            pitch: self.pitch.sin_cos(),
+        };
+        let mut wrist_depth = [0.0f32; 2];
+        if let Some(v) = f.part(Part::Pose) {
+            let mut v = v.to_vec();
+            wrist_depth = [pose::LEFT_WRIST, pose::RIGHT_WRIST].map(|l| v[l * 3 + 2]);
+            r.turn_part(&mut v, 0.0);
+            let hips = (v[pose::LEFT_HIP * 3 + 2] + v[pose::RIGHT_HIP * 3 + 2]) / 2.0;
+            v.chunks_exact_mut(3).for_each(|p| p[2] -= hips);
+            f.set_part(Part::Pose, &v);
+        }
+        for (part, depth) in [Part::LeftHand, Part::RightHand].into_iter().zip(wrist_depth) {
+            let Some(v) = f.part(part) else { continue };
+            let mut v = v.to_vec();
+            r.turn_part(&mut v, depth);
+            let wrist = v[2];
+            v.chunks_exact_mut(3).for_each(|p| p[2] -= wrist);
+            f.set_part(part, &v);
         }
     }
 }
