@@ -123,3 +123,25 @@ pub fn dry_run(source: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
         .stdin(std::process::Stdio::null());
     c
 }
+
+/// The wall-clock time of a `diverlink run --log` line.
+pub fn wall(line: &Value) -> f64 {
+    line["wall"].as_f64().expect("wall")
+}
+
+/// Whether a logged command is neutral: every stick centred, the throttle at its middle.
+pub fn neutral(command: &Value) -> bool {
+    let s = &command["sticks"];
+    s["x"] == 0 && s["y"] == 0 && s["z"] == 500 && s["r"] == 0
+}
+
+/// No logged command after the stall moves the vehicle.
+pub fn assert_still_after(commands: &[&Value], stall: &Value) {
+    assert!(
+        commands
+            .iter()
+            .filter(|c| wall(c) > wall(stall))
+            .all(|c| neutral(c)),
+        "motion after the stall: {commands:?}"
+    );
+}

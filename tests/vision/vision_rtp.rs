@@ -13,7 +13,7 @@ use opencv::core::{Mat, Scalar};
 use opencv::prelude::*;
 use serde_json::Value;
 
-use crate::vision_common::{dry_run, unix_now, write_drifting_video};
+use crate::vision_common::{assert_still_after, dry_run, neutral, unix_now, wall, write_drifting_video};
 
 /// The elements the sender, the run and the receiver use.
 const ELEMENTS: [&str; 10] = [
@@ -81,15 +81,6 @@ fn interrupt(child: &Child) {
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status();
-}
-
-fn wall(v: &Value) -> f64 {
-    v["wall"].as_f64().expect("wall")
-}
-
-fn neutral(c: &Value) -> bool {
-    let s = &c["sticks"];
-    s["x"] == 0 && s["y"] == 0 && s["z"] == 500 && s["r"] == 0
 }
 
 /// A `gst-launch-1.0` sender streams a video of a person (the `bus_man` photograph, drifting) as RTP
@@ -276,13 +267,7 @@ fn rtp_from_a_gstreamer_sender_gives_decisions_then_the_stall_and_neutral_when_i
         last_before.is_some_and(|c| neutral(c)),
         "not neutral at the stall: {last_before:?}"
     );
-    assert!(
-        commands
-            .iter()
-            .filter(|c| wall(c) > wall(stall))
-            .all(|c| neutral(c)),
-        "motion after the stall: {commands:?}"
-    );
+    assert_still_after(&commands, stall);
 }
 
 /// A plain white video: anything dark in a frame of the stream is the overlay.

@@ -12,7 +12,7 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use serde_json::Value;
-use vision_common::{dry_run, unix_now, write_drifting_video};
+use vision_common::{assert_still_after, dry_run, neutral, unix_now, wall, write_drifting_video};
 
 const FRAMES: usize = 12;
 
@@ -171,7 +171,6 @@ fn a_camera_that_falls_silent_gives_the_stall_and_neutral_on_time() {
         .iter()
         .find(|d| d["stalled"] == true)
         .unwrap_or_else(|| panic!("no stall in the log\n{text}\n{lines:?}"));
-    let wall = |v: &Value| v["wall"].as_f64().expect("wall");
     let t = |v: &Value| v["t"].as_f64().expect("t");
     let late = wall(stall) - last_sent;
     assert!(
@@ -187,7 +186,6 @@ fn a_camera_that_falls_silent_gives_the_stall_and_neutral_on_time() {
         "mission time advanced {dt:.2} s in {dwall:.2} s of wall clock"
     );
     let commands: Vec<&Value> = lines.iter().filter(|l| l["kind"] == "command").collect();
-    let neutral = |c: &Value| c["sticks"]["z"] == 500 && c["sticks"]["r"] == 0 && c["sticks"]["x"] == 0;
     let yaw = commands
         .iter()
         .position(|c| c["sticks"]["r"] == 150)
@@ -202,13 +200,7 @@ fn a_camera_that_falls_silent_gives_the_stall_and_neutral_on_time() {
         wall(stopped),
         wall(stall)
     );
-    assert!(
-        commands
-            .iter()
-            .filter(|c| wall(c) > wall(stall))
-            .all(|c| neutral(c)),
-        "motion after the stall: {commands:?}"
-    );
+    assert_still_after(&commands, stall);
     let start = lines.iter().find(|l| l["kind"] == "start").expect("start line");
     assert_eq!(start["live"], true, "{start}");
     let end = lines.last().expect("end");
