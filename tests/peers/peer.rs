@@ -70,6 +70,34 @@ impl Record {
     }
 }
 
+/// The vehicle stopped at `at` (Unix seconds): the first neutral MANUAL_CONTROL received from then on
+/// came within `within` seconds, and nothing after it moved. The link's sender reads the sticks and then
+/// writes them, and a busy machine can hold it between the two: one message with the motion read just
+/// before `at` may still arrive after it, ahead of that neutral, but no more than one. Returns the
+/// neutral's delay.
+#[allow(dead_code)] // not every test binary that includes the peer stops a vehicle
+pub fn assert_stopped_after(mcs: &[&Record], at: f64, within: f64) -> f64 {
+    let after: Vec<&Record> = mcs.iter().copied().filter(|r| r.t >= at).collect();
+    let first = after
+        .iter()
+        .position(|r| r.is_neutral())
+        .unwrap_or_else(|| panic!("no neutral MANUAL_CONTROL after the stop at {at:.3}: {after:?}"));
+    assert!(
+        first <= 1,
+        "motion after the stop beyond the one message in flight: {:?}",
+        &after[..first]
+    );
+    let delay = after[first].t - at;
+    assert!(
+        delay <= within,
+        "neutral {delay:.3} s after the stop (at most {within:.3} s): {:?}",
+        after[first]
+    );
+    let moving: Vec<_> = after[first..].iter().filter(|r| !r.is_neutral()).collect();
+    assert!(moving.is_empty(), "motion after the stop: {moving:?}");
+    delay
+}
+
 /// What the peer wrote when it finished.
 #[derive(Debug)]
 pub struct Transcript {

@@ -107,25 +107,7 @@ fn gcs_stream_arm_mode_and_stop_as_pymavlink_decodes_them() {
             .take_while(|r| r.t < moving[0].t)
             .all(|r| r.is_neutral())
     );
-    let first_neutral = mcs
-        .iter()
-        .find(|r| r.t > stop_at && r.is_neutral())
-        .expect("neutral after STOP");
-    let last_motion = moving.last().unwrap();
-    assert!(
-        first_neutral.t - stop_at <= 0.050 + 0.015,
-        "neutral {:.3} s after STOP",
-        first_neutral.t - stop_at
-    );
-    assert!(
-        last_motion.t < first_neutral.t && last_motion.t - stop_at <= 0.015,
-        "motion after STOP"
-    );
-    assert!(
-        mcs.iter()
-            .filter(|r| r.t > first_neutral.t)
-            .all(|r| r.is_neutral())
-    );
+    peer::assert_stopped_after(&mcs, stop_at, 0.050 + 0.015);
 
     // The commands, in order: arm, ALT_HOLD, disarm.
     assert_eq!(t.commands(), vec![(400, 1, 0), (176, 1, 2), (400, 0, 0)]);

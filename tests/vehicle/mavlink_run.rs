@@ -154,21 +154,7 @@ fn scripted_gestures_reach_the_vehicle_as_the_expected_commands() {
         .expect("a command logged in Stopped");
     let stop_wall = stop["wall"].as_f64().unwrap();
     assert_eq!(stop["sticks"]["z"], 500);
-    let first_neutral = mcs
-        .iter()
-        .find(|r| r.t >= stop_wall && r.is_neutral())
-        .expect("neutral after STOP");
-    assert!(
-        first_neutral.t - stop_wall <= 0.070,
-        "neutral {:.3} s after STOP",
-        first_neutral.t - stop_wall
-    );
-    assert!(
-        mcs.iter()
-            .filter(|r| r.t > stop_wall + 0.01)
-            .all(|r| r.is_neutral()),
-        "motion after STOP"
-    );
+    peer::assert_stopped_after(&mcs, stop_wall, 0.070);
     // Every stick value pymavlink decoded is one the log says was commanded.
     let logged = logged_sticks(&entries);
     for r in &mcs {

@@ -169,17 +169,7 @@ fn the_engine_drives_the_vehicle_from_a_synthetic_recording() {
         .expect("STOP fired but the mission never went to Stopped");
     assert_eq!(stopped["reason"], "STOP gesture", "{stopped}");
     let wall = first["wall"].as_f64().expect("decision wall time");
-    let after = mcs
-        .iter()
-        .find(|r| r.t >= wall)
-        .expect("no MANUAL_CONTROL after STOP");
-    assert!(
-        after.is_neutral() && after.t - wall <= 0.050 + 0.020,
-        "{after:?} {:.3} s after STOP",
-        after.t - wall
-    );
-    let moving: Vec<_> = mcs.iter().filter(|r| r.t >= wall && !r.is_neutral()).collect();
-    assert!(moving.is_empty(), "motion after STOP: {moving:?}");
+    peer::assert_stopped_after(&mcs, wall, 0.050 + 0.020);
     let t_stop = first["t"].as_f64().unwrap();
     let logged_motion: Vec<&Value> = entries
         .iter()

@@ -72,7 +72,11 @@ pub(super) fn send_loop(shared: &Shared, opts: &Options) {
             next_hb = advance(next_hb, hb_period, now);
         }
         if now >= next_ctrl {
-            let (sticks, forced) = sticks_now(&lock(shared), now, opts);
+            let (sticks, forced, read) = {
+                let st = lock(shared);
+                let (sticks, forced) = sticks_now(&st, now, opts);
+                (sticks, forced, st.command)
+            };
             let ok = send(&MavMessage::MANUAL_CONTROL(sticks.to_mavlink(opts.target_system)));
             let mut st = lock(shared);
             if ok {
@@ -83,6 +87,11 @@ pub(super) fn send_loop(shared: &Shared, opts: &Options) {
                 st.stats.send_errors += 1;
             }
             next_ctrl = advance(next_ctrl, ctrl_period, now);
+            // The socket is written outside the lock (a slow wire must not hold up the caller), so a stop
+            // set while a motion was on its way would otherwise wait a whole period behind it.
+            if !forced && read.is_motion() && !st.command.is_motion() {
+                next_ctrl = Instant::now();
+            }
         }
         if now >= next_param {
             request_params(shared, opts, now, &send);
