@@ -163,6 +163,9 @@ pub struct StreamsReport {
     pub correct_commands: usize,
     pub wrong_commands: usize,
     pub false_idle_commands: usize,
+    /// Of the false idle commands, the STOPs (they halt the vehicle; every other one may move it).
+    #[serde(default)]
+    pub false_idle_stops: usize,
     pub command_precision: Option<f64>,
     pub false_commands_per_min: Option<f64>,
     pub median_latency_s: Option<f64>,
@@ -194,6 +197,7 @@ impl StreamsReport {
             correct_commands: m.correct_commands,
             wrong_commands: m.wrong_commands,
             false_idle_commands: m.false_idle_commands,
+            false_idle_stops: m.false_idle_stops,
             command_precision: m.command_precision(),
             false_commands_per_min: m.false_commands_per_min(),
             median_latency_s: m.median_latency_s(),
@@ -472,6 +476,11 @@ impl Report {
                 s,
                 "| false commands per idle minute | {} |",
                 opt(st.false_commands_per_min, 3)
+            );
+            let _ = writeln!(
+                s,
+                "| of the false commands, STOPs (they halt the vehicle) | {} of {} |",
+                st.false_idle_stops, st.false_idle_commands
             );
             let _ = writeln!(
                 s,

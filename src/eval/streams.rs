@@ -66,6 +66,10 @@ pub struct StreamMetrics {
     pub wrong_commands: usize,
     /// Commands outside every event window.
     pub false_idle_commands: usize,
+    /// Of those, the STOPs: a false STOP halts the vehicle until the operator restarts the mission,
+    /// a nuisance and not a hazard, where any other false command may move it.
+    #[serde(default)]
+    pub false_idle_stops: usize,
     /// Correct commands for an event that was already detected (a refractory period too short).
     pub repeated_commands: usize,
     pub duration_s: f64,
@@ -136,6 +140,7 @@ impl StreamMetrics {
         self.correct_commands += o.correct_commands;
         self.wrong_commands += o.wrong_commands;
         self.false_idle_commands += o.false_idle_commands;
+        self.false_idle_stops += o.false_idle_stops;
         self.repeated_commands += o.repeated_commands;
         self.duration_s += o.duration_s;
         self.idle_s += o.idle_s;
@@ -174,6 +179,12 @@ impl StreamMetrics {
     /// False idle commands per minute of idle time; `None` without idle time.
     pub fn false_commands_per_min(&self) -> Option<f64> {
         (self.idle_s > 0.0).then(|| self.false_idle_commands as f64 / (self.idle_s / 60.0))
+    }
+
+    /// False idle commands other than STOP per minute of idle time; `None` without idle time.
+    pub fn false_non_stop_per_min(&self) -> Option<f64> {
+        (self.idle_s > 0.0)
+            .then(|| (self.false_idle_commands - self.false_idle_stops) as f64 / (self.idle_s / 60.0))
     }
 
     /// Median onset-to-command latency of detected events; `None` when nothing was detected.
@@ -319,6 +330,7 @@ pub fn score_steps(rec: &Recording, steps: &[Step], opts: &StreamOptions) -> Str
             m.wrong_commands += 1;
         } else {
             m.false_idle_commands += 1;
+            m.false_idle_stops += usize::from(step.gesture == Gesture::Stop);
         }
     }
     let mut signs: Vec<_> = events.iter().map(|e| (e.start, e.label)).collect();

@@ -73,6 +73,7 @@ fn report() -> Report {
             events: 30,
             detected: 12,
             false_commands_per_10min_idle: Some(4.5),
+            false_non_stop_per_10min_idle: Some(1.5),
             shared_with_training: Some(vec!["camera near".into()]),
             seconds: 1.0,
         }),
@@ -148,10 +149,11 @@ fn report_json_has_the_agreed_schema_and_figures() {
     let c = &v["family_check"];
     assert_eq!(num(c, &["fused"]), 0.625);
     assert_eq!(num(c, &["false_commands_per_10min_idle"]), 4.5);
+    assert_eq!(num(c, &["false_non_stop_per_10min_idle"]), 1.5);
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(
         md.contains("## How far to trust these figures")
-            && md.contains("fused 0.625, ST-TR 0.500, MLP 0.250; 12 of 30 signs commanded, 4.5 false")
+            && md.contains("fused 0.625, ST-TR 0.500, MLP 0.250; 12 of 30 signs commanded, 4.5 false commands per 10 idle min (1.5 not STOP)")
             && md.contains(
                 "not all held out: the training data came from the same generator with camera near"
             ),

@@ -57,6 +57,8 @@ fn hand_built_recording_scores_as_worked_out() {
     assert_eq!(m.repeated_commands, 1);
     assert_eq!(m.wrong_commands, 1, "LEFT during STOP");
     assert_eq!(m.false_idle_commands, 1, "OKAY at frame 320");
+    assert_eq!(m.false_idle_stops, 0, "the false command is OKAY");
+    assert!((m.false_non_stop_per_min().unwrap() - 60.0 / 14.0).abs() < 1e-12);
     assert_eq!(m.command_precision(), Some(0.6));
     assert!(
         (m.idle_s - 14.0).abs() < 1e-12,
@@ -151,4 +153,32 @@ fn merging_pools_counts_and_latencies() {
     assert_eq!(total.sequences.len(), 2);
     assert_eq!(total.levenshtein_accuracy(), one.levenshtein_accuracy());
     assert!((total.false_commands_per_min().unwrap() - one.false_commands_per_min().unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn false_stops_are_counted_apart_from_the_commands_that_may_move_the_vehicle() {
+    // Idle STOPs at frames 300 and 340 and an idle OKAY at 320 (none inside an event window); a STOP
+    // that fires on the STOP segment (frame 210) is a correct command, not a false one.
+    let steps: Vec<Step> = (0..600)
+        .map(|f| {
+            let gesture = match f {
+                210 | 300 | 340 => Gesture::Stop,
+                320 => Gesture::Okay,
+                _ => Gesture::None,
+            };
+            Step {
+                frame: f,
+                gesture,
+                fired: gesture != Gesture::None,
+            }
+        })
+        .collect();
+    let m = streams::score_steps(&recording(), &steps, &StreamOptions { late_s: 1.0 });
+    assert_eq!((m.correct_commands, m.false_idle_commands), (1, 3));
+    assert_eq!(m.false_idle_stops, 2);
+    assert!((m.false_commands_per_min().unwrap() - 3.0 * 60.0 / 14.0).abs() < 1e-12);
+    assert!((m.false_non_stop_per_min().unwrap() - 60.0 / 14.0).abs() < 1e-12);
+    let mut pooled = m.clone();
+    pooled.merge(&m);
+    assert_eq!((pooled.false_idle_commands, pooled.false_idle_stops), (6, 4));
 }

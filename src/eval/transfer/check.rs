@@ -31,6 +31,9 @@ pub struct FamilyCheck {
     pub events: usize,
     pub detected: usize,
     pub false_commands_per_10min_idle: Option<f64>,
+    /// The same without the false STOPs (they halt the vehicle).
+    #[serde(default)]
+    pub false_non_stop_per_10min_idle: Option<f64>,
     /// The families the training data shares with the check (from the data's `families.json`);
     /// `None` when the data does not say (not made by `diverlink synth`).
     pub shared_with_training: Option<Vec<String>>,
@@ -101,6 +104,7 @@ pub fn run(
         events,
         detected,
         false_commands_per_10min_idle: r.false_commands_per_10min_idle,
+        false_non_stop_per_10min_idle: r.false_non_stop_per_10min_idle,
         shared_with_training: shared,
         seconds: started.elapsed().as_secs_f64(),
     })
@@ -139,8 +143,11 @@ impl FamilyCheck {
     pub fn lines(&self) -> Vec<String> {
         let streams = match self.false_commands_per_10min_idle {
             Some(f) => format!(
-                "; {} of {} signs commanded, {f:.1} false commands per 10 idle min",
-                self.detected, self.events
+                "; {} of {} signs commanded, {f:.1} false commands per 10 idle min ({} not STOP)",
+                self.detected,
+                self.events,
+                self.false_non_stop_per_10min_idle
+                    .map_or_else(|| "-".to_string(), |n| format!("{n:.1}"))
             ),
             None => String::new(),
         };

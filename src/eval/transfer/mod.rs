@@ -292,6 +292,7 @@ pub(crate) fn evaluate_set(
     }
     let streams = (metrics.recordings > 0).then(|| StreamsReport::new(&metrics, sopts.late_s));
     let per_10 = metrics.false_commands_per_min().map(|per_min| per_min * 10.0);
+    let non_stop_per_10 = metrics.false_non_stop_per_min().map(|per_min| per_min * 10.0);
     Ok(SetReport {
         name: set.name.clone(),
         families: set.families.spec(opts.degrade),
@@ -301,6 +302,7 @@ pub(crate) fn evaluate_set(
         models,
         streams,
         false_commands_per_10min_idle: per_10,
+        false_non_stop_per_10min_idle: non_stop_per_10,
         idle: report::idle_rows(&tallies, &t.train),
         forms,
     })

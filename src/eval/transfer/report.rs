@@ -64,6 +64,8 @@ pub struct SetReport {
     pub models: BTreeMap<String, ModelReport>,
     pub streams: Option<StreamsReport>,
     pub false_commands_per_10min_idle: Option<f64>,
+    /// The same without the false STOPs (a STOP halts the vehicle; every other command may move it).
+    pub false_non_stop_per_10min_idle: Option<f64>,
     pub idle: Vec<IdleRow>,
     pub forms: Vec<FormRow>,
 }
@@ -228,8 +230,8 @@ impl TransferReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "{:<26} {:>6} {:>7} {:>7} {:>7} {:>8} {:>9} {:>14}",
-            "test set", "clips", "fused", "ST-TR", "MLP", "dynamic", "detected", "false/10min"
+            "{:<26} {:>6} {:>7} {:>7} {:>7} {:>8} {:>9} {:>14} {:>14}",
+            "test set", "clips", "fused", "ST-TR", "MLP", "dynamic", "detected", "false/10min", "not STOP"
         );
         for set in &self.sets {
             let dynamic = set
@@ -242,7 +244,7 @@ impl TransferReport {
                 .map_or_else(|| "-".into(), |st| format!("{}/{}", st.detected, st.events));
             let _ = writeln!(
                 s,
-                "{:<26} {:>6} {:>7} {:>7} {:>7} {:>8} {:>9} {:>14}",
+                "{:<26} {:>6} {:>7} {:>7} {:>7} {:>8} {:>9} {:>14} {:>14}",
                 set.name,
                 set.clips,
                 acc(set, Model::Fused),
@@ -250,7 +252,8 @@ impl TransferReport {
                 acc(set, Model::Mlp),
                 dynamic,
                 detected,
-                opt(set.false_commands_per_10min_idle, 2)
+                opt(set.false_commands_per_10min_idle, 2),
+                opt(set.false_non_stop_per_10min_idle, 2)
             );
         }
         s
@@ -314,14 +317,14 @@ impl TransferReport {
         }
         let _ = writeln!(
             s,
-            "\n## Test sets (held-out figures beside in-family ones)\n\n| test set | held-out axes | clips | fused acc. | ST-TR acc. | MLP acc. | fused macro F1 | fused static | fused dynamic | events detected | command precision | false commands / 10 min idle | idle min |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "\n## Test sets (held-out figures beside in-family ones)\n\n| test set | held-out axes | clips | fused acc. | ST-TR acc. | MLP acc. | fused macro F1 | fused static | fused dynamic | events detected | command precision | false commands / 10 min idle | of them not STOP | idle min |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for set in &self.sets {
             let f = set.models.get(Model::Fused.key());
             let st = set.streams.as_ref();
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 set.name,
                 if set.held_out_axes.is_empty() {
                     "none".to_string()
@@ -338,6 +341,7 @@ impl TransferReport {
                 st.map_or_else(|| "-".into(), |st| format!("{} / {}", st.detected, st.events)),
                 opt(st.and_then(|st| st.command_precision), 3),
                 opt(set.false_commands_per_10min_idle, 2),
+                opt(set.false_non_stop_per_10min_idle, 2),
                 st.map_or_else(|| "-".into(), |st| format!("{:.1}", st.idle_s / 60.0)),
             );
         }
