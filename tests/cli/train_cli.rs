@@ -1,6 +1,7 @@
 //! `diverlink train` as a new user runs it: with no options on a small generated set, and refusing data
 //! too small to train on.
 
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use diverlink::synth::{self, SynthOptions};
@@ -14,6 +15,35 @@ fn train(args: &[&str]) -> Output {
         .expect("run diverlink train")
 }
 
+/// `diverlink train` on a fresh generated set (`seed`, `clips` per class from `divers` divers, no
+/// recordings) into `<tmp>/bundle`, with `args` after `--data` and `--out`. Returns the run and the bundle
+/// folder; `tmp` must outlive both.
+fn train_on_synth(
+    tmp: &tempfile::TempDir,
+    seed: u64,
+    clips: usize,
+    divers: usize,
+    args: &[&str],
+) -> (Output, PathBuf) {
+    let data = tmp.path().join("data");
+    let opts = SynthOptions {
+        seed,
+        clips_per_class: clips,
+        divers,
+        streams: 0,
+        ..SynthOptions::default()
+    };
+    synth::generate(&data, &opts).unwrap();
+    let out = tmp.path().join("bundle");
+    let hands = data.join("hands");
+    let mut all = vec!["--data", hands.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    (train(&all), out)
+}
+
+/// What only keeps a debug build quick: coordinates, augmentation and split stay the defaults.
+const QUICK: [&str; 6] = ["--preset", "authors-demo", "--epochs", "1", "--mlp-epochs", "1"];
+
 fn text(o: &Output) -> String {
     format!(
         "{}\n{}",
@@ -25,30 +55,7 @@ fn text(o: &Output) -> String {
 #[test]
 fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_validation() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    let opts = SynthOptions {
-        seed: 5,
-        clips_per_class: 8,
-        divers: 4,
-        streams: 0,
-        ..SynthOptions::default()
-    };
-    synth::generate(&data, &opts).unwrap();
-    let out = tmp.path().join("bundle");
-    // Only what keeps a debug build quick; coordinates, augmentation and split are the defaults.
-    let run = train(&[
-        "--data",
-        data.join("hands").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--preset",
-        "authors-demo",
-        "--epochs",
-        "1",
-        "--mlp-epochs",
-        "1",
-        "--quiet",
-    ]);
+    let (run, out) = train_on_synth(&tmp, 5, 8, 4, &[&QUICK[..], &["--quiet"]].concat());
     let said = text(&run);
     assert!(run.status.success(), "{said}");
     assert!(
@@ -103,30 +110,13 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
 #[test]
 fn no_clip_negatives_leaves_a_clips_only_sttr_without_none() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    let opts = SynthOptions {
-        seed: 6,
-        clips_per_class: 6,
-        divers: 3,
-        streams: 0,
-        ..SynthOptions::default()
-    };
-    synth::generate(&data, &opts).unwrap();
-    let out = tmp.path().join("bundle");
-    let run = train(&[
-        "--data",
-        data.join("hands").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--preset",
-        "authors-demo",
-        "--epochs",
-        "1",
-        "--mlp-epochs",
-        "1",
-        "--no-clip-negatives",
-        "--quiet",
-    ]);
+    let (run, out) = train_on_synth(
+        &tmp,
+        6,
+        6,
+        3,
+        &[&QUICK[..], &["--no-clip-negatives", "--quiet"]].concat(),
+    );
     assert!(run.status.success(), "{}", text(&run));
     let meta: Value = serde_json::from_slice(&std::fs::read(out.join("bundle.json")).unwrap()).unwrap();
     assert_eq!(meta["sttr"]["classes"].as_array().unwrap().len(), 11);
@@ -136,23 +126,7 @@ fn no_clip_negatives_leaves_a_clips_only_sttr_without_none() {
 #[test]
 fn a_class_with_too_few_clips_is_refused_before_training() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    let opts = SynthOptions {
-        seed: 6,
-        clips_per_class: 3,
-        divers: 3,
-        streams: 0,
-        ..SynthOptions::default()
-    };
-    synth::generate(&data, &opts).unwrap();
-    let out = tmp.path().join("bundle");
-    let run = train(&[
-        "--data",
-        data.join("hands").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let (run, out) = train_on_synth(&tmp, 6, 3, 3, &["--quiet"]);
     let said = text(&run);
     assert!(!run.status.success(), "{said}");
     assert!(
