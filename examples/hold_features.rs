@@ -1,6 +1,8 @@
 //! What the hold, turn and place measures (`engine::hold`) read on continuous recordings: one CSV row per
 //! decision step with the engine's decision, what the diver was doing (the generator's spans) and the
-//! measures, for choosing `[gate]` thresholds on validation recordings of the training families.
+//! measures, for choosing `[gate]` thresholds on validation recordings of the training families. The
+//! `sway` and `spread30` columns are a measure tried and not kept (docs/arbiter.md, "Turn and hold
+//! rules, measured"): the raised hand's fingertips about the wrist over 30 frames, smoothed and raw.
 //!
 //! ```text
 //! cargo run --release --example hold_features -- --families train/activity=none --seed 31 \
@@ -59,6 +61,7 @@ fn main() -> anyhow::Result<()> {
             let frames = rec.frames(layout);
             let mut engine = Engine::new(&bundle, config.clone())?;
             let mut rows = Vec::new();
+            let placed: Vec<[Option<[[f32; 2]; 5]>; 2]> = frames.iter().map(hand_points).collect();
             for (f, frame) in frames.iter().enumerate() {
                 let Some(d) = engine.push(frame, f as f64 / synth::FPS)? else {
                     continue;
@@ -91,6 +94,9 @@ fn main() -> anyhow::Result<()> {
                 let tip = |axis: usize| d.tip.map_or("".into(), |t| format!("{:.3}", t[axis]));
                 row.push(tip(0));
                 row.push(tip(1));
+                let (smooth, raw) = sway(&placed[..=f]);
+                row.push(smooth.map_or("".into(), |m| format!("{m:.4}")));
+                row.push(raw.map_or("".into(), |m| format!("{m:.4}")));
                 rows.push(row);
             }
             Ok(rows.into_iter().map(|r| r.join(",")).collect())
@@ -100,10 +106,86 @@ fn main() -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(&out)?);
     writeln!(
         w,
-        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y"
+        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,sway,spread30"
     )?;
     for r in rows {
         writeln!(w, "{r}")?;
     }
     Ok(())
+}
+
+/// The wrist and the thumb, index, middle and pinky tips of each hand in the frame's body frame.
+fn hand_points(frame: &diverlink::Frame) -> [Option<[[f32; 2]; 5]>; 2] {
+    use diverlink::engine::motion::{body_frame, hand_point};
+    use diverlink::keypoints::Part;
+    let Some(body) = body_frame(frame) else {
+        return [None, None];
+    };
+    let hand = |part: Part| {
+        let mut out = [[0.0; 2]; 5];
+        for (o, l) in out.iter_mut().zip([0usize, 4, 8, 12, 20]) {
+            *o = body.place(hand_point(frame, part, l)?);
+        }
+        Some(out)
+    };
+    [hand(Part::LeftHand), hand(Part::RightHand)]
+}
+
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_unstable_by(f32::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// The raised hand's fingertips about the wrist over the last 30 frames: the spread of their 5-frame
+/// moving averages (white detection noise averaged down, a 1-2 Hz wave or rock kept) and the raw spread.
+fn sway(placed: &[[Option<[[f32; 2]; 5]>; 2]]) -> (Option<f32>, Option<f32>) {
+    let recent = &placed[placed.len().saturating_sub(30)..];
+    let last10 = &placed[placed.len().saturating_sub(10)..];
+    let mut raised: Option<(f32, usize)> = None;
+    for h in 0..2 {
+        let ys: Vec<f32> = last10.iter().filter_map(|s| s[h].map(|p| p[0][1])).collect();
+        if ys.len() < 5 {
+            continue;
+        }
+        let y = ys.iter().sum::<f32>() / ys.len() as f32;
+        if raised.is_none_or(|(b, _)| y < b) {
+            raised = Some((y, h));
+        }
+    }
+    let Some((_, h)) = raised else { return (None, None) };
+    let pts: Vec<[[f32; 2]; 5]> = recent.iter().filter_map(|s| s[h]).collect();
+    if pts.len() < 15 {
+        return (None, None);
+    }
+    let spread = |track: &[[f32; 2]]| {
+        let mut c = [0.0f32; 2];
+        for (a, axis) in c.iter_mut().zip(0..2) {
+            let mut v: Vec<f32> = track.iter().map(|p| p[axis]).collect();
+            *a = median(&mut v);
+        }
+        let mut d: Vec<f32> = track.iter().map(|p| (p[0] - c[0]).hypot(p[1] - c[1])).collect();
+        median(&mut d)
+    };
+    let (mut smooth, mut raw) = (0.0, 0.0);
+    for l in 1..5 {
+        let rel: Vec<[f32; 2]> = pts
+            .iter()
+            .map(|p| [p[l][0] - p[0][0], p[l][1] - p[0][1]])
+            .collect();
+        let avg: Vec<[f32; 2]> = rel
+            .windows(5)
+            .map(|w| {
+                let s = w.iter().fold([0.0f32; 2], |a, p| [a[0] + p[0], a[1] + p[1]]);
+                [s[0] / 5.0, s[1] / 5.0]
+            })
+            .collect();
+        smooth += spread(&avg);
+        raw += spread(&rel);
+    }
+    (Some(smooth / 4.0), Some(raw / 4.0))
 }
