@@ -19,13 +19,7 @@ pub struct Tempo {
 /// Stretch the clip in time by `factor` around its centre and sample it back at the same length:
 /// output frame `i` shows source time `c + (i - c) / factor`, clamped to the clip.
 pub fn time_warp(frames: &[Frame], factor: f64) -> Vec<Frame> {
-    if frames.len() < 2 || factor <= 0.0 {
-        return frames.to_vec();
-    }
-    let c = (frames.len() - 1) as f64 / 2.0;
-    (0..frames.len())
-        .map(|i| sample_at(frames, c + (i as f64 - c) / factor))
-        .collect()
+    retime(frames, factor, 0.0)
 }
 
 /// Like [`time_warp`], and moved by `shift` frames: output frame `i` shows source time
