@@ -15,6 +15,7 @@ use std::path::PathBuf;
 use diverlink::Gesture;
 use diverlink::config::Config;
 use diverlink::engine::Engine;
+use diverlink::engine::hold::{HOLD_LANDMARKS, HandPoints, hand_points, median};
 use diverlink::recognisers::Bundle;
 use diverlink::synth::{self, Families, SynthOptions};
 use rayon::prelude::*;
@@ -61,7 +62,7 @@ fn main() -> anyhow::Result<()> {
             let frames = rec.frames(layout);
             let mut engine = Engine::new(&bundle, config.clone())?;
             let mut rows = Vec::new();
-            let placed: Vec<[Option<[[f32; 2]; 5]>; 2]> = frames.iter().map(hand_points).collect();
+            let placed: Vec<[Option<HandPoints>; 2]> = frames.iter().map(hand_points).collect();
             for (f, frame) in frames.iter().enumerate() {
                 let Some(d) = engine.push(frame, f as f64 / synth::FPS)? else {
                     continue;
@@ -114,36 +115,9 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The wrist and the thumb, index, middle and pinky tips of each hand in the frame's body frame.
-fn hand_points(frame: &diverlink::Frame) -> [Option<[[f32; 2]; 5]>; 2] {
-    use diverlink::engine::motion::{body_frame, hand_point};
-    use diverlink::keypoints::Part;
-    let Some(body) = body_frame(frame) else {
-        return [None, None];
-    };
-    let hand = |part: Part| {
-        let mut out = [[0.0; 2]; 5];
-        for (o, l) in out.iter_mut().zip([0usize, 4, 8, 12, 20]) {
-            *o = body.place(hand_point(frame, part, l)?);
-        }
-        Some(out)
-    };
-    [hand(Part::LeftHand), hand(Part::RightHand)]
-}
-
-fn median(v: &mut [f32]) -> f32 {
-    v.sort_unstable_by(f32::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
 /// The raised hand's fingertips about the wrist over the last 30 frames: the spread of their 5-frame
 /// moving averages (white detection noise averaged down, a 1-2 Hz wave or rock kept) and the raw spread.
-fn sway(placed: &[[Option<[[f32; 2]; 5]>; 2]]) -> (Option<f32>, Option<f32>) {
+fn sway(placed: &[[Option<HandPoints>; 2]]) -> (Option<f32>, Option<f32>) {
     let recent = &placed[placed.len().saturating_sub(30)..];
     let last10 = &placed[placed.len().saturating_sub(10)..];
     let mut raised: Option<(f32, usize)> = None;
@@ -158,7 +132,7 @@ fn sway(placed: &[[Option<[[f32; 2]; 5]>; 2]]) -> (Option<f32>, Option<f32>) {
         }
     }
     let Some((_, h)) = raised else { return (None, None) };
-    let pts: Vec<[[f32; 2]; 5]> = recent.iter().filter_map(|s| s[h]).collect();
+    let pts: Vec<HandPoints> = recent.iter().filter_map(|s| s[h]).collect();
     if pts.len() < 15 {
         return (None, None);
     }
@@ -172,7 +146,7 @@ fn sway(placed: &[[Option<[[f32; 2]; 5]>; 2]]) -> (Option<f32>, Option<f32>) {
         median(&mut d)
     };
     let (mut smooth, mut raw) = (0.0, 0.0);
-    for l in 1..5 {
+    for l in 1..HOLD_LANDMARKS.len() {
         let rel: Vec<[f32; 2]> = pts
             .iter()
             .map(|p| [p[l][0] - p[0][0], p[l][1] - p[0][1]])
@@ -187,5 +161,6 @@ fn sway(placed: &[[Option<[[f32; 2]; 5]>; 2]]) -> (Option<f32>, Option<f32>) {
         smooth += spread(&avg);
         raw += spread(&rel);
     }
-    (Some(smooth / 4.0), Some(raw / 4.0))
+    let tips = (HOLD_LANDMARKS.len() - 1) as f32;
+    (Some(smooth / tips), Some(raw / tips))
 }

@@ -24,7 +24,7 @@
 use crate::arbiter::Stillness;
 use crate::keypoints::{Frame, Part};
 
-use super::motion::{body_frame, hand_point};
+use super::motion::{BodyFrame, body_frame, hand_point};
 
 /// Hand landmarks whose spread makes the hold motion: the wrist and the thumb, index, middle and pinky
 /// tips (MediaPipe hand indices).
@@ -40,7 +40,8 @@ pub const HOLD_FRAMES: usize = 10;
 /// Fewest of the [`HOLD_FRAMES`] frames a hand must be detected in for its hold motion to count.
 pub const MIN_HELD_FRAMES: usize = 5;
 
-type HandPoints = [[f32; 2]; HOLD_LANDMARKS.len()];
+/// A hand's [`HOLD_LANDMARKS`] in a frame's body frame (body lengths from the shoulder midpoint, y down).
+pub type HandPoints = [[f32; 2]; HOLD_LANDMARKS.len()];
 
 /// One frame: each hand's landmarks in the body frame, and the body's facing ratio.
 #[derive(Debug, Clone, Copy, Default)]
@@ -53,6 +54,14 @@ fn sample(frame: &Frame) -> Sample {
     let Some(body) = body_frame(frame) else {
         return Sample::default();
     };
+    Sample {
+        hands: hands_in(&body, frame),
+        facing: (body.facing.is_finite() && body.facing > 0.0).then_some(body.facing),
+    }
+}
+
+/// Each hand's landmarks placed in `body` (left, right); `None` for a hand not detected.
+fn hands_in(body: &BodyFrame, frame: &Frame) -> [Option<HandPoints>; 2] {
     let hand = |part: Part| {
         let mut out = [[0.0; 2]; HOLD_LANDMARKS.len()];
         for (o, &l) in out.iter_mut().zip(&HOLD_LANDMARKS) {
@@ -60,13 +69,18 @@ fn sample(frame: &Frame) -> Sample {
         }
         Some(out)
     };
-    Sample {
-        hands: [hand(Part::LeftHand), hand(Part::RightHand)],
-        facing: (body.facing.is_finite() && body.facing > 0.0).then_some(body.facing),
-    }
+    [hand(Part::LeftHand), hand(Part::RightHand)]
 }
 
-fn median(v: &mut [f32]) -> f32 {
+/// Each hand's [`HOLD_LANDMARKS`] in the frame's body frame (left, right), what the hold motion is
+/// measured on; both `None` without a pose to place them by.
+pub fn hand_points(frame: &Frame) -> [Option<HandPoints>; 2] {
+    body_frame(frame).map_or([None, None], |body| hands_in(&body, frame))
+}
+
+/// Median of `v` (mean of the middle two for an even length), sorting it in place; `v` must not be
+/// empty.
+pub fn median(v: &mut [f32]) -> f32 {
     v.sort_unstable_by(f32::total_cmp);
     let n = v.len();
     if n % 2 == 1 {
