@@ -12,7 +12,7 @@ use std::time::Duration;
 use diverlink::ardusub::ControlMap;
 use diverlink::ardusub::manual_control::for_command;
 use peer::{Peer, Record, Transcript, median_gap};
-use run_common::{assert_in_range, decisions, logged_sticks, read_log, recording, run, text};
+use run_common::{assert_in_range, confirmed, decisions, logged_sticks, read_log, recording, run, text};
 
 /// The z the link sends for a pure heave at ArduSub's default throttle parameters (what the peer
 /// answers): the library's own throttle model, whose numbers are checked in src/ardusub/heave.rs.
@@ -240,15 +240,7 @@ fn a_vehicle_that_falls_silent_sends_the_mission_to_failsafe_and_the_link_to_neu
 fn dry_run_prints_the_commands_and_opens_no_link() {
     let dir = tempfile::tempdir().expect("tmp");
     let source = recording(dir.path(), 6.0, Some(1.0), "");
-    let plan = decisions(
-        dir.path(),
-        &[
-            r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
-            r#"{"t": 2.0, "gesture": "DESCEND", "confidence": 0.9}"#,
-            r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
-            r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
-        ],
-    );
+    let plan = confirmed(dir.path(), "DESCEND");
     let out = run(
         &[
             "--source",

@@ -13,7 +13,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use peer::{Peer, Transcript};
-use run_common::{bin, decisions, read_log, recording};
+use run_common::{confirmed, decisions, read_log, recording, spawn};
 use serde_json::Value;
 
 /// `diverlink run` in the background, its stderr read line by line as it comes.
@@ -25,14 +25,7 @@ struct Running {
 
 impl Running {
     fn start(args: &[&str]) -> Running {
-        let mut child = Command::new(bin())
-            .arg("run")
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start diverlink");
+        let mut child = spawn(args, Stdio::null());
         let (tx, stderr) = mpsc::channel();
         let pipe = child.stderr.take().expect("piped stderr");
         std::thread::spawn(move || {
@@ -268,15 +261,7 @@ fn ctrl_c_while_arming_leaves_the_vehicle_disarmed() {
 fn a_killed_run_keeps_every_logged_line() {
     let dir = tempfile::tempdir().expect("tmp");
     let source = recording(dir.path(), 20.0, Some(1.0), "");
-    let plan = decisions(
-        dir.path(),
-        &[
-            r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
-            r#"{"t": 2.0, "gesture": "ASCEND", "confidence": 0.9}"#,
-            r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
-            r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
-        ],
-    );
+    let plan = confirmed(dir.path(), "ASCEND");
     let log = dir.path().join("run.jsonl");
     let running = Running::start(&[
         "--source",

@@ -2,7 +2,7 @@
 //! JSONL log, and summarise what the pymavlink peer decoded. The test crate declares `mod peer` itself.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use diverlink::keypoints::{Frame, Layout, Part};
@@ -25,15 +25,20 @@ pub fn read_log(path: &Path) -> Vec<Value> {
         .collect()
 }
 
-pub fn run(args: &[&str], timeout: Duration) -> Output {
-    let mut child = Command::new(bin())
+/// Start `diverlink run` with `args`, no stdin, stderr piped and stdout as given.
+pub fn spawn(args: &[&str], stdout: Stdio) -> Child {
+    Command::new(bin())
         .arg("run")
         .args(args)
         .stdin(Stdio::null())
-        .stdout(Stdio::piped())
+        .stdout(stdout)
         .stderr(Stdio::piped())
         .spawn()
-        .expect("start diverlink");
+        .expect("start diverlink")
+}
+
+pub fn run(args: &[&str], timeout: Duration) -> Output {
+    let mut child = spawn(args, Stdio::piped());
     let end = Instant::now() + timeout;
     while child.try_wait().expect("wait").is_none() {
         if Instant::now() > end {
@@ -122,4 +127,19 @@ pub fn decisions(dir: &Path, lines: &[&str]) -> PathBuf {
     let p = dir.join("decisions.jsonl");
     std::fs::write(&p, lines.join("\n") + "\n").expect("write decisions");
     p
+}
+
+/// A decision file that signs `gesture` at 2.0 s and confirms it with OKAY at 2.5 s (the mission's
+/// gesture mode), with None before and from 3.0 s on.
+pub fn confirmed(dir: &Path, gesture: &str) -> PathBuf {
+    let sign = format!(r#"{{"t": 2.0, "gesture": "{gesture}", "confidence": 0.9}}"#);
+    decisions(
+        dir,
+        &[
+            r#"{"t": 0.0, "gesture": "NONE", "confidence": 0.9}"#,
+            &sign,
+            r#"{"t": 2.5, "gesture": "OKAY", "confidence": 0.9}"#,
+            r#"{"t": 3.0, "gesture": "NONE", "confidence": 0.9}"#,
+        ],
+    )
 }
