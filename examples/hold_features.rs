@@ -1,4 +1,4 @@
-//! What the hold, turn and place measures (`engine::hold`) read on continuous recordings: one CSV row per
+//! What the hold, turn, place and shape measures (`engine::hold`) read on continuous recordings: one CSV row per
 //! decision step with the engine's decision, what the diver was doing (the generator's spans) and the
 //! measures, for choosing `[gate]` thresholds on validation recordings of the training families. The
 //! `sway` and `spread30` columns are a measure tried and not kept (docs/arbiter.md, "Turn and hold
@@ -95,6 +95,7 @@ fn main() -> anyhow::Result<()> {
                 let tip = |axis: usize| d.tip.map_or("".into(), |t| format!("{:.3}", t[axis]));
                 row.push(tip(0));
                 row.push(tip(1));
+                row.push(d.index_reach.map_or("".into(), |o| format!("{o:.3}")));
                 let (smooth, raw) = sway(&placed[..=f]);
                 row.push(smooth.map_or("".into(), |m| format!("{m:.4}")));
                 row.push(raw.map_or("".into(), |m| format!("{m:.4}")));
@@ -107,7 +108,7 @@ fn main() -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(&out)?);
     writeln!(
         w,
-        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,sway,spread30"
+        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,index_reach,sway,spread30"
     )?;
     for r in rows {
         writeln!(w, "{r}")?;

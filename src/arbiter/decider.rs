@@ -38,7 +38,7 @@ pub struct Decision {
     pub stalled: bool,
     /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
     pub held_back: Option<Gesture>,
-    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`; `arbiter::gate`).
+    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`; `arbiter::gate`).
     pub held_by: Option<&'static str>,
     /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
     pub motion: f32,
@@ -50,6 +50,9 @@ pub struct Decision {
     /// The raised hand's index fingertip in the body frame (body lengths from the shoulder midpoint,
     /// y down; `engine::hold`); `None`: no hand in enough recent frames.
     pub tip: Option<[f32; 2]>,
+    /// How far the raised hand's index fingertip reaches from the wrist, in knuckle distances
+    /// (`engine::hold`); `None`: no hand in enough recent frames.
+    pub index_reach: Option<f32>,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -298,6 +301,7 @@ impl Decider {
             hand_motion: input.stillness.hand_motion,
             turn: input.stillness.turn,
             tip: input.stillness.tip,
+            index_reach: input.stillness.index_reach,
         }
     }
 
@@ -321,6 +325,7 @@ impl Decider {
             hand_motion: None,
             turn: 1.0,
             tip: None,
+            index_reach: None,
         }
     }
 

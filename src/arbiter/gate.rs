@@ -69,7 +69,7 @@ impl Gate {
         self.refusal(c, j).is_none()
     }
 
-    /// The rule class `c` fails (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`), if any.
+    /// The rule class `c` fails (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`), if any.
     pub fn refusal(&self, c: usize, j: &Joint) -> Option<&'static str> {
         if c == NONE {
             return None;
@@ -234,6 +234,7 @@ mod tests {
                 hand_motion: Some(0.02),
                 turn: 1.1,
                 tip: None,
+                index_reach: None,
             },
         };
         assert_eq!(g.refusal(me, &held), None);
@@ -242,6 +243,7 @@ mod tests {
                 hand_motion: Some(0.5),
                 turn: 1.1,
                 tip: None,
+                index_reach: None,
             },
             ..held
         };
@@ -252,6 +254,7 @@ mod tests {
                 hand_motion: Some(0.02),
                 turn: 8.0,
                 tip: None,
+                index_reach: None,
             },
             ..held
         };

@@ -1,4 +1,4 @@
-//! The hold and turn rules of the joint rejection (docs/arbiter.md, "Joint rejection", rules 5 and 6):
+//! The hold, turn, place and shape rules of the joint rejection (docs/arbiter.md, "Joint rejection", rules 5 to 8):
 //! a sign is given facing the buddy, and a static sign is a hand held still.
 //!
 //! - **Turn**: every gesture but STOP is held back while the body turns over the window (the ratio of
@@ -11,6 +11,10 @@
 //! - **Place**: ME is held back while the raised hand's index fingertip is up at the face (more than
 //!   `gate.me_tip_max_above` above the shoulder line) or down at the hips (more than
 //!   `gate.me_tip_max_below` below it): ME is given at the chest.
+//!
+//! - **Shape**: ME is held back while the raised hand's index finger is curled (its reach from the
+//!   wrist below `gate.me_min_index_reach` knuckle distances): ME points at the chest, or lays the flat hand or the fingertips on it;
+//!   a fist at the chest is "low on air".
 //!
 //! Missing evidence never holds a gesture back: no hand measured (too few frames with a hand) passes
 //! the hold rule, no pose passes the turn rule. The measures are `engine::hold`'s.
@@ -28,6 +32,10 @@ pub struct Stillness {
     /// Where the raised hand's index fingertip is (median over the last third of a second), body
     /// lengths from the shoulder midpoint, y down; `None` without a hand in enough recent frames.
     pub tip: Option<[f32; 2]>,
+    /// How far the raised hand's index fingertip reaches from the wrist, in knuckle distances (about
+    /// 1.9 straight, under 1 in a fist; median over the last third of a second); `None` without a hand
+    /// in enough recent frames.
+    pub index_reach: Option<f32>,
 }
 
 impl Default for Stillness {
@@ -36,6 +44,7 @@ impl Default for Stillness {
             hand_motion: None,
             turn: 1.0,
             tip: None,
+            index_reach: None,
         }
     }
 }
@@ -57,6 +66,12 @@ pub fn failed_rule(cfg: &GateConfig, kind: Kind, gesture: Gesture, s: &Stillness
         if above_limit || below_limit {
             return Some("place");
         }
+    }
+    if gesture == Gesture::Me
+        && cfg.me_min_index_reach > 0.0
+        && s.index_reach.is_some_and(|o| o < cfg.me_min_index_reach)
+    {
+        return Some("shape");
     }
     let limit = if stop {
         cfg.stop_max_hold_motion
@@ -84,16 +99,19 @@ mod tests {
         hand_motion: Some(0.03),
         turn: 1.1,
         tip: None,
+        index_reach: None,
     };
     const WAVING: Stillness = Stillness {
         hand_motion: Some(0.4),
         turn: 1.1,
         tip: None,
+        index_reach: None,
     };
     const SWIMMING: Stillness = Stillness {
         hand_motion: Some(0.05),
         turn: 6.0,
         tip: None,
+        index_reach: None,
     };
 
     #[test]
@@ -147,6 +165,42 @@ mod tests {
             ..c
         };
         assert_eq!(failed_rule(&off, Kind::Static, Gesture::Me, &at(-0.5)), None);
+    }
+
+    #[test]
+    fn me_needs_an_open_index_finger() {
+        let c = GateConfig {
+            me_min_index_reach: 1.2,
+            ..cfg()
+        };
+        let shaped = |reach: Option<f32>| Stillness {
+            index_reach: reach,
+            ..HELD
+        };
+        // Pointing, a flat hand, bunched fingertips, and no hand measured: pass. A fist: held back.
+        for reach in [Some(1.9), Some(1.6), Some(1.25), None] {
+            assert_eq!(
+                failed_rule(&c, Kind::Static, Gesture::Me, &shaped(reach)),
+                None,
+                "{reach:?}"
+            );
+        }
+        assert_eq!(
+            failed_rule(&c, Kind::Static, Gesture::Me, &shaped(Some(0.8))),
+            Some("shape")
+        );
+        // Only ME: ASCEND's and STOP's fists are their signs.
+        for g in [Gesture::Ascend, Gesture::Stop] {
+            assert_eq!(failed_rule(&c, Kind::Static, g, &shaped(Some(0.8))), None, "{g}");
+        }
+        let off = GateConfig {
+            me_min_index_reach: 0.0,
+            ..c
+        };
+        assert_eq!(
+            failed_rule(&off, Kind::Static, Gesture::Me, &shaped(Some(0.3))),
+            None
+        );
     }
 
     #[test]

@@ -243,6 +243,10 @@ pub struct GateConfig {
     /// ME is held back while that fingertip is more than this far below the shoulder line: a hand at
     /// the belt or the hips is resting or swimming, not pointing at the chest. 0 turns it off.
     pub me_tip_max_below: f32,
+    /// ME is held back while the raised hand's index fingertip reaches less than this far from the
+    /// wrist, in knuckle distances (`engine::hold`: about 1.9 straight, under 1 in a fist): ME points at
+    /// the chest or lays an open hand on it, a fist at the chest is "low on air". 0 turns it off.
+    pub me_min_index_reach: f32,
 }
 
 /// Decision thresholds for one class.
@@ -354,6 +358,7 @@ impl Default for GateConfig {
             stop_max_hold_motion: 0.0,
             me_tip_max_above: 0.3,
             me_tip_max_below: 1.15,
+            me_min_index_reach: 1.2,
         }
     }
 }

@@ -138,6 +138,7 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("gate.stop_max_hold_motion", g.stop_max_hold_motion, 0.0, 10.0)?;
     check("gate.me_tip_max_above", g.me_tip_max_above, 0.0, 10.0)?;
     check("gate.me_tip_max_below", g.me_tip_max_below, 0.0, 10.0)?;
+    check("gate.me_min_index_reach", g.me_min_index_reach, 0.0, 10.0)?;
 
     check_policy("policy.default", &c.policy.default)?;
     let mut policy = [c.policy.default; Gesture::COUNT];

@@ -20,6 +20,18 @@
 //! (`BodyFrame::facing`) by a large factor, while pan, zoom and roll leave it unchanged and an orbit
 //! changes it slowly. The window's *turn* is the 90th over the 10th percentile of that ratio over the
 //! window's frames with a pose (percentiles, for the same reason as above).
+//!
+//! ME points at the chest with the index finger, or lays the flat hand or the fingertips on it; a fist
+//! held at the chest is "low on air". The raised hand's *index reach* is how far its index fingertip
+//! reaches from the wrist, over the distance of the index knuckle from the wrist, in three dimensions
+//! (the hand model's depth beside x and y: a finger pointed at the chest, away from a camera the diver
+//! faces, is foreshortened in the picture but not in depth). A straight finger reaches about 1.9
+//! knuckle distances, bunched fingertips about 1.6; a finger curled into a fist folds back to under 1.
+//! Both distances span the palm, where the finger's own short segments would be lost in the detectors'
+//! jitter, and the step reads them from the hand's median shape over the same frames as the hold
+//! motion (the knuckle and the fingertip each at its coordinate-wise median position about the wrist):
+//! a held sign holds its shape, so the jitter of a small hand far away averages down before the ratio
+//! is taken, and a few frames of a mis-fit do not count.
 
 use crate::arbiter::Stillness;
 use crate::keypoints::{Frame, Part};
@@ -43,10 +55,19 @@ pub const MIN_HELD_FRAMES: usize = 5;
 /// A hand's [`HOLD_LANDMARKS`] in a frame's body frame (body lengths from the shoulder midpoint, y down).
 pub type HandPoints = [[f32; 2]; HOLD_LANDMARKS.len()];
 
-/// One frame: each hand's landmarks in the body frame, and the body's facing ratio.
+/// The wrist, index knuckle and index fingertip (MediaPipe hand indices).
+const REACH: [usize; 3] = [0, 5, 8];
+
+/// A hand's index knuckle and fingertip relative to its wrist (image widths, y scaled by `ASPECT`, the
+/// hand model's depth as z).
+type Reach = [[f32; 3]; 2];
+
+/// One frame: each hand's landmarks in the body frame and its index reach, and the body's facing
+/// ratio.
 #[derive(Debug, Clone, Copy, Default)]
 struct Sample {
     hands: [Option<HandPoints>; 2],
+    index: [Option<Reach>; 2],
     facing: Option<f32>,
 }
 
@@ -56,8 +77,37 @@ fn sample(frame: &Frame) -> Sample {
     };
     Sample {
         hands: hands_in(&body, frame),
+        index: [Part::LeftHand, Part::RightHand].map(|h| reach_vectors(frame, h)),
         facing: (body.facing.is_finite() && body.facing > 0.0).then_some(body.facing),
     }
+}
+
+fn reach_vectors(frame: &Frame, hand: Part) -> Option<Reach> {
+    let mut at = [[0.0f32; 3]; REACH.len()];
+    for (a, &l) in at.iter_mut().zip(&REACH) {
+        let [x, y] = hand_point(frame, hand, l)?;
+        let z = frame.landmark(hand, l)?[2];
+        if !z.is_finite() {
+            return None;
+        }
+        *a = [x, y, z];
+    }
+    let from_wrist = |p: [f32; 3]| std::array::from_fn(|k| p[k] - at[0][k]);
+    Some([from_wrist(at[1]), from_wrist(at[2])])
+}
+
+/// Fingertip distance over knuckle distance from the wrist; `None` for a knuckle on the wrist.
+fn reach_ratio(r: &Reach) -> Option<f32> {
+    let norm = |v: [f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let knuckle = norm(r[0]);
+    (knuckle.is_finite() && knuckle > 1e-6).then(|| norm(r[1]) / knuckle)
+}
+
+/// How far `hand`'s index fingertip reaches from the wrist in this one frame, in knuckle distances
+/// (module docs): about 1.9 straight, under 1 curled into a fist; `None` for a hand not detected, a
+/// landmark outside the picture or a knuckle on the wrist.
+pub fn index_reach(frame: &Frame, hand: Part) -> Option<f32> {
+    reach_ratio(&reach_vectors(frame, hand)?)
 }
 
 /// Each hand's landmarks placed in `body` (left, right); `None` for a hand not detected.
@@ -154,6 +204,22 @@ impl HoldRing {
             }
             at
         });
+        let index_reach = raised.and_then(|(_, h)| {
+            // The knuckle and the fingertip each at its coordinate-wise median position about the
+            // wrist over the frames: the detectors' jitter averages down before the ratio is taken.
+            let mut r: Reach = [[0.0; 3]; 2];
+            for (p, point) in r.iter_mut().enumerate() {
+                for (k, c) in point.iter_mut().enumerate() {
+                    scratch.clear();
+                    scratch.extend(recent(HOLD_FRAMES).filter_map(|s| s.index[h].map(|v| v[p][k])));
+                    if scratch.is_empty() {
+                        return None;
+                    }
+                    *c = median(scratch);
+                }
+            }
+            reach_ratio(&r)
+        });
         let hand_motion = raised.map(|(_, h)| {
             // Each fingertip relative to the wrist: the hand's own shape and orientation, whatever the
             // wrist does (and whatever the pose model's shoulders do, which would add their noise).
@@ -189,130 +255,10 @@ impl HoldRing {
             hand_motion,
             turn,
             tip,
+            index_reach,
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::keypoints::Layout;
-    use crate::keypoints::layout::pose;
-    use crate::keypoints::normalise::ASPECT;
-
-    /// A diver facing the camera (`facing` scales her shoulder width: 1 square on, small side-on), her
-    /// right hand raised at `wrist` (body lengths from the shoulder midpoint, y down) with its fingers
-    /// turned `angle` radians from straight up, the left hand hanging; seen through a camera that
-    /// shifts her by `dx`, scales her by `k` and rolls the picture by `roll`.
-    fn diver(wrist: [f32; 2], angle: f32, facing: f32, dx: f32, k: f32, roll: f32) -> Frame {
-        let width = 0.12 * k;
-        let (c, s) = (roll.cos(), roll.sin());
-        let centre = [0.5 + dx, 0.3 * ASPECT];
-        let img = |b: [f32; 2]| {
-            let (x, y) = (b[0] * width, b[1] * width);
-            let (x, y) = (x * c - y * s, x * s + y * c);
-            [centre[0] + x, (centre[1] + y) / ASPECT, 0.0]
-        };
-        let mut p = vec![0.0f32; 99];
-        let mut put = |l: usize, b: [f32; 2]| p[l * 3..l * 3 + 3].copy_from_slice(&img(b));
-        put(pose::LEFT_SHOULDER, [0.5 * facing, 0.0]);
-        put(pose::RIGHT_SHOULDER, [-0.5 * facing, 0.0]);
-        put(pose::LEFT_HIP, [0.3 * facing, 1.3]);
-        put(pose::RIGHT_HIP, [-0.3 * facing, 1.3]);
-        let mut f = Frame::empty(Layout::Holistic);
-        f.set_part(Part::Pose, &p);
-        let hand = |at: [f32; 2], angle: f32| -> Vec<f32> {
-            let (c, s) = (angle.cos(), angle.sin());
-            (0..21)
-                .flat_map(|l| {
-                    // Landmark l lies along its finger, fingers fanned a little; 0 is the wrist.
-                    let (len, fan) = if l == 0 {
-                        (0.0, 0.0)
-                    } else {
-                        (0.3 + 0.05 * (l % 4) as f32, (l / 4) as f32 * 0.1 - 0.2)
-                    };
-                    let (u, v) = (fan * len, -len);
-                    img([at[0] + u * c - v * s, at[1] + u * s + v * c])
-                })
-                .collect()
-        };
-        f.set_part(Part::RightHand, &hand(wrist, angle));
-        f.set_part(Part::LeftHand, &hand([0.6, 1.5], 0.0));
-        f
-    }
-
-    fn measured(frames: impl Iterator<Item = Frame>) -> Stillness {
-        let mut r = HoldRing::new(60);
-        for f in frames {
-            r.push(&f);
-        }
-        r.measure()
-    }
-
-    #[test]
-    fn a_held_hand_is_still_whatever_the_camera_does() {
-        let s = measured((0..60).map(|i| {
-            let t = i as f32 / 60.0;
-            diver(
-                [-0.6, 0.3],
-                0.1,
-                1.0,
-                0.2 * t,
-                1.0 + 0.8 * t,
-                0.4 * (6.0 * t).sin(),
-            )
-        }));
-        assert!(s.hand_motion.unwrap() < 1e-3, "{s:?}");
-        assert!(s.turn < 1.01, "{s:?}");
-        // The raised (right) hand's index tip, 0.3 along its finger turned 0.1 rad from straight up,
-        // stays where it is against the body: at the shoulder line, 0.57 to the side.
-        let tip = s.tip.unwrap();
-        let want = [-0.6 + 0.3 * 0.1f32.sin(), 0.3 - 0.3 * 0.1f32.cos()];
-        assert!(
-            (tip[0] - want[0]).abs() < 1e-3 && (tip[1] - want[1]).abs() < 1e-3,
-            "{tip:?} against {want:?}"
-        );
-    }
-
-    #[test]
-    fn a_waving_hand_moves_and_the_raised_hand_is_the_one_measured() {
-        // Fingers (0.3-0.45 body lengths: a 19 cm hand) swung +-0.8 rad about the wrist at 2 Hz; the
-        // hanging left hand stays still. It reads about 0.09-0.1: a third of a second holds two thirds
-        // of a swing, and the medians measure the typical spread, not the extremes. That is below the
-        // built-in `static_max_hold_motion` (0.15), which detection noise on held signs forces
-        // (docs/arbiter.md, "Turn and hold rules, measured"): a wave about the wrist alone is not caught.
-        let s = measured((0..60).map(|i| {
-            let a = 0.8 * (std::f32::consts::TAU * 2.0 * i as f32 / 30.0).sin();
-            diver([-0.6, 0.3], a, 1.0, 0.0, 1.0, 0.0)
-        }));
-        let m = s.hand_motion.unwrap();
-        assert!((0.07..0.13).contains(&m), "{s:?}");
-    }
-
-    #[test]
-    fn a_few_wild_frames_are_no_movement() {
-        // A held hand with two frames of the last ten thrown across the picture (a left/right swap).
-        let s = measured((0..60).map(|i| {
-            let angle = if i % 10 == 3 || i % 10 == 7 { 2.5 } else { 0.1 };
-            diver([-0.6, 0.3], angle, 1.0, 0.0, 1.0, 0.0)
-        }));
-        assert!(s.hand_motion.unwrap() < 1e-3, "{s:?}");
-    }
-
-    #[test]
-    fn turning_side_on_is_a_turn_and_a_missing_hand_is_no_evidence() {
-        let s =
-            measured((0..60).map(|i| diver([-0.6, 0.3], 0.1, 1.0 - 0.85 * i as f32 / 60.0, 0.0, 1.0, 0.0)));
-        assert!(s.turn > 3.0, "{s:?}");
-        let mut r = HoldRing::new(60);
-        for i in 0..60 {
-            let mut f = diver([-0.6, 0.3], i as f32, 1.0, 0.0, 1.0, 0.0);
-            f.clear_part(Part::RightHand);
-            f.clear_part(Part::LeftHand);
-            r.push(&f);
-        }
-        assert_eq!(r.measure().hand_motion, None);
-        r.clear();
-        assert_eq!(r.measure(), Stillness::default());
-    }
-}
+mod tests;

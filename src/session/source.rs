@@ -183,6 +183,7 @@ impl EngineSource {
             "hand_motion": d.hand_motion,
             "turn": d.turn,
             "tip": d.tip,
+            "index_reach": d.index_reach,
         });
         Decided {
             t: d.t,
