@@ -1,6 +1,6 @@
-//! What the hold, turn, place and shape measures (`engine::hold`) read on continuous recordings: one CSV row per
-//! decision step with the engine's decision, what the diver was doing (the generator's spans) and the
-//! measures, for choosing `[gate]` thresholds on validation recordings of the training families. The
+//! What the hold, turn, place and shape measures (`engine::hold`) read on continuous recordings: one CSV
+//! row per decision step with the engine's decision, what the diver was doing (the generator's spans) and
+//! the measures, for choosing `[gate]` thresholds on validation recordings of the training families. The
 //! `sway` and `spread30` columns are a measure tried and not kept (docs/arbiter.md, "Turn and hold
 //! rules, measured"): the raised hand's fingertips about the wrist over 30 frames, smoothed and raw.
 //!

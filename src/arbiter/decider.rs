@@ -38,7 +38,8 @@ pub struct Decision {
     pub stalled: bool,
     /// The fused top gesture when the joint rule held it back (docs/arbiter.md, "Joint rejection").
     pub held_back: Option<Gesture>,
-    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`; `arbiter::gate`).
+    /// The rule `held_back` failed (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`;
+    /// `arbiter::gate`).
     pub held_by: Option<&'static str>,
     /// Body-centred wrist motion over the window (body lengths, `engine::motion`).
     pub motion: f32,

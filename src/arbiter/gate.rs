@@ -69,7 +69,8 @@ impl Gate {
         self.refusal(c, j).is_none()
     }
 
-    /// The rule class `c` fails (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`), if any.
+    /// The rule class `c` fails (`sttr`, `motion`, `mlp`, `veto`, `turn`, `hold`, `place`, `shape`), if
+    /// any.
     pub fn refusal(&self, c: usize, j: &Joint) -> Option<&'static str> {
         if c == NONE {
             return None;

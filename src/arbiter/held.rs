@@ -1,5 +1,6 @@
-//! The hold, turn, place and shape rules of the joint rejection (docs/arbiter.md, "Joint rejection", rules 5 to 8):
-//! a sign is given facing the buddy, and a static sign is a hand held still.
+//! The hold, turn, place and shape rules of the joint rejection (docs/arbiter.md, "Joint rejection",
+//! rules 5 to 8): a sign is given facing the buddy, a static sign is a hand held still, and ME is an open
+//! hand at the chest.
 //!
 //! - **Turn**: every gesture but STOP is held back while the body turns over the window (the ratio of
 //!   its shoulder width to its torso length, as the camera sees it, changes by more than
@@ -13,11 +14,11 @@
 //!   `gate.me_tip_max_below` below it): ME is given at the chest.
 //!
 //! - **Shape**: ME is held back while the raised hand's index finger is curled (its reach from the
-//!   wrist below `gate.me_min_index_reach` knuckle distances): ME points at the chest, or lays the flat hand or the fingertips on it;
-//!   a fist at the chest is "low on air".
+//!   wrist below `gate.me_min_index_reach` knuckle distances): ME points at the chest, or lays the flat
+//!   hand or the fingertips on it; a fist at the chest is "low on air".
 //!
 //! Missing evidence never holds a gesture back: no hand measured (too few frames with a hand) passes
-//! the hold rule, no pose passes the turn rule. The measures are `engine::hold`'s.
+//! the hold and shape rules, no pose passes the turn rule. The measures are `engine::hold`'s.
 
 use crate::config::GateConfig;
 use crate::gesture::{Gesture, Kind};
