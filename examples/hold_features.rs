@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use diverlink::Gesture;
 use diverlink::config::Config;
 use diverlink::engine::Engine;
-use diverlink::engine::hold::{HOLD_LANDMARKS, HandPoints, hand_points, median};
+use diverlink::engine::hold::{HOLD_FRAMES, HOLD_LANDMARKS, HandPoints, hand_points, median, raised_hand};
 use diverlink::recognisers::Bundle;
 use diverlink::synth::{self, Families, SynthOptions};
 use rayon::prelude::*;
@@ -120,19 +120,10 @@ fn main() -> anyhow::Result<()> {
 /// moving averages (white detection noise averaged down, a 1-2 Hz wave or rock kept) and the raw spread.
 fn sway(placed: &[[Option<HandPoints>; 2]]) -> (Option<f32>, Option<f32>) {
     let recent = &placed[placed.len().saturating_sub(30)..];
-    let last10 = &placed[placed.len().saturating_sub(10)..];
-    let mut raised: Option<(f32, usize)> = None;
-    for h in 0..2 {
-        let ys: Vec<f32> = last10.iter().filter_map(|s| s[h].map(|p| p[0][1])).collect();
-        if ys.len() < 5 {
-            continue;
-        }
-        let y = ys.iter().sum::<f32>() / ys.len() as f32;
-        if raised.is_none_or(|(b, _)| y < b) {
-            raised = Some((y, h));
-        }
-    }
-    let Some((_, h)) = raised else { return (None, None) };
+    let last = &placed[placed.len().saturating_sub(HOLD_FRAMES)..];
+    let Some(h) = raised_hand(|| last.iter()) else {
+        return (None, None);
+    };
     let pts: Vec<HandPoints> = recent.iter().filter_map(|s| s[h]).collect();
     if pts.len() < 15 {
         return (None, None);

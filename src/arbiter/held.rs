@@ -56,23 +56,20 @@ pub fn failed_rule(cfg: &GateConfig, kind: Kind, gesture: Gesture, s: &Stillness
     if !stop && cfg.max_turn > 0.0 && s.turn > cfg.max_turn {
         return Some("turn");
     }
-    // ME points at (or lays a hand on) one's own chest: a hand up at the face is at the mask, the nose
-    // or the regulator, one down at the hips rests or swims. `tip[1]` is body lengths below the
-    // shoulder line.
-    if gesture == Gesture::Me
-        && let Some([_, below]) = s.tip
-    {
-        let above_limit = cfg.me_tip_max_above > 0.0 && -below > cfg.me_tip_max_above;
-        let below_limit = cfg.me_tip_max_below > 0.0 && below > cfg.me_tip_max_below;
-        if above_limit || below_limit {
-            return Some("place");
+    // ME points at (or lays an open hand on) one's own chest: a hand up at the face is at the mask, the
+    // nose or the regulator, one down at the hips rests or swims, a fist at the chest is "low on air".
+    // `tip[1]` is body lengths below the shoulder line.
+    if gesture == Gesture::Me {
+        if let Some([_, below]) = s.tip {
+            let above_limit = cfg.me_tip_max_above > 0.0 && -below > cfg.me_tip_max_above;
+            let below_limit = cfg.me_tip_max_below > 0.0 && below > cfg.me_tip_max_below;
+            if above_limit || below_limit {
+                return Some("place");
+            }
         }
-    }
-    if gesture == Gesture::Me
-        && cfg.me_min_index_reach > 0.0
-        && s.index_reach.is_some_and(|o| o < cfg.me_min_index_reach)
-    {
-        return Some("shape");
+        if cfg.me_min_index_reach > 0.0 && s.index_reach.is_some_and(|r| r < cfg.me_min_index_reach) {
+            return Some("shape");
+        }
     }
     let limit = if stop {
         cfg.stop_max_hold_motion

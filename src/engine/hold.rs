@@ -103,13 +103,6 @@ fn reach_ratio(r: &Reach) -> Option<f32> {
     (knuckle.is_finite() && knuckle > 1e-6).then(|| norm(r[1]) / knuckle)
 }
 
-/// How far `hand`'s index fingertip reaches from the wrist in this one frame, in knuckle distances
-/// (module docs): about 1.9 straight, under 1 curled into a fist; `None` for a hand not detected, a
-/// landmark outside the picture or a knuckle on the wrist.
-pub fn index_reach(frame: &Frame, hand: Part) -> Option<f32> {
-    reach_ratio(&reach_vectors(frame, hand)?)
-}
-
 /// Each hand's landmarks placed in `body` (left, right); `None` for a hand not detected.
 fn hands_in(body: &BodyFrame, frame: &Frame) -> [Option<HandPoints>; 2] {
     let hand = |part: Part| {
@@ -138,6 +131,35 @@ pub fn median(v: &mut [f32]) -> f32 {
     } else {
         (v[n / 2 - 1] + v[n / 2]) / 2.0
     }
+}
+
+/// Median of `values`, collected into `scratch` (no allocation within its capacity); `None` for none.
+fn median_of(scratch: &mut Vec<f32>, values: impl Iterator<Item = f32>) -> Option<f32> {
+    scratch.clear();
+    scratch.extend(values);
+    (!scratch.is_empty()).then(|| median(scratch))
+}
+
+/// Which hand (0 left, 1 right) is the raised one over the frames `recent` yields (each frame's
+/// [`hand_points`]): of the hands placed in at least [`MIN_HELD_FRAMES`] of them, the one whose wrist
+/// is highest against the body on average. `None` when neither hand is.
+pub fn raised_hand<'a, I>(recent: impl Fn() -> I) -> Option<usize>
+where
+    I: Iterator<Item = &'a [Option<HandPoints>; 2]>,
+{
+    let mut raised: Option<(f32, usize)> = None;
+    for h in 0..2 {
+        let placed = recent().filter_map(|s| s[h]);
+        let (n, y) = placed.fold((0usize, 0.0f32), |(n, y), p| (n + 1, y + p[0][1]));
+        if n < MIN_HELD_FRAMES {
+            continue;
+        }
+        let y = y / n as f32;
+        if raised.is_none_or(|(best, _)| y < best) {
+            raised = Some((y, h));
+        }
+    }
+    raised.map(|(_, h)| h)
 }
 
 /// The window's hand samples, oldest first, beside its frame ring (same capacity, same resets). Neither
@@ -183,44 +205,32 @@ impl HoldRing {
         let (slots, head, filled) = (&self.slots[..], self.head, self.filled);
         let recent = |n| Self::recent(slots, head, filled, n);
         let scratch = &mut self.scratch;
-        let mut raised: Option<(f32, usize)> = None;
-        for h in 0..2 {
-            let placed = recent(HOLD_FRAMES).filter_map(|s| s.hands[h]);
-            let (n, y) = placed.fold((0usize, 0.0f32), |(n, y), p| (n + 1, y + p[0][1]));
-            if n < MIN_HELD_FRAMES {
-                continue;
-            }
-            let y = y / n as f32;
-            if raised.is_none_or(|(best, _)| y < best) {
-                raised = Some((y, h));
-            }
-        }
-        let tip = raised.map(|(_, h)| {
+        let raised = raised_hand(|| recent(HOLD_FRAMES).map(|s| &s.hands));
+        let tip = raised.and_then(|h| {
             let mut at = [0.0f32; 2];
             for (a, axis) in at.iter_mut().zip(0..2) {
-                scratch.clear();
-                scratch.extend(recent(HOLD_FRAMES).filter_map(|s| s.hands[h].map(|p| p[INDEX_TIP][axis])));
-                *a = median(scratch);
+                *a = median_of(
+                    scratch,
+                    recent(HOLD_FRAMES).filter_map(|s| s.hands[h].map(|p| p[INDEX_TIP][axis])),
+                )?;
             }
-            at
+            Some(at)
         });
-        let index_reach = raised.and_then(|(_, h)| {
+        let index_reach = raised.and_then(|h| {
             // The knuckle and the fingertip each at its coordinate-wise median position about the
             // wrist over the frames: the detectors' jitter averages down before the ratio is taken.
             let mut r: Reach = [[0.0; 3]; 2];
             for (p, point) in r.iter_mut().enumerate() {
                 for (k, c) in point.iter_mut().enumerate() {
-                    scratch.clear();
-                    scratch.extend(recent(HOLD_FRAMES).filter_map(|s| s.index[h].map(|v| v[p][k])));
-                    if scratch.is_empty() {
-                        return None;
-                    }
-                    *c = median(scratch);
+                    *c = median_of(
+                        scratch,
+                        recent(HOLD_FRAMES).filter_map(|s| s.index[h].map(|v| v[p][k])),
+                    )?;
                 }
             }
             reach_ratio(&r)
         });
-        let hand_motion = raised.map(|(_, h)| {
+        let hand_motion = raised.and_then(|h| {
             // Each fingertip relative to the wrist: the hand's own shape and orientation, whatever the
             // wrist does (and whatever the pose model's shoulders do, which would add their noise).
             let tip = |p: &HandPoints, l: usize, axis: usize| p[l][axis] - p[0][axis];
@@ -228,19 +238,17 @@ impl HoldRing {
             for l in 1..HOLD_LANDMARKS.len() {
                 let mut centre = [0.0f32; 2];
                 for (c, axis) in centre.iter_mut().zip(0..2) {
-                    scratch.clear();
-                    scratch.extend(recent(HOLD_FRAMES).filter_map(|s| s.hands[h].map(|p| tip(&p, l, axis))));
-                    *c = median(scratch);
+                    *c = median_of(
+                        scratch,
+                        recent(HOLD_FRAMES).filter_map(|s| s.hands[h].map(|p| tip(&p, l, axis))),
+                    )?;
                 }
-                scratch.clear();
-                scratch.extend(
-                    recent(HOLD_FRAMES)
-                        .filter_map(|s| s.hands[h])
-                        .map(|p| (tip(&p, l, 0) - centre[0]).hypot(tip(&p, l, 1) - centre[1])),
-                );
-                sum += median(scratch);
+                let spread = recent(HOLD_FRAMES)
+                    .filter_map(|s| s.hands[h])
+                    .map(|p| (tip(&p, l, 0) - centre[0]).hypot(tip(&p, l, 1) - centre[1]));
+                sum += median_of(scratch, spread)?;
             }
-            sum / (HOLD_LANDMARKS.len() - 1) as f32
+            Some(sum / (HOLD_LANDMARKS.len() - 1) as f32)
         });
         scratch.clear();
         scratch.extend(recent(filled).filter_map(|s| s.facing));

@@ -1,4 +1,9 @@
 use super::*;
+
+/// The index reach of one frame alone (what the step's median shape smooths).
+fn index_reach(frame: &Frame, hand: Part) -> Option<f32> {
+    reach_ratio(&reach_vectors(frame, hand)?)
+}
 use crate::keypoints::Layout;
 use crate::keypoints::layout::pose;
 use crate::keypoints::normalise::ASPECT;
