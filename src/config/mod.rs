@@ -327,14 +327,18 @@ impl Default for StreamConfig {
 // confidence and coverage powers, hold 4, margin 0.2) fired 29 times as often in idle time. The policy
 // stays the patient one (0.6, 12 steps) that the shipped engine.toml had before its own was tuned for its
 // bundle (0.8, 4 steps): for a bundle never tuned, trained on clips alone, the shorter showing bought
-// latency on validation recordings but no quiet (docs/arbiter.md, "Built-in defaults").
+// latency on validation recordings but no quiet (docs/arbiter.md, "Built-in defaults"). The ST-TR's share
+// of the dynamic classes is 0.7, not the 0.3 of before the joint rejection: with the gate asking every
+// dynamic sign for the ST-TR's first rank and a moving arm, the MLP's one-frame view no longer has to
+// hold the ST-TR back, and at 0.3 it outvoted a window the ST-TR had right (FOLLOW_ME read as RIGHT or
+// ME from single frames); measured in docs/arbiter.md, "The ST-TR's share of dynamic signs".
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
             method: FusionMethod::KindAware,
             confidence: ConfidenceMeasure::MaxProb,
             sttr_weight_static: 0.1,
-            sttr_weight_dynamic: 0.3,
+            sttr_weight_dynamic: 0.7,
             confidence_power: 0.0,
             coverage_power: 0.0,
             mlp_span: 5,
