@@ -99,9 +99,6 @@ fn main() -> anyhow::Result<()> {
                 let (smooth, raw) = sway(&placed[..=f]);
                 row.push(smooth.map_or("".into(), |m| format!("{m:.4}")));
                 row.push(raw.map_or("".into(), |m| format!("{m:.4}")));
-                for a in [0.05f32, 0.08, 0.12, 0.16] {
-                    row.push(swings(&placed[..=f], a).map_or("".into(), |n| n.to_string()));
-                }
                 rows.push(row);
             }
             Ok(rows.into_iter().map(|r| r.join(",")).collect())
@@ -111,7 +108,7 @@ fn main() -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(&out)?);
     writeln!(
         w,
-        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,index_reach,sway,spread30,sw05,sw08,sw12,sw16"
+        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,index_reach,sway,spread30"
     )?;
     for r in rows {
         writeln!(w, "{r}")?;
@@ -158,53 +155,4 @@ fn sway(placed: &[[Option<HandPoints>; 2]]) -> (Option<f32>, Option<f32>) {
     }
     let tips = (HOLD_LANDMARKS.len() - 1) as f32;
     (Some(smooth / tips), Some(raw / tips))
-}
-
-/// Side-to-side reversals of the raised hand's middle fingertip (body frame x, 3-frame median) over the
-/// last 30 frames, each after a travel of at least `min` body lengths.
-fn swings(placed: &[[Option<HandPoints>; 2]], min: f32) -> Option<u32> {
-    let recent = &placed[placed.len().saturating_sub(30)..];
-    let last = &placed[placed.len().saturating_sub(HOLD_FRAMES)..];
-    let h = raised_hand(|| last.iter())?;
-    let xs: Vec<f32> = recent.iter().filter_map(|s| s[h]).map(|p| p[3][0]).collect();
-    if xs.len() < 15 {
-        return None;
-    }
-    let sm: Vec<f32> = xs
-        .windows(3)
-        .map(|w| {
-            let mut v = [w[0], w[1], w[2]];
-            median(&mut v)
-        })
-        .collect();
-    let (mut lo, mut hi, mut dir, mut n) = (sm[0], sm[0], 0i8, 0u32);
-    for &x in &sm[1..] {
-        match dir {
-            1 if x > hi => hi = x,
-            1 if x <= hi - min => {
-                n += 1;
-                dir = -1;
-                lo = x;
-            }
-            -1 if x < lo => lo = x,
-            -1 if x >= lo + min => {
-                n += 1;
-                dir = 1;
-                hi = x;
-            }
-            0 => {
-                lo = lo.min(x);
-                hi = hi.max(x);
-                if x >= lo + min {
-                    dir = 1;
-                    hi = x;
-                } else if x <= hi - min {
-                    dir = -1;
-                    lo = x;
-                }
-            }
-            _ => {}
-        }
-    }
-    Some(n)
 }

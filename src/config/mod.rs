@@ -331,7 +331,11 @@ impl Default for StreamConfig {
 // of the dynamic classes is 0.7, not the 0.3 of before the joint rejection: with the gate asking every
 // dynamic sign for the ST-TR's first rank and a moving arm, the MLP's one-frame view no longer has to
 // hold the ST-TR back, and at 0.3 it outvoted a window the ST-TR had right (FOLLOW_ME read as RIGHT or
-// ME from single frames); measured in docs/arbiter.md, "The ST-TR's share of dynamic signs".
+// ME from single frames); measured in docs/arbiter.md, "The ST-TR's share of dynamic signs". The MLP
+// is pooled over 15 frames, not the shipped bundle's 5: an MLP trained on a few divers' clips alone
+// names the wrong hand shape in a third of a held sign's frames (OKAY's ring read as STOP's flat hand),
+// and five frames of it fired STOP inside OKAY; the shipped bundle's MLP, trained on many divers, lost
+// signs at 15 (docs/arbiter.md, "The MLP's span for a bundle trained on clips alone").
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
@@ -341,7 +345,7 @@ impl Default for FusionConfig {
             sttr_weight_dynamic: 0.7,
             confidence_power: 0.0,
             coverage_power: 0.0,
-            mlp_span: 5,
+            mlp_span: 15,
             mlp_min_usable: 3,
             mlp_pool: Pool::Mean,
         }
