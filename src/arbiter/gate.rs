@@ -234,17 +234,14 @@ mod tests {
             stillness: Stillness {
                 hand_motion: Some(0.02),
                 turn: 1.1,
-                tip: None,
-                index_reach: None,
+                ..Stillness::default()
             },
         };
         assert_eq!(g.refusal(me, &held), None);
         let waving = Joint {
             stillness: Stillness {
                 hand_motion: Some(0.5),
-                turn: 1.1,
-                tip: None,
-                index_reach: None,
+                ..held.stillness
             },
             ..held
         };
@@ -252,10 +249,8 @@ mod tests {
         assert_eq!(g.apply(&waving, &mut q), Some((Gesture::Me, "hold")));
         let turning = Joint {
             stillness: Stillness {
-                hand_motion: Some(0.02),
                 turn: 8.0,
-                tip: None,
-                index_reach: None,
+                ..held.stillness
             },
             ..held
         };

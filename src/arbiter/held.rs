@@ -101,15 +101,12 @@ mod tests {
     };
     const WAVING: Stillness = Stillness {
         hand_motion: Some(0.4),
-        turn: 1.1,
-        tip: None,
-        index_reach: None,
+        ..HELD
     };
     const SWIMMING: Stillness = Stillness {
         hand_motion: Some(0.05),
         turn: 6.0,
-        tip: None,
-        index_reach: None,
+        ..HELD
     };
 
     #[test]

@@ -1,12 +1,12 @@
 use super::*;
+use crate::keypoints::Layout;
+use crate::keypoints::layout::pose;
+use crate::keypoints::normalise::ASPECT;
 
 /// The index reach of one frame alone (what the step's median shape smooths).
 fn index_reach(frame: &Frame, hand: Part) -> Option<f32> {
     reach_ratio(&reach_vectors(frame, hand)?)
 }
-use crate::keypoints::Layout;
-use crate::keypoints::layout::pose;
-use crate::keypoints::normalise::ASPECT;
 
 /// A diver facing the camera (`facing` scales her shoulder width: 1 square on, small side-on), her
 /// right hand raised at `wrist` (body lengths from the shoulder midpoint, y down) with its fingers
