@@ -96,6 +96,7 @@ fn main() -> anyhow::Result<()> {
                 row.push(tip(0));
                 row.push(tip(1));
                 row.push(d.index_reach.map_or("".into(), |o| format!("{o:.3}")));
+                row.push(d.highest_tip.map_or("".into(), |o| format!("{o:.3}")));
                 let (smooth, raw) = sway(&placed[..=f]);
                 row.push(smooth.map_or("".into(), |m| format!("{m:.4}")));
                 row.push(raw.map_or("".into(), |m| format!("{m:.4}")));
@@ -108,7 +109,7 @@ fn main() -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(&out)?);
     writeln!(
         w,
-        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,index_reach,sway,spread30"
+        "rec,frame,label,kind,action,gesture,fired,held,sttr,sttr_p,mlp,mlp_p,motion,hand,turn,held_by,tip_x,tip_y,index_reach,highest_tip,sway,spread30"
     )?;
     for r in rows {
         writeln!(w, "{r}")?;

@@ -54,6 +54,9 @@ pub struct Decision {
     /// How far the raised hand's index fingertip reaches from the wrist, in knuckle distances
     /// (`engine::hold`); `None`: no hand in enough recent frames.
     pub index_reach: Option<f32>,
+    /// The highest either hand's index fingertip came over the last third of a second (body lengths
+    /// below the shoulder line, `engine::hold`); `None`: not both hands in enough recent frames.
+    pub highest_tip: Option<f32>,
 }
 
 /// Per-clip probabilities over `Gesture::ALL` (11-class models give `None` zero).
@@ -303,6 +306,7 @@ impl Decider {
             turn: input.stillness.turn,
             tip: input.stillness.tip,
             index_reach: input.stillness.index_reach,
+            highest_tip: input.stillness.highest_tip,
         }
     }
 
@@ -327,6 +331,7 @@ impl Decider {
             turn: 1.0,
             tip: None,
             index_reach: None,
+            highest_tip: None,
         }
     }
 

@@ -9,10 +9,12 @@
 //!   classes together above `static_sttr_veto`).
 //! - Every gesture but STOP needs a body that keeps facing the camera, and a static one a hand held
 //!   still (`arbiter::held`: the turn and hold rules).
-//! - **STOP** is exempt from everything but `gate.stop_max_hold_motion` (off by default): it keeps the
-//!   fast, level-triggered path of the policy, so that nothing here can make the safety command harder
-//!   to give than `config::check_chain` proves it is; with that limit set, a STOP is held back only
-//!   while the raised hand moves (a wave), never while it is held still.
+//! - **STOP** is exempt from everything but `gate.stop_tip_max_below` (both hands seen and down at the
+//!   hips: no hand is raised) and `gate.stop_max_hold_motion` (off by default): it keeps the fast,
+//!   level-triggered path of the policy, so that nothing here can make the safety command harder to
+//!   give than `config::check_chain` proves it is; a raised hand is never held back by the first, and
+//!   with the second set, a STOP is held back only while the raised hand moves (a wave), never while it
+//!   is held still.
 //!
 //! A gesture that fails is *held back*: its fused probability is set to 0 before the policy sees the
 //! distribution, so it can neither become a candidate nor keep an active gesture engaged, and no other
@@ -255,7 +257,7 @@ mod tests {
             ..held
         };
         assert_eq!(g.refusal(me, &turning), Some("turn"));
-        // STOP with its built-in config: never held back, whatever the hand or the body does.
+        // STOP with its built-in config: never held back, however the hand moves or the body turns.
         let stop = Gesture::Stop.index();
         for j in [held, waving, turning] {
             assert_eq!(g.refusal(stop, &j), None);
@@ -263,7 +265,30 @@ mod tests {
     }
 
     #[test]
-    fn stop_is_never_held_back() {
+    fn stop_is_held_back_only_with_both_hands_at_the_hips() {
+        let g = gate();
+        let stop = Gesture::Stop.index();
+        let at = |highest_tip: Option<f32>| Joint {
+            sttr: None,
+            mlp: None,
+            motion: 0.0,
+            stillness: Stillness {
+                highest_tip,
+                ..Stillness::default()
+            },
+        };
+        // Both hands hanging (the highest fingertip well below the hips): STOP is held back, and the
+        // decision says so. A hand up at the chest, or not both hands seen: it passes.
+        let mut q = peaked(Gesture::Stop, 0.8);
+        assert_eq!(g.apply(&at(Some(1.7)), &mut q), Some((Gesture::Stop, "place")));
+        assert_eq!(q[stop], 0.0);
+        for tip in [Some(0.6), None] {
+            assert_eq!(g.refusal(stop, &at(tip)), None, "{tip:?}");
+        }
+    }
+
+    #[test]
+    fn stop_is_never_held_back_by_the_recognisers() {
         let g = gate();
         let idle = peaked(Gesture::None, 0.999);
         let j = Joint {
@@ -289,13 +314,18 @@ mod tests {
         c.gate.max_turn = 0.0;
         c.gate.static_max_hold_motion = 0.0;
         c.gate.stop_max_hold_motion = 0.0;
+        c.gate.stop_tip_max_below = 0.0;
         let g = Gate::new(&c.gate, &c.resolve().unwrap().kinds);
         let idle = peaked(Gesture::None, 0.999);
         let j = Joint {
             sttr: Some(&idle),
             mlp: None,
             motion: 0.0,
-            stillness: Stillness::default(),
+            // Both hands at the hips: only STOP's place rule would hold anything back.
+            stillness: Stillness {
+                highest_tip: Some(1.7),
+                ..Stillness::default()
+            },
         };
         for c in Gesture::SDG11 {
             assert!(g.allows(c.index(), &j), "{c}");

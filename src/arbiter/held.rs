@@ -1,6 +1,6 @@
 //! The hold, turn, place and shape rules of the joint rejection (docs/arbiter.md, "Joint rejection",
-//! rules 5 to 8): a sign is given facing the buddy, a static sign is a hand held still, and ME is an open
-//! hand at the chest.
+//! rules 5 to 8): a sign is given facing the buddy, a static sign is a hand held still, STOP is a
+//! raised hand and ME is an open hand at the chest.
 //!
 //! - **Turn**: every gesture but STOP is held back while the body turns over the window (the ratio of
 //!   its shoulder width to its torso length, as the camera sees it, changes by more than
@@ -12,13 +12,17 @@
 //! - **Place**: ME is held back while the raised hand's index fingertip is up at the face (more than
 //!   `gate.me_tip_max_above` above the shoulder line) or down at the hips (more than
 //!   `gate.me_tip_max_below` below it): ME is given at the chest.
+//!   STOP is held back while both hands are down at the hips (neither index fingertip came higher than
+//!   `gate.stop_tip_max_below` below the shoulder line over the last third of a second): STOP is a
+//!   raised hand; hands that hang, rest or swim are not.
 //!
 //! - **Shape**: ME is held back while the raised hand's index finger is curled (its reach from the
 //!   wrist below `gate.me_min_index_reach` knuckle distances): ME points at the chest, or lays the flat
 //!   hand or the fingertips on it; a fist at the chest is "low on air".
 //!
 //! Missing evidence never holds a gesture back: no hand measured (too few frames with a hand) passes
-//! the hold and shape rules, no pose passes the turn rule. The measures are `engine::hold`'s.
+//! the hold, place and shape rules (STOP's place rule needs both hands measured), no pose passes the
+//! turn rule. The measures are `engine::hold`'s.
 
 use crate::config::GateConfig;
 use crate::gesture::{Gesture, Kind};
@@ -37,6 +41,10 @@ pub struct Stillness {
     /// 1.9 straight, under 1 in a fist; median over the last third of a second); `None` without a hand
     /// in enough recent frames.
     pub index_reach: Option<f32>,
+    /// The highest either hand's index fingertip came over the last third of a second, body lengths
+    /// below the shoulder line; `None` unless both hands were detected in enough recent frames (with
+    /// one, the other may be the signing hand, unseen).
+    pub highest_tip: Option<f32>,
 }
 
 impl Default for Stillness {
@@ -46,6 +54,7 @@ impl Default for Stillness {
             turn: 1.0,
             tip: None,
             index_reach: None,
+            highest_tip: None,
         }
     }
 }
@@ -70,6 +79,10 @@ pub fn failed_rule(cfg: &GateConfig, kind: Kind, gesture: Gesture, s: &Stillness
         if cfg.me_min_index_reach > 0.0 && s.index_reach.is_some_and(|r| r < cfg.me_min_index_reach) {
             return Some("shape");
         }
+    }
+    // STOP is a raised hand: both hands down at the hips hang, rest or swim.
+    if stop && cfg.stop_tip_max_below > 0.0 && s.highest_tip.is_some_and(|b| b > cfg.stop_tip_max_below) {
+        return Some("place");
     }
     let limit = if stop {
         cfg.stop_max_hold_motion
@@ -98,6 +111,7 @@ mod tests {
         turn: 1.1,
         tip: None,
         index_reach: None,
+        highest_tip: None,
     };
     const WAVING: Stillness = Stillness {
         hand_motion: Some(0.4),
@@ -223,6 +237,38 @@ mod tests {
             failed_rule(&c, Kind::Static, Gesture::Stop, &WAVING),
             Some("hold")
         );
+    }
+
+    #[test]
+    fn stop_is_a_raised_hand() {
+        let c = GateConfig {
+            stop_tip_max_below: 1.5,
+            ..cfg()
+        };
+        let at = |below: f32| Stillness {
+            highest_tip: Some(below),
+            ..HELD
+        };
+        let stop = |c: &GateConfig, s: &Stillness| failed_rule(c, Kind::Static, Gesture::Stop, s);
+        // A hand up at the face, at the shoulder, at the belly: STOP. Both hanging at the hips: held back.
+        for below in [-0.4, 0.0, 0.9] {
+            assert_eq!(stop(&c, &at(below)), None, "{below}");
+        }
+        assert_eq!(stop(&c, &at(1.7)), Some("place"));
+        // Not both hands measured (the other may be the signing hand, lost for a few frames) is no
+        // evidence, whatever the one hand seen does; and 0 turns the rule off.
+        let one = Stillness {
+            tip: Some([0.2, 1.7]),
+            ..HELD
+        };
+        assert_eq!(stop(&c, &one), None);
+        let off = GateConfig {
+            stop_tip_max_below: 0.0,
+            ..c
+        };
+        assert_eq!(stop(&off, &at(1.7)), None);
+        // The limit is STOP's: a static sign other than ME is given wherever the diver holds it.
+        assert_eq!(failed_rule(&c, Kind::Static, Gesture::Okay, &at(1.7)), None);
     }
 
     #[test]

@@ -202,8 +202,9 @@ pub struct FusionConfig {
 }
 
 /// What the two recognisers must show together before a gesture other than STOP may become a
-/// candidate, besides its fused probability (docs/arbiter.md, "Joint rejection"). A gesture that fails
-/// is held back: its fused probability is set to 0 before the policy sees it.
+/// candidate, besides its fused probability, and the two places STOP is held back: both hands at the
+/// hips and (opt in) a moving hand (docs/arbiter.md, "Joint rejection"). A gesture that fails is held
+/// back: its fused probability is set to 0 before the policy sees it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GateConfig {
@@ -247,6 +248,11 @@ pub struct GateConfig {
     /// wrist, in knuckle distances (`engine::hold`: about 1.9 straight, under 1 in a fist): ME points at
     /// the chest or lays an open hand on it, a fist at the chest is "low on air". 0 turns it off.
     pub me_min_index_reach: f32,
+    /// STOP is held back while both hands are measured and neither index fingertip came higher than
+    /// this below the shoulder line over the last third of a second (body lengths, `engine::hold`; the
+    /// hips are about 1 below it): STOP is a raised hand, hands down at the hips hang, rest or swim.
+    /// 0 turns it off.
+    pub stop_tip_max_below: f32,
 }
 
 /// Decision thresholds for one class.
@@ -367,6 +373,7 @@ impl Default for GateConfig {
             me_tip_max_above: 0.3,
             me_tip_max_below: 1.15,
             me_min_index_reach: 1.2,
+            stop_tip_max_below: 1.3,
         }
     }
 }

@@ -139,6 +139,7 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     check("gate.me_tip_max_above", g.me_tip_max_above, 0.0, 10.0)?;
     check("gate.me_tip_max_below", g.me_tip_max_below, 0.0, 10.0)?;
     check("gate.me_min_index_reach", g.me_min_index_reach, 0.0, 10.0)?;
+    check("gate.stop_tip_max_below", g.stop_tip_max_below, 0.0, 10.0)?;
 
     check_policy("policy.default", &c.policy.default)?;
     let mut policy = [c.policy.default; Gesture::COUNT];

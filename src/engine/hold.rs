@@ -14,6 +14,11 @@
 //! that of the *raised* hand: of the hands detected in at least [`MIN_HELD_FRAMES`] of those frames, the
 //! one whose wrist is highest against the body (a sign is given with the hand up, the other hangs or
 //! rests).
+//! Whether any hand is up is known only when both are measured: with one, the other may be the signing
+//! hand, lost to the detector for a few frames. So the step also reads the *highest tip*: the highest
+//! either hand's index fingertip came over the same frames, and only when both hands are measured. Not
+//! a median: it serves STOP's place rule, which must let STOP through as soon as a hand comes up (a
+//! median lags the hand by half the frames), and a wild frame can only let a STOP through.
 //!
 //! A sign is given to a buddy or the camera: the diver faces it. Swimming turns the body side-on and
 //! prone, which changes the ratio of the shoulder width to the torso length the camera sees
@@ -206,6 +211,14 @@ impl HoldRing {
         let recent = |n| Self::recent(slots, head, filled, n);
         let scratch = &mut self.scratch;
         let raised = raised_hand(|| recent(HOLD_FRAMES).map(|s| &s.hands));
+        // The highest either index fingertip came over the frames, known only when both hands are
+        // measured (module docs).
+        let both =
+            (0..2).all(|h| recent(HOLD_FRAMES).filter(|s| s.hands[h].is_some()).count() >= MIN_HELD_FRAMES);
+        let highest_tip = recent(HOLD_FRAMES)
+            .flat_map(|s| s.hands.iter().flatten().map(|p| p[INDEX_TIP][1]))
+            .reduce(f32::min)
+            .filter(|_| both);
         let tip = raised.and_then(|h| {
             let mut at = [0.0f32; 2];
             for (a, axis) in at.iter_mut().zip(0..2) {
@@ -264,6 +277,7 @@ impl HoldRing {
             turn,
             tip,
             index_reach,
+            highest_tip,
         }
     }
 }

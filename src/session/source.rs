@@ -184,6 +184,7 @@ impl EngineSource {
             "turn": d.turn,
             "tip": d.tip,
             "index_reach": d.index_reach,
+            "highest_tip": d.highest_tip,
         });
         Decided {
             t: d.t,

@@ -237,3 +237,31 @@ fn turning_side_on_is_a_turn_and_a_missing_hand_is_no_evidence() {
     r.clear();
     assert_eq!(r.measure(), Stillness::default());
 }
+
+#[test]
+fn the_highest_tip_needs_both_hands_measured() {
+    // Both hands throughout: the raised right hand's tip is the higher one. Then the raised hand lost
+    // for the last 6 of 10 frames (seen in 4, under the 5 needed): the hanging left hand alone is
+    // measured, and the higher tip is unknown rather than the hanging hand's.
+    let mut r = HoldRing::new(60);
+    for _ in 0..60 {
+        r.push(&diver([-0.6, 0.3], 0.1, 1.0, 0.0, 1.0, 0.0));
+    }
+    let both = r.measure();
+    let higher = both.highest_tip.unwrap();
+    assert!(
+        higher < 0.5 && (higher - both.tip.unwrap()[1]).abs() < 1e-6,
+        "{both:?}"
+    );
+    for _ in 0..6 {
+        let mut f = diver([-0.6, 0.3], 0.1, 1.0, 0.0, 1.0, 0.0);
+        f.clear_part(Part::RightHand);
+        r.push(&f);
+    }
+    let one = r.measure();
+    assert!(
+        one.tip.unwrap()[1] > 1.0,
+        "the hanging hand is all that is left: {one:?}"
+    );
+    assert_eq!(one.highest_tip, None);
+}
