@@ -215,10 +215,13 @@ impl HoldRing {
         // measured (module docs).
         let both =
             (0..2).all(|h| recent(HOLD_FRAMES).filter(|s| s.hands[h].is_some()).count() >= MIN_HELD_FRAMES);
-        let highest_tip = recent(HOLD_FRAMES)
-            .flat_map(|s| s.hands.iter().flatten().map(|p| p[INDEX_TIP][1]))
-            .reduce(f32::min)
-            .filter(|_| both);
+        let highest_tip = both
+            .then(|| {
+                recent(HOLD_FRAMES)
+                    .flat_map(|s| s.hands.iter().flatten().map(|p| p[INDEX_TIP][1]))
+                    .reduce(f32::min)
+            })
+            .flatten();
         let tip = raised.and_then(|h| {
             let mut at = [0.0f32; 2];
             for (a, axis) in at.iter_mut().zip(0..2) {
