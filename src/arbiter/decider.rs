@@ -136,7 +136,7 @@ impl Decider {
             sttr_classes,
             mlp_classes,
             fuser: Fuser::new(&config.fusion, &resolved.kinds),
-            gate: Gate::new(&config.gate, &resolved.kinds),
+            gate: Gate::new(&config.gate, resolved),
             policy: Policy::new(resolved),
             mlp: LogitRing::new(config.fusion.mlp_span, mlp_classes),
         }
@@ -150,7 +150,7 @@ impl Decider {
             c.mlp_temperature.unwrap_or(self.bundle_temps.1),
         );
         self.fuser = Fuser::new(&config.fusion, &resolved.kinds);
-        self.gate = Gate::new(&config.gate, &resolved.kinds);
+        self.gate = Gate::new(&config.gate, resolved);
         self.policy.set_table(resolved);
         if config.fusion.mlp_span != self.mlp.capacity() {
             self.mlp = self.mlp.resized(config.fusion.mlp_span);

@@ -3,10 +3,12 @@
 //!
 //! - A **dynamic** gesture needs the ST-TR to rank it first (the window shows that movement) and the
 //!   window to show the wrists moving against the body (`engine::motion`): a person standing still
-//!   cannot sign RIGHT, however the camera moves.
-//! - A **static** gesture needs the MLP to rank it first (the hand shape is there, in enough recent
-//!   frames) and the ST-TR not to be sure that the window holds no held sign (`None` and the dynamic
-//!   classes together above `static_sttr_veto`).
+//!   cannot sign RIGHT, however the camera moves. A sign with a held form (`gate.held_dynamic`:
+//!   BUDDY_UP's index fingers pressed together) may stand still when the MLP names it too.
+//! - A **static** gesture needs the MLP to rank it first with at least `static_min_mlp` (the hand shape
+//!   is there, in enough recent frames: the log-linear pool would let a sure ST-TR carry a class the
+//!   MLP barely supports) and the ST-TR not to be sure that the window holds no held sign (`None` and
+//!   the dynamic classes together above `static_sttr_veto`).
 //! - Every gesture but STOP needs a body that keeps facing the camera, and a static one a hand held
 //!   still (`arbiter::held`: the turn and hold rules).
 //! - **STOP** is exempt from everything but `gate.stop_tip_max_below` (both hands seen and down at the
@@ -20,7 +22,7 @@
 //! distribution, so it can neither become a candidate nor keep an active gesture engaged, and no other
 //! class gains from it (nothing is renormalised, so STOP's lead over its runner-up can only grow).
 
-use crate::config::GateConfig;
+use crate::config::{GateConfig, Resolved};
 use crate::gesture::{Gesture, Kind};
 
 use super::held::{Stillness, failed_rule};
@@ -47,6 +49,7 @@ pub struct Joint<'a> {
 pub struct Gate {
     cfg: GateConfig,
     kinds: [Kind; Gesture::COUNT],
+    held_dynamic: [bool; Gesture::COUNT],
 }
 
 /// Index of the largest gesture entry (`None` left out): the class a recogniser names.
@@ -59,10 +62,11 @@ fn named(p: &[f32; Gesture::COUNT], include_none: bool) -> usize {
 }
 
 impl Gate {
-    pub fn new(cfg: &GateConfig, kinds: &[Kind; Gesture::COUNT]) -> Gate {
+    pub fn new(cfg: &GateConfig, resolved: &Resolved) -> Gate {
         Gate {
             cfg: cfg.clone(),
-            kinds: *kinds,
+            kinds: resolved.kinds,
+            held_dynamic: resolved.held_dynamic,
         }
     }
 
@@ -88,7 +92,9 @@ impl Gate {
                 let sttr_names = j.sttr.is_some_and(|s| named(s, true) == c);
                 if self.cfg.dynamic_needs_sttr && !sttr_names {
                     Some("sttr")
-                } else if j.motion < self.cfg.dynamic_min_motion {
+                } else if j.motion < self.cfg.dynamic_min_motion
+                    && !(self.held_dynamic[c] && j.mlp.is_some_and(|m| named(m, true) == c))
+                {
                     Some("motion")
                 } else {
                     None
@@ -103,7 +109,8 @@ impl Gate {
                         .map(|(_, v)| v)
                         .sum::<f32>()
                 });
-                if self.cfg.static_needs_mlp && !mlp_names {
+                let mlp_weak = j.mlp.is_some_and(|m| m[c] < self.cfg.static_min_mlp);
+                if (self.cfg.static_needs_mlp && !mlp_names) || mlp_weak {
                     Some("mlp")
                 } else if against > self.cfg.static_sttr_veto && self.cfg.static_sttr_veto < 1.0 {
                     Some("veto")
@@ -146,7 +153,7 @@ mod tests {
 
     fn gate() -> Gate {
         let c = Config::default();
-        Gate::new(&c.gate, &c.resolve().unwrap().kinds)
+        Gate::new(&c.gate, &c.resolve().unwrap())
     }
 
     #[test]
@@ -189,6 +196,58 @@ mod tests {
     }
 
     #[test]
+    fn a_held_buddy_up_passes_the_moving_arm_rule_only_with_both_recognisers_naming_it() {
+        let mut c = Config::default();
+        c.gate.held_dynamic = vec!["BUDDY_UP".into()];
+        let g = Gate::new(&c.gate, &c.resolve().unwrap());
+        let buddy = Gesture::BuddyUp.index();
+        let s = peaked(Gesture::BuddyUp, 0.9);
+        let m = peaked(Gesture::BuddyUp, 0.6);
+        // Index fingers pressed together and held: the arms still, both recognisers name it.
+        let pressed = Joint {
+            sttr: Some(&s),
+            mlp: Some(&m),
+            motion: 0.05,
+            stillness: Stillness::default(),
+        };
+        assert_eq!(g.refusal(buddy, &pressed), None);
+        // Without the MLP's say (no hand) or with another hand shape, the still arms hold it back.
+        let other = peaked(Gesture::Okay, 0.6);
+        for mlp in [None, Some(&other)] {
+            assert_eq!(
+                g.refusal(buddy, &Joint { mlp, ..pressed }),
+                Some("motion"),
+                "{mlp:?}"
+            );
+        }
+        // The ST-TR's first rank is still needed.
+        let you = peaked(Gesture::You, 0.6);
+        assert_eq!(
+            g.refusal(
+                buddy,
+                &Joint {
+                    sttr: Some(&you),
+                    ..pressed
+                }
+            ),
+            Some("sttr")
+        );
+        // A dynamic sign not on the list keeps the rule, whatever the MLP says.
+        let right = Gesture::Right.index();
+        let (sr, mr) = (peaked(Gesture::Right, 0.9), peaked(Gesture::Right, 0.6));
+        let still_right = Joint {
+            sttr: Some(&sr),
+            mlp: Some(&mr),
+            ..pressed
+        };
+        assert_eq!(g.refusal(right, &still_right), Some("motion"));
+        // Off (an empty list): BUDDY_UP needs the moving arm like every dynamic sign.
+        c.gate.held_dynamic.clear();
+        let off = Gate::new(&c.gate, &c.resolve().unwrap());
+        assert_eq!(off.refusal(buddy, &pressed), Some("motion"));
+    }
+
+    #[test]
     fn a_static_sign_needs_the_hand_shape_and_a_window_that_does_not_rule_it_out() {
         let g = gate();
         let me = Gesture::Me.index();
@@ -222,6 +281,48 @@ mod tests {
         ));
         // An ST-TR that has not spoken yet (window still filling) does not veto.
         assert!(g.allows(me, &Joint { sttr: None, ..ok }));
+    }
+
+    #[test]
+    fn a_static_sign_needs_more_than_a_weak_first_rank_from_the_mlp() {
+        let mut c = Config::default();
+        c.gate.static_min_mlp = 0.3;
+        let g = Gate::new(&c.gate, &c.resolve().unwrap());
+        let me = Gesture::Me.index();
+        // A hand resting at the belly: the ST-TR sure of ME, the MLP ranking ME first with a quarter of
+        // its mass (the log-linear pool alone would let the ST-TR carry it).
+        let sure = peaked(Gesture::Me, 0.99);
+        let weak = peaked(Gesture::Me, 0.25);
+        let j = Joint {
+            sttr: Some(&sure),
+            mlp: Some(&weak),
+            motion: 0.0,
+            stillness: Stillness::default(),
+        };
+        assert_eq!(g.refusal(me, &j), Some("mlp"));
+        let shape = peaked(Gesture::Me, 0.35);
+        assert_eq!(
+            g.refusal(
+                me,
+                &Joint {
+                    mlp: Some(&shape),
+                    ..j
+                }
+            ),
+            None
+        );
+        // STOP keeps its fast path.
+        let stop = peaked(Gesture::Stop, 0.25);
+        assert_eq!(
+            g.refusal(
+                Gesture::Stop.index(),
+                &Joint {
+                    mlp: Some(&stop),
+                    ..j
+                }
+            ),
+            None
+        );
     }
 
     #[test]
@@ -311,11 +412,12 @@ mod tests {
         c.gate.dynamic_needs_sttr = false;
         c.gate.static_needs_mlp = false;
         c.gate.static_sttr_veto = 1.0;
+        c.gate.static_min_mlp = 0.0;
         c.gate.max_turn = 0.0;
         c.gate.static_max_hold_motion = 0.0;
         c.gate.stop_max_hold_motion = 0.0;
         c.gate.stop_tip_max_below = 0.0;
-        let g = Gate::new(&c.gate, &c.resolve().unwrap().kinds);
+        let g = Gate::new(&c.gate, &c.resolve().unwrap());
         let idle = peaked(Gesture::None, 0.999);
         let j = Joint {
             sttr: Some(&idle),

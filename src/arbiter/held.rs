@@ -171,7 +171,7 @@ mod tests {
         let off = GateConfig {
             me_tip_max_above: 0.0,
             me_tip_max_below: 0.0,
-            ..c
+            ..c.clone()
         };
         assert_eq!(failed_rule(&off, Kind::Static, Gesture::Me, &at(-0.5)), None);
     }
@@ -204,7 +204,7 @@ mod tests {
         }
         let off = GateConfig {
             me_min_index_reach: 0.0,
-            ..c
+            ..c.clone()
         };
         assert_eq!(
             failed_rule(&off, Kind::Static, Gesture::Me, &shaped(Some(0.3))),
@@ -264,7 +264,7 @@ mod tests {
         assert_eq!(stop(&c, &one), None);
         let off = GateConfig {
             stop_tip_max_below: 0.0,
-            ..c
+            ..c.clone()
         };
         assert_eq!(stop(&off, &at(1.7)), None);
         // The limit is STOP's: a static sign other than ME is given wherever the diver holds it.

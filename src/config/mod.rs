@@ -220,9 +220,18 @@ pub struct GateConfig {
     pub dynamic_min_motion: f32,
     /// A dynamic gesture needs the ST-TR to have spoken and to rank it first.
     pub dynamic_needs_sttr: bool,
+    /// Dynamic gestures that also have a held form (BUDDY_UP's "fingers pressed together"): one of these
+    /// passes the moving-arm rule (`dynamic_min_motion`) when the MLP ranks it first too, the hand shape
+    /// standing in for the movement (the ST-TR's first rank is still needed). Gesture names; a static
+    /// one is moot (it has no moving-arm rule); empty turns it off.
+    pub held_dynamic: Vec<String>,
     /// A static gesture other than STOP needs the MLP to have had its say (`fusion.mlp_min_usable`
     /// frames with a hand in its span) and to rank it first: the hand shape.
     pub static_needs_mlp: bool,
+    /// A static gesture other than STOP is held back while the MLP gives it less than this probability
+    /// (pooled over its span): the log-linear pool lets a sure ST-TR carry a class the hand shape barely
+    /// supports. 0 turns it off.
+    pub static_min_mlp: f32,
     /// A static gesture other than STOP is held back when the ST-TR puts more than this on `None` and
     /// the dynamic classes together: the window says no held sign. 1 turns it off.
     pub static_sttr_veto: f32,
@@ -365,7 +374,9 @@ impl Default for GateConfig {
             sttr_min_real: 0.75,
             dynamic_min_motion: 0.25,
             dynamic_needs_sttr: true,
+            held_dynamic: vec!["BUDDY_UP".to_string()],
             static_needs_mlp: true,
+            static_min_mlp: 0.3,
             static_sttr_veto: 0.95,
             max_turn: 2.0,
             static_max_hold_motion: 0.15,

@@ -9,6 +9,8 @@ use super::{ClassPolicy, Config, ConfigError};
 pub struct Resolved {
     pub policy: [ClassPolicy; Gesture::COUNT],
     pub kinds: [Kind; Gesture::COUNT],
+    /// `gate.held_dynamic` as a mask over `Gesture::ALL`.
+    pub held_dynamic: [bool; Gesture::COUNT],
 }
 
 fn check<T: PartialOrd + std::fmt::Display + Copy>(key: &str, v: T, lo: T, hi: T) -> Result<(), ConfigError> {
@@ -128,6 +130,7 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
     }
     check("gate.dynamic_min_motion", g.dynamic_min_motion, 0.0, 10.0)?;
     check("gate.static_sttr_veto", g.static_sttr_veto, 0.5, 1.0)?;
+    check("gate.static_min_mlp", g.static_min_mlp, 0.0, 0.99)?;
     if !(g.max_turn == 0.0 || (1.0..=100.0).contains(&g.max_turn)) {
         return Err(ConfigError::invalid(
             "gate.max_turn",
@@ -168,5 +171,16 @@ pub(super) fn resolve(c: &Config) -> Result<Resolved, ConfigError> {
         }
         kinds[g.index()] = *kind;
     }
-    Ok(Resolved { policy, kinds })
+    let mut held_dynamic = [false; Gesture::COUNT];
+    for name in &c.gate.held_dynamic {
+        // A static gesture named here is moot, not wrong: it has no moving-arm rule to pass, and a
+        // `[kinds]` table that makes BUDDY_UP static must not fail on the built-in list.
+        let g = class_key("gate.held_dynamic", name)?;
+        held_dynamic[g.index()] = true;
+    }
+    Ok(Resolved {
+        policy,
+        kinds,
+        held_dynamic,
+    })
 }

@@ -46,6 +46,7 @@ fn out_of_range_values_name_the_key() {
             "fusion.mlp_min_usable",
         ),
         ("[window]\nstride = 0", "window.stride"),
+        ("[gate]\nstatic_min_mlp = 1.5", "gate.static_min_mlp"),
         ("[window]\nmin_frames = 61", "window.min_frames"),
         ("[stream]\nstall_after_s = nan", "stream.stall_after_s"),
         (
@@ -102,6 +103,30 @@ fn kinds_table_and_class_overrides_resolve() {
         err("[kinds]\nLEVEL = \"wobbly\"\n")
             .to_string()
             .contains("wobbly")
+    );
+}
+
+#[test]
+fn held_dynamic_names_gestures() {
+    let r = Config::from_toml_str("[gate]\nheld_dynamic = [\"BUDDY_UP\", \"YOU\"]\n")
+        .unwrap()
+        .resolve()
+        .unwrap();
+    let held: Vec<Gesture> = Gesture::ALL
+        .into_iter()
+        .filter(|g| r.held_dynamic[g.index()])
+        .collect();
+    assert_eq!(held, [Gesture::BuddyUp, Gesture::You]);
+    for (toml, key) in [
+        ("[gate]\nheld_dynamic = [\"WAVE\"]\n", "gate.held_dynamic.WAVE"),
+        ("[gate]\nheld_dynamic = [\"NONE\"]\n", "gate.held_dynamic.NONE"),
+    ] {
+        assert_eq!(err(toml).key(), Some(key), "{toml}");
+    }
+    // A kinds table that makes BUDDY_UP static does not trip over the list: the entry is moot.
+    assert!(
+        Config::from_toml_str("[kinds]\nBUDDY_UP = \"static\"\n[gate]\nheld_dynamic = [\"BUDDY_UP\"]\n")
+            .is_ok()
     );
 }
 
