@@ -1,4 +1,5 @@
-//! Engine cost per frame: ST-TR + MLP + arbiter at stride 1 (the worst case), and the arbiter alone.
+//! Engine cost per frame: ST-TR + MLP + arbiter at stride 1 (the worst case), the MLP and arbiter alone,
+//! and the same with the MLP's mirror look.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use diverlink::config::Config;
@@ -13,15 +14,28 @@ fn engine_per_frame(c: &mut Criterion) {
     config.window.stride = 1;
     let frames = synthetic_frames(bundle.layout(), 97);
     let mut group = c.benchmark_group("engine");
-    for (name, method) in [
+    // The shipped config reads each frame once; `_mirror` adds the MLP's look at the mirror image, as a
+    // bundle without an `engine.toml` has it.
+    for (name, method, mirror) in [
         (
             "push_stride1_kind_aware",
             diverlink::config::FusionMethod::KindAware,
+            false,
         ),
-        ("push_stride1_mlp_only", diverlink::config::FusionMethod::MlpOnly),
+        (
+            "push_stride1_mlp_only",
+            diverlink::config::FusionMethod::MlpOnly,
+            false,
+        ),
+        (
+            "push_stride1_mlp_only_mirror",
+            diverlink::config::FusionMethod::MlpOnly,
+            true,
+        ),
     ] {
         let mut cfg = config.clone();
         cfg.fusion.method = method;
+        cfg.fusion.mlp_mirror = mirror;
         let mut engine = Engine::new(&bundle, cfg).expect("engine");
         let mut i = 0usize;
         group.bench_function(name, |b| {

@@ -2,7 +2,27 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::layout::{DIMS, Layout, Part};
+use super::layout::{DIMS, Layout, Part, pose};
+
+/// MediaPipe pose landmarks that trade places in a mirror image (left and right of the body).
+const POSE_PAIRS: [(usize, usize); 16] = [
+    (pose::LEFT_EYE_INNER, pose::RIGHT_EYE_INNER),
+    (pose::LEFT_EYE, pose::RIGHT_EYE),
+    (pose::LEFT_EYE_OUTER, pose::RIGHT_EYE_OUTER),
+    (pose::LEFT_EAR, pose::RIGHT_EAR),
+    (pose::MOUTH_LEFT, pose::MOUTH_RIGHT),
+    (pose::LEFT_SHOULDER, pose::RIGHT_SHOULDER),
+    (pose::LEFT_ELBOW, pose::RIGHT_ELBOW),
+    (pose::LEFT_WRIST, pose::RIGHT_WRIST),
+    (pose::LEFT_PINKY, pose::RIGHT_PINKY),
+    (pose::LEFT_INDEX, pose::RIGHT_INDEX),
+    (pose::LEFT_THUMB, pose::RIGHT_THUMB),
+    (pose::LEFT_HIP, pose::RIGHT_HIP),
+    (pose::LEFT_KNEE, pose::RIGHT_KNEE),
+    (pose::LEFT_ANKLE, pose::RIGHT_ANKLE),
+    (pose::LEFT_HEEL, pose::RIGHT_HEEL),
+    (pose::LEFT_FOOT_INDEX, pose::RIGHT_FOOT_INDEX),
+];
 
 /// Why a raw vector is not a usable frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -150,6 +170,52 @@ impl Frame {
         }
     }
 
+    /// The frame as a mirror would show it: x -> 1 - x, the body's left and right landmarks exchanged and
+    /// the two hand slots exchanged (MediaPipe names a hand by the body side it belongs to).
+    pub fn mirrored(&self) -> Frame {
+        let mut out = Frame::empty(self.layout);
+        self.mirror_into(&mut out);
+        out
+    }
+
+    /// [`Frame::mirrored`] written into `out`, which takes this frame's layout (no allocation when it
+    /// has it already).
+    pub fn mirror_into(&self, out: &mut Frame) {
+        if out.layout != self.layout {
+            *out = Frame::empty(self.layout);
+        }
+        out.values.copy_from_slice(&self.values);
+        out.present = self.present;
+        for x in out.values.chunks_exact_mut(DIMS) {
+            x[0] = 1.0 - x[0];
+        }
+        if let Some(r) = self.layout.range(Part::Pose) {
+            let v = &mut out.values[r];
+            for (a, b) in POSE_PAIRS {
+                for k in 0..DIMS {
+                    v.swap(a * DIMS + k, b * DIMS + k);
+                }
+            }
+        }
+        if let (Some(l), Some(r)) = (
+            self.layout.range(Part::LeftHand),
+            self.layout.range(Part::RightHand),
+        ) {
+            let (lo, hi) = out.values.split_at_mut(r.start);
+            lo[l].swap_with_slice(&mut hi[..r.len()]);
+            out.present
+                .swap(part_slot(Part::LeftHand), part_slot(Part::RightHand));
+        }
+        // Missing parts stay the authors' zeros, not 1 - 0.
+        for part in Part::ALL {
+            if !out.is_present(part)
+                && let Some(r) = out.layout.range(part)
+            {
+                out.values[r].fill(0.0);
+            }
+        }
+    }
+
     /// The Hands layout of this frame (drops the pose).
     pub fn to_hands(&self) -> Frame {
         if self.layout == Layout::Hands {
@@ -263,6 +329,37 @@ impl Coverage {
 mod tests {
     use super::*;
     use crate::layout::{HANDS_LEN, HOLISTIC_LEN};
+
+    #[test]
+    fn a_mirror_image_exchanges_sides_keeps_missing_parts_missing_and_undoes_itself() {
+        let mut f = Frame::empty(Layout::Holistic);
+        let mut pose = vec![0.0f32; 99];
+        for (i, v) in pose.iter_mut().enumerate() {
+            *v = 0.001 * i as f32;
+        }
+        f.set_part(Part::Pose, &pose);
+        f.set_part(Part::LeftHand, &[0.25; 63]);
+        let m = f.mirrored();
+        // The left hand is now the right one, at 1 - x; the left slot is missing, and all zeros.
+        assert!(!m.is_present(Part::LeftHand));
+        assert!(m.values()[99..162].iter().all(|v| *v == 0.0));
+        let r = m.part(Part::RightHand).unwrap();
+        assert_eq!((r[0], r[1], r[2]), (0.75, 0.25, 0.25));
+        // Left and right shoulders (11, 12) trade places, x mirrored.
+        let (l, rs) = (
+            f.landmark(Part::Pose, 11).unwrap(),
+            m.landmark(Part::Pose, 12).unwrap(),
+        );
+        assert!((rs[0] - (1.0 - l[0])).abs() < 1e-6 && rs[1] == l[1] && rs[2] == l[2]);
+        // Twice is the frame itself, into a buffer of another layout too.
+        let mut out = Frame::empty(Layout::Hands);
+        m.mirror_into(&mut out);
+        assert_eq!(out.layout(), Layout::Holistic);
+        assert_eq!(out.is_present(Part::LeftHand), f.is_present(Part::LeftHand));
+        for (a, b) in out.values().iter().zip(f.values()) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
 
     fn holistic_with(pose: f64, left: f64, right: f64) -> Vec<f64> {
         let mut v = vec![pose; 99];

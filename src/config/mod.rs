@@ -199,6 +199,9 @@ pub struct FusionConfig {
     /// Fewest usable frames (a hand present) in the span for the MLP to have a say.
     pub mlp_min_usable: usize,
     pub mlp_pool: Pool,
+    /// Each frame's MLP logits are averaged with those of its mirror image (the other hand; LEFT and
+    /// RIGHT exchanged back): two looks at one hand shape, for an MLP trained on few divers.
+    pub mlp_mirror: bool,
 }
 
 /// What the two recognisers must show together before a gesture other than STOP may become a
@@ -363,6 +366,7 @@ impl Default for FusionConfig {
             mlp_span: 15,
             mlp_min_usable: 3,
             mlp_pool: Pool::Mean,
+            mlp_mirror: true,
         }
     }
 }

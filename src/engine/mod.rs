@@ -103,6 +103,55 @@ impl Models {
     }
 }
 
+/// The MLP's second look at a frame, in its mirror image (`fusion.mlp_mirror`): the buffers, kept so
+/// that no frame allocates.
+struct MirrorView {
+    frame: Frame,
+    features: Vec<f32>,
+    logits: Vec<f32>,
+}
+
+impl MirrorView {
+    fn new(layout: Layout, features: usize, classes: usize) -> MirrorView {
+        MirrorView {
+            frame: Frame::empty(layout),
+            features: vec![0.0; features],
+            logits: vec![0.0; classes],
+        }
+    }
+
+    /// Average into `logits` (the MLP's for `frame`) its logits for the mirror image of `frame`, LEFT
+    /// and RIGHT exchanged back: a sign made with the other hand is the same sign, and the mirror turns
+    /// a direction round (`sdg11::augment`'s mirror, which the training saw on half of the clips).
+    fn blend(
+        &mut self,
+        mlp: &mut dyn FrameClassifier,
+        layout: Layout,
+        normaliser: Option<&Normaliser>,
+        frame: &Frame,
+        logits: &mut [f32],
+    ) -> Result<(), RecogniserError> {
+        frame.mirror_into(&mut self.frame);
+        let mut non_finite = 0;
+        Engine::convert(
+            layout,
+            normaliser,
+            &self.frame,
+            &mut self.features,
+            &mut non_finite,
+        );
+        mlp.logits_into(&self.features, &mut self.logits)?;
+        let (l, r) = (Gesture::Left.index(), Gesture::Right.index());
+        if r < self.logits.len() {
+            self.logits.swap(l, r);
+        }
+        for (a, b) in logits.iter_mut().zip(&self.logits) {
+            *a = 0.5 * (*a + b);
+        }
+        Ok(())
+    }
+}
+
 /// The streaming engine. See the module docs.
 pub struct Engine {
     models: Models,
@@ -118,6 +167,7 @@ pub struct Engine {
     window_buf: Vec<f32>,
     sttr_logits: Vec<f32>,
     mlp_logits: Vec<f32>,
+    mirror: MirrorView,
     last_t: Option<f64>,
     stalled: bool,
     /// Frames since the window was last emptied.
@@ -213,6 +263,7 @@ impl Engine {
             window_buf: vec![0.0; models.window_len * features],
             sttr_logits: vec![0.0; sttr_classes],
             mlp_logits: vec![0.0; mlp_classes],
+            mirror: MirrorView::new(models.layout, features, mlp_classes),
             last_t: None,
             stalled: false,
             since_reset: 0,
@@ -252,6 +303,28 @@ impl Engine {
         self.resolved = resolved;
         self.stats.config_reloads += 1;
         Ok(())
+    }
+
+    /// The MLP's logits for the frame just converted into `frame_buf` (`frame` as received) into
+    /// `mlp_logits`, with its mirror look when `fusion.mlp_mirror` is set; false without an MLP.
+    fn run_mlp(&mut self, frame: &Frame) -> Result<bool, EngineError> {
+        let Some(mlp) = &mut self.models.mlp else {
+            return Ok(false);
+        };
+        let mirror = self.decider.config().fusion.mlp_mirror;
+        let (layout, normaliser) = (self.models.layout, self.models.normaliser.as_ref());
+        mlp.logits_into(&self.frame_buf, &mut self.mlp_logits)
+            .and_then(|()| match mirror {
+                true => self
+                    .mirror
+                    .blend(mlp.as_mut(), layout, normaliser, frame, &mut self.mlp_logits),
+                false => Ok(()),
+            })
+            .map_err(|source| EngineError::Recogniser {
+                model: ModelKind::Mlp,
+                source,
+            })?;
+        Ok(true)
     }
 
     /// Normalise `frame` into `out` in the model layout; returns which parts were usable.
@@ -342,18 +415,10 @@ impl Engine {
         self.since_reset += 1;
 
         let hand = present[1] || present[2];
-        let mlp_ran = match &mut self.models.mlp {
-            Some(mlp) if hand && self.decider.needs_mlp() => {
-                mlp.logits_into(&self.frame_buf, &mut self.mlp_logits)
-                    .map_err(|source| EngineError::Recogniser {
-                        model: ModelKind::Mlp,
-                        source,
-                    })?;
-                self.stats.mlp_runs += 1;
-                true
-            }
-            _ => false,
-        };
+        let mlp_ran = hand && self.decider.needs_mlp() && self.run_mlp(frame)?;
+        if mlp_ran {
+            self.stats.mlp_runs += 1;
+        }
         self.decider.push_mlp(mlp_ran.then_some(&self.mlp_logits[..]));
         if let Some(r) = &mut self.recorder {
             r.push_frame(mlp_ran.then_some(&self.mlp_logits[..]));
@@ -446,14 +511,7 @@ impl Engine {
                 window[row * f..(row + 1) * f].copy_from_slice(&self.frame_buf);
                 any += present.iter().any(|p| *p) as usize;
             }
-            if let Some(m) = &mut self.models.mlp
-                && (present[1] || present[2])
-            {
-                m.logits_into(&self.frame_buf, &mut self.mlp_logits)
-                    .map_err(|source| EngineError::Recogniser {
-                        model: ModelKind::Mlp,
-                        source,
-                    })?;
+            if (present[1] || present[2]) && self.run_mlp(frame)? {
                 mlp.extend_from_slice(&self.mlp_logits);
                 usable += 1;
             }

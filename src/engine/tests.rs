@@ -65,6 +65,8 @@ fn config() -> Config {
     c.window.stride = 2;
     c.fusion.mlp_span = 4;
     c.fusion.mlp_min_usable = 2;
+    // The windowing tests read the MLP's vote off the left hand alone; the mirror's own test is below.
+    c.fusion.mlp_mirror = false;
     c
 }
 
@@ -443,4 +445,71 @@ fn stop_is_not_slower_while_the_window_fills() {
         fires(&mut decider(&c), &idle_window),
         fires(&mut decider(&ungated(c.clone())), &idle_window)
     );
+}
+
+/// LEFT's logit is the left hand's wrist x, RIGHT's the right hand's (Hands layout, raw values).
+struct WristX;
+impl FrameClassifier for WristX {
+    fn layout(&self) -> Layout {
+        Layout::Hands
+    }
+    fn num_classes(&self) -> usize {
+        Gesture::COUNT
+    }
+    fn logits_into(&mut self, frame: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
+        out.fill(0.0);
+        out[Gesture::Left.index()] = frame[0];
+        out[Gesture::Right.index()] = frame[63];
+        Ok(())
+    }
+}
+
+#[test]
+fn the_mirror_look_comes_back_with_left_and_right_exchanged_and_is_averaged_in() {
+    let mut f = Frame::empty(Layout::Hands);
+    let mut hand = [0.5f32; 63];
+    hand[0] = 0.2;
+    f.set_part(Part::LeftHand, &hand);
+    let mut mlp = WristX;
+    let mut features = vec![0.0; Layout::Hands.len()];
+    let mut junk = 0;
+    Engine::convert(Layout::Hands, None, &f, &mut features, &mut junk);
+    let mut logits = vec![0.0; Gesture::COUNT];
+    mlp.logits_into(&features, &mut logits).unwrap();
+    assert_eq!(logits[Gesture::Left.index()], 0.2);
+    let mut view = MirrorView::new(Layout::Hands, Layout::Hands.len(), Gesture::COUNT);
+    view.blend(&mut mlp, Layout::Hands, None, &f, &mut logits)
+        .unwrap();
+    // In the mirror the hand is the right one at x 0.8: RIGHT's logit there, LEFT's once exchanged back.
+    assert!((logits[Gesture::Left.index()] - 0.5).abs() < 1e-6, "{logits:?}");
+    assert_eq!(logits[Gesture::Right.index()], 0.0);
+    // Nothing allocates per frame: the view keeps its buffers, whatever the frame.
+    let cap = view.features.capacity();
+    view.blend(&mut mlp, Layout::Hands, None, &f, &mut logits)
+        .unwrap();
+    assert_eq!(view.features.capacity(), cap);
+}
+
+#[test]
+fn the_engine_takes_the_mirror_look_only_when_configured() {
+    let run = |mirror: bool| {
+        let mut c = config();
+        c.fusion.mlp_mirror = mirror;
+        let models = Models {
+            layout: Layout::Hands,
+            window_len: LEN,
+            sttr: Some(Box::new(MeanSeq)),
+            mlp: Some(Box::new(WristX)),
+            normaliser: None,
+            temperatures: (1.0, 1.0),
+        };
+        let mut e = Engine::from_models(models, c).unwrap();
+        let mut f = Frame::empty(Layout::Hands);
+        let mut hand = [0.5f32; 63];
+        hand[0] = 0.2;
+        f.set_part(Part::LeftHand, &hand);
+        e.clip_logits(&[f]).unwrap().mlp
+    };
+    assert_eq!(run(false)[Gesture::Left.index()], 0.2);
+    assert!((run(true)[Gesture::Left.index()] - 0.5).abs() < 1e-6);
 }

@@ -16,26 +16,6 @@ use crate::keypoints::layout::{hand, pose};
 use crate::keypoints::normalise::ASPECT;
 use crate::keypoints::{Frame, Part};
 
-/// MediaPipe pose landmarks that trade places in a mirror image (left and right of the body).
-const POSE_PAIRS: [(usize, usize); 16] = [
-    (pose::LEFT_EYE_INNER, pose::RIGHT_EYE_INNER),
-    (pose::LEFT_EYE, pose::RIGHT_EYE),
-    (pose::LEFT_EYE_OUTER, pose::RIGHT_EYE_OUTER),
-    (pose::LEFT_EAR, pose::RIGHT_EAR),
-    (pose::MOUTH_LEFT, pose::MOUTH_RIGHT),
-    (pose::LEFT_SHOULDER, pose::RIGHT_SHOULDER),
-    (pose::LEFT_ELBOW, pose::RIGHT_ELBOW),
-    (pose::LEFT_WRIST, pose::RIGHT_WRIST),
-    (pose::LEFT_PINKY, pose::RIGHT_PINKY),
-    (pose::LEFT_INDEX, pose::RIGHT_INDEX),
-    (pose::LEFT_THUMB, pose::RIGHT_THUMB),
-    (pose::LEFT_HIP, pose::RIGHT_HIP),
-    (pose::LEFT_KNEE, pose::RIGHT_KNEE),
-    (pose::LEFT_ANKLE, pose::RIGHT_ANKLE),
-    (pose::LEFT_HEEL, pose::RIGHT_HEEL),
-    (pose::LEFT_FOOT_INDEX, pose::RIGHT_FOOT_INDEX),
-];
-
 /// The label of a sign seen in a mirror, or `None` where the mirror image is no sign of the set.
 ///
 /// SDG11 does not say which hand makes a sign: ASCEND, DESCEND, OKAY, STOP, LEVEL, ME, YOU, FOLLOW_ME
@@ -50,29 +30,10 @@ pub fn mirror_label(g: Gesture) -> Option<Gesture> {
     })
 }
 
-/// The frame as a mirror would show it: x -> 1 - x, the body's left and right landmarks exchanged and
-/// the two hand slots exchanged (MediaPipe names a hand by the body side it belongs to).
+/// The frame as a mirror would show it ([`Frame::mirrored`]: x -> 1 - x, the body's left and right
+/// landmarks and the two hand slots exchanged).
 pub fn mirror(f: &Frame) -> Frame {
-    let mut out = Frame::empty(f.layout());
-    let flip = |v: &[f32]| -> Vec<f32> { v.chunks_exact(3).flat_map(|p| [1.0 - p[0], p[1], p[2]]).collect() };
-    if let Some(p) = f.part(Part::Pose) {
-        let mut v = flip(p);
-        for (a, b) in POSE_PAIRS {
-            for k in 0..3 {
-                v.swap(a * 3 + k, b * 3 + k);
-            }
-        }
-        out.set_part(Part::Pose, &v);
-    }
-    for (from, to) in [
-        (Part::LeftHand, Part::RightHand),
-        (Part::RightHand, Part::LeftHand),
-    ] {
-        if let Some(h) = f.part(from) {
-            out.set_part(to, &flip(h));
-        }
-    }
-    out
+    f.mirrored()
 }
 
 /// A point in isotropic coordinates: x, y in image widths, z as MediaPipe gives it (on the scale of x).
