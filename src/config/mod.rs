@@ -375,7 +375,7 @@ impl Default for GateConfig {
     fn default() -> Self {
         GateConfig {
             sttr_min_fill: 1.0,
-            sttr_min_real: 0.75,
+            sttr_min_real: 0.5,
             dynamic_min_motion: 0.25,
             dynamic_needs_sttr: true,
             held_dynamic: vec!["BUDDY_UP".to_string()],

@@ -70,6 +70,7 @@ pub struct EngineStats {
     /// Times the stream was declared stalled.
     pub stalls: u64,
     pub sttr_runs: u64,
+    /// Frames the MLP read (each read twice with `fusion.mlp_mirror`).
     pub mlp_runs: u64,
     pub decisions: u64,
     pub fired: u64,
@@ -314,11 +315,13 @@ impl Engine {
         let mirror = self.decider.config().fusion.mlp_mirror;
         let (layout, normaliser) = (self.models.layout, self.models.normaliser.as_ref());
         mlp.logits_into(&self.frame_buf, &mut self.mlp_logits)
-            .and_then(|()| match mirror {
-                true => self
-                    .mirror
-                    .blend(mlp.as_mut(), layout, normaliser, frame, &mut self.mlp_logits),
-                false => Ok(()),
+            .and_then(|()| {
+                if mirror {
+                    let logits = &mut self.mlp_logits;
+                    self.mirror.blend(mlp.as_mut(), layout, normaliser, frame, logits)
+                } else {
+                    Ok(())
+                }
             })
             .map_err(|source| EngineError::Recogniser {
                 model: ModelKind::Mlp,

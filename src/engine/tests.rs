@@ -330,9 +330,11 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
     let need = (c.gate.sttr_min_fill * 60.0).ceil() as usize;
     // Muted until `need` real frames, then it must hold for its `hold` steps.
     assert_eq!(after, [(need - 20 + hold - 1, Gesture::Right)]);
-    // Detection gaps inside a full window count as missing too: a window of 40 real frames stays mute.
+    // Detection gaps inside a full window count as missing too: a window one real frame short of
+    // `sttr_min_real` stays mute.
+    let short = (c.gate.sttr_min_real * 60.0).ceil() as usize - 1;
     let gappy: Vec<_> = (0..40)
-        .map(|_| (Some(Gesture::Right), None, 60, 40, 0.5))
+        .map(|_| (Some(Gesture::Right), None, 60, short, 0.5))
         .collect();
     assert!(!fires(&mut decider(&ungated(c.clone())), &gappy).is_empty());
     assert!(fires(&mut decider(&only_fill), &gappy).is_empty());
@@ -340,7 +342,7 @@ fn the_sttr_has_no_say_until_the_window_holds_enough_real_frames() {
 
 #[test]
 fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
-    // LEN 8: the ST-TR speaks once the window holds 8 frames, 6 of them real.
+    // LEN 8: the ST-TR speaks once the window holds 8 frames, 4 of them real.
     let mut e = engine(config());
     let sttr_at = |e: &mut Engine, f: &Frame, t: f64| e.push(f, t).unwrap().map(|d| d.sttr.0);
     let okay = showing(Gesture::Okay);
@@ -361,9 +363,9 @@ fn a_gap_refills_the_window_before_the_sttr_speaks_again() {
     }
     assert_eq!(e.stats().gap_resets, 1);
     assert_eq!(seen, [Gesture::None, Gesture::None, Gesture::Okay]);
-    // Lost for 3 frames only (no reset): 5 real frames of 8, mute again.
+    // Lost for 5 frames only (no reset): 3 real frames of 8, under half of the window, mute again.
     let empty = Frame::empty(Layout::Hands);
-    for _ in 0..3 {
+    for _ in 0..5 {
         sttr_at(&mut e, &empty, t);
         t += 1.0 / 30.0;
     }
