@@ -87,21 +87,20 @@ impl Gate {
         if c == STOP {
             return None;
         }
+        // The hand shape: the MLP has had its say and names `c`.
+        let mlp_names = j.mlp.is_some_and(|m| named(m, true) == c);
         match self.kinds[c] {
             Kind::Dynamic => {
                 let sttr_names = j.sttr.is_some_and(|s| named(s, true) == c);
                 if self.cfg.dynamic_needs_sttr && !sttr_names {
                     Some("sttr")
-                } else if j.motion < self.cfg.dynamic_min_motion
-                    && !(self.held_dynamic[c] && j.mlp.is_some_and(|m| named(m, true) == c))
-                {
+                } else if j.motion < self.cfg.dynamic_min_motion && !(self.held_dynamic[c] && mlp_names) {
                     Some("motion")
                 } else {
                     None
                 }
             }
             Kind::Static => {
-                let mlp_names = j.mlp.is_some_and(|m| named(m, true) == c);
                 let against = j.sttr.map_or(0.0, |s| {
                     s.iter()
                         .enumerate()

@@ -142,10 +142,8 @@ impl MirrorView {
             &mut non_finite,
         );
         mlp.logits_into(&self.features, &mut self.logits)?;
-        let (l, r) = (Gesture::Left.index(), Gesture::Right.index());
-        if r < self.logits.len() {
-            self.logits.swap(l, r);
-        }
+        // Every MLP has LEFT and RIGHT: the engine takes 11 or 12 classes (`Engine::from_models`).
+        self.logits.swap(Gesture::Left.index(), Gesture::Right.index());
         for (a, b) in logits.iter_mut().zip(&self.logits) {
             *a = 0.5 * (*a + b);
         }

@@ -71,11 +71,15 @@ fn config() -> Config {
 }
 
 fn engine(c: Config) -> Engine {
+    engine_with_mlp(c, Box::new(ValueFrame))
+}
+
+fn engine_with_mlp(c: Config, mlp: Box<dyn FrameClassifier>) -> Engine {
     let models = Models {
         layout: Layout::Hands,
         window_len: LEN,
         sttr: Some(Box::new(MeanSeq)),
-        mlp: Some(Box::new(ValueFrame)),
+        mlp: Some(mlp),
         normaliser: None,
         temperatures: (1.0, 1.0),
     };
@@ -466,12 +470,18 @@ impl FrameClassifier for WristX {
     }
 }
 
-#[test]
-fn the_mirror_look_comes_back_with_left_and_right_exchanged_and_is_averaged_in() {
+/// The left hand alone, its wrist at x 0.2.
+fn left_wrist_at_0_2() -> Frame {
     let mut f = Frame::empty(Layout::Hands);
     let mut hand = [0.5f32; 63];
     hand[0] = 0.2;
     f.set_part(Part::LeftHand, &hand);
+    f
+}
+
+#[test]
+fn the_mirror_look_comes_back_with_left_and_right_exchanged_and_is_averaged_in() {
+    let f = left_wrist_at_0_2();
     let mut mlp = WristX;
     let mut features = vec![0.0; Layout::Hands.len()];
     let mut junk = 0;
@@ -497,20 +507,8 @@ fn the_engine_takes_the_mirror_look_only_when_configured() {
     let run = |mirror: bool| {
         let mut c = config();
         c.fusion.mlp_mirror = mirror;
-        let models = Models {
-            layout: Layout::Hands,
-            window_len: LEN,
-            sttr: Some(Box::new(MeanSeq)),
-            mlp: Some(Box::new(WristX)),
-            normaliser: None,
-            temperatures: (1.0, 1.0),
-        };
-        let mut e = Engine::from_models(models, c).unwrap();
-        let mut f = Frame::empty(Layout::Hands);
-        let mut hand = [0.5f32; 63];
-        hand[0] = 0.2;
-        f.set_part(Part::LeftHand, &hand);
-        e.clip_logits(&[f]).unwrap().mlp
+        let mut e = engine_with_mlp(c, Box::new(WristX));
+        e.clip_logits(&[left_wrist_at_0_2()]).unwrap().mlp
     };
     assert_eq!(run(false)[Gesture::Left.index()], 0.2);
     assert!((run(true)[Gesture::Left.index()] - 0.5).abs() < 1e-6);
