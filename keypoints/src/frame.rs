@@ -197,15 +197,7 @@ impl Frame {
                 }
             }
         }
-        if let (Some(l), Some(r)) = (
-            self.layout.range(Part::LeftHand),
-            self.layout.range(Part::RightHand),
-        ) {
-            let (lo, hi) = out.values.split_at_mut(r.start);
-            lo[l].swap_with_slice(&mut hi[..r.len()]);
-            out.present
-                .swap(part_slot(Part::LeftHand), part_slot(Part::RightHand));
-        }
+        out.swap_hands();
         // Missing parts stay the authors' zeros, not 1 - 0.
         for part in Part::ALL {
             if !out.is_present(part)
@@ -228,6 +220,19 @@ impl Frame {
             }
         }
         out
+    }
+
+    /// Exchange the two hand slots, values and presence (nothing in a layout without both).
+    pub fn swap_hands(&mut self) {
+        if let (Some(l), Some(r)) = (
+            self.layout.range(Part::LeftHand),
+            self.layout.range(Part::RightHand),
+        ) {
+            let (lo, hi) = self.values.split_at_mut(r.start);
+            lo[l].swap_with_slice(&mut hi[..r.len()]);
+            self.present
+                .swap(part_slot(Part::LeftHand), part_slot(Part::RightHand));
+        }
     }
 
     /// Landmark `i` of `part` as (x, y, z), if present.

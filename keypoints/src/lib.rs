@@ -4,6 +4,7 @@
 
 pub mod diver;
 pub mod frame;
+pub mod handedness;
 pub mod layout;
 pub mod normalise;
 

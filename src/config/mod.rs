@@ -113,6 +113,9 @@ pub struct StreamConfig {
     /// A gap between two frames longer than this (seconds) empties the window: frames from before it no
     /// longer describe the same gesture.
     pub reset_after_gap_s: f64,
+    /// Give each detected hand to the side whose pose wrist it is at, where the detector named it for
+    /// the other (`keypoints::handedness`).
+    pub hands_by_pose: bool,
 }
 
 /// Temperatures dividing each model's logits before the softmax. Absent: the bundle's fitted value.
@@ -335,6 +338,7 @@ impl Default for StreamConfig {
         StreamConfig {
             stall_after_s: 0.5,
             reset_after_gap_s: 1.0,
+            hands_by_pose: true,
         }
     }
 }

@@ -20,7 +20,7 @@ use serde::Serialize;
 
 use crate::config::{Config, ConfigError, FusionMethod, Resolved};
 use crate::gesture::Gesture;
-use crate::keypoints::{Frame, Layout, Normaliser, Part};
+use crate::keypoints::{Frame, Layout, Normaliser, Part, handedness};
 use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, SequenceClassifier};
 
 pub use crate::arbiter::{ClipLogits, ClipScores, Decider, Decision, StepInput};
@@ -394,6 +394,8 @@ impl Engine {
         self.last_t = Some(t);
         self.stalled = false;
         self.stats.frames_accepted += 1;
+        let mut renamed = None;
+        let frame = by_pose(self.config().stream.hands_by_pose, frame, &mut renamed);
 
         let layout = self.models.layout;
         let present = Self::convert(
@@ -499,7 +501,10 @@ impl Engine {
         let mut window = vec![0.0f32; len * f];
         let (mut any, mut usable, mut junk) = (0usize, 0usize, 0u64);
         let mut mlp = Vec::new();
+        let on = self.config().stream.hands_by_pose;
         for (i, frame) in frames.iter().enumerate() {
+            let mut renamed = None;
+            let frame = by_pose(on, frame, &mut renamed);
             let present = Self::convert(
                 layout,
                 self.models.normaliser.as_ref(),
@@ -582,6 +587,15 @@ impl Engine {
     pub fn class_counts(&self) -> (usize, usize) {
         (self.sttr_classes, self.mlp_classes)
     }
+}
+
+/// `frame`, or its copy with the hands given to the sides the pose puts them on (`stream.hands_by_pose`),
+/// kept in `slot`: most frames need no copy.
+fn by_pose<'a>(on: bool, frame: &'a Frame, slot: &'a mut Option<Frame>) -> &'a Frame {
+    if on && let Some(f) = handedness::hands_by_pose(frame) {
+        return slot.insert(f);
+    }
+    frame
 }
 
 #[cfg(test)]

@@ -513,3 +513,44 @@ fn the_engine_takes_the_mirror_look_only_when_configured() {
     assert_eq!(run(false)[Gesture::Left.index()], 0.2);
     assert!((run(true)[Gesture::Left.index()] - 0.5).abs() < 1e-6);
 }
+
+/// A holistic frame: the pose's right wrist at x 0.3 and its left at 0.7, and one hand found at the
+/// right wrist but named left by the detector.
+fn misnamed_hand() -> Frame {
+    use crate::keypoints::layout::pose;
+    let mut f = Frame::empty(Layout::Holistic);
+    let mut body = [0.5f32; 33 * 3];
+    for (i, x) in [
+        (pose::LEFT_SHOULDER, 0.6),
+        (pose::RIGHT_SHOULDER, 0.4),
+        (pose::LEFT_WRIST, 0.7),
+        (pose::RIGHT_WRIST, 0.3),
+    ] {
+        body[i * 3] = x;
+    }
+    f.set_part(Part::Pose, &body);
+    let mut hand = [0.5f32; 63];
+    hand[0] = 0.3;
+    f.set_part(Part::LeftHand, &hand);
+    f
+}
+
+#[test]
+fn a_hand_named_for_the_wrong_side_is_read_on_the_side_the_pose_puts_it() {
+    let run = |by_pose: bool| {
+        let mut c = config();
+        c.stream.hands_by_pose = by_pose;
+        let mut e = engine_with_mlp(c, Box::new(WristX));
+        e.clip_logits(&[misnamed_hand()]).unwrap().mlp
+    };
+    let (named, placed) = (run(false), run(true));
+    assert_eq!(
+        (named[Gesture::Left.index()], named[Gesture::Right.index()]),
+        (0.3, 0.0)
+    );
+    assert_eq!(
+        (placed[Gesture::Left.index()], placed[Gesture::Right.index()]),
+        (0.0, 0.3)
+    );
+    assert!(Config::default().stream.hands_by_pose, "built in");
+}
