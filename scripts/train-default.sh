@@ -6,7 +6,10 @@
 # hovering, then mask, inflator, gauge, computer, straps instead of a sign), no recordings; then the
 # paper's ST-TR and the per-frame MLP trained by `train`'s defaults (body coordinates, the transfer
 # augmentation, diver-grouped validation, None from the negatives and from windows built out of the clips),
-# seed 0, up to 100 ST-TR epochs (stopping after 40 without a better validation accuracy). Held out of
+# seed 0, up to 100 ST-TR epochs (stopping after 40 without a better validation accuracy), with a test
+# split of 20% of the divers (32 of 160; `train`'s default was 0.2 when the bundle was made, and with 160
+# divers a test side costs the models little) and the raw weights (`--ema-epochs 0`: the bundle predates
+# the moving average). Held out of
 # it, the families the bundle is judged on (docs/evaluation.md, "Held-out families"): cameras near +
 # above, noise flicker + silt, social and look-alike activity. The committed engine.toml is left as it
 # is (its policy is TUNE=1's thresholds for this bundle, STOP's enter and exit kept, hold 4; docs/arbiter.md); TUNE=1 fits a new
@@ -31,7 +34,7 @@ fi
 "$BIN" synth --out "$DATA" --families "$FAMILIES" --seed 42 --clips-per-class "${CLIPS:-320}" \
   --divers "${DIVERS:-160}" --negatives "${NEGATIVES:-640}" --streams 0 --force
 "$BIN" train --data "$DATA/holistic" --out "$OUT" --epochs "${EPOCHS:-100}" --mlp-epochs "${MLP_EPOCHS:-20}" \
-  --patience 40 --seed 0 "$@"
+  --patience 40 --holdout 0.2 --ema-epochs 0 --seed 0 "$@"
 if [ "$TUNE" = 1 ]; then
   "$BIN" synth --out "$VAL" --families "$FAMILIES" --seed 101 --clips-per-class 12 --divers 8 --streams 16 \
     --stream-secs 90 120 --force

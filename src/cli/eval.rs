@@ -77,6 +77,10 @@ pub struct Args {
     /// Epochs of the MLP per run (training protocol).
     #[arg(long, default_value_t = 15)]
     mlp_epochs: usize,
+    /// Weight average of the models trained per run, in epochs (as `diverlink train --ema-epochs`; 0: the
+    /// raw weights).
+    #[arg(long, default_value_t = 5.0)]
+    ema_epochs: f64,
     /// ST-TR variant trained per run.
     #[arg(long, value_parser = named::<SttrPreset>(), default_value = "paper")]
     preset: SttrPreset,
@@ -138,6 +142,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     opts.test_frac = args.test_frac;
     opts.epochs = args.epochs;
     opts.mlp_epochs = args.mlp_epochs;
+    opts.ema_epochs = (args.ema_epochs > 0.0).then_some(args.ema_epochs);
     opts.preset = args.preset;
     opts.coords = args.coords.coords();
     opts.augment = args.augment.recipe();

@@ -117,9 +117,15 @@ pub struct Args {
     /// Stop after this many epochs without a better validation accuracy.
     #[arg(long)]
     patience: Option<usize>,
+    /// Validate and keep a moving average of the weights over about this many epochs (0: the raw
+    /// weights; docs/models.md, "The weights' moving average").
+    #[arg(long, default_value_t = 5.0)]
+    ema_epochs: f64,
     /// Share of clips held out as a test split, reported at the end and never used for training or
-    /// selection (0 to train on everything but validation).
-    #[arg(long, default_value_t = 0.2)]
+    /// selection. None by default: with a few divers each one is worth more to the model than to a
+    /// report (docs/models.md); the validation diver and the held-out families check say how far to
+    /// trust the bundle.
+    #[arg(long, default_value_t = 0.0)]
     holdout: f64,
     /// Share of the remaining clips used for validation (model selection, calibration).
     #[arg(long, default_value_t = 0.15)]
@@ -219,6 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             label_smoothing: args.label_smoothing,
             patience: args.patience,
             grad_clip: args.grad_clip,
+            ema_epochs: (args.ema_epochs > 0.0).then_some(args.ema_epochs),
             seed: args.seed,
             progress: super::progress::bars(!args.quiet),
         },
@@ -293,8 +300,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("warning: {w}");
     }
     // The bundle is written by now: a failed check is said, never a failed training.
+    let tested = trained.models.iter().any(|r| r.test.is_some());
     if !args.no_family_check
-        && let Err(e) = family_check(&args)
+        && let Err(e) = family_check(&args, tested)
     {
         println!("warning: held-out families check failed: {e:#}");
     }
@@ -302,16 +310,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// How far to trust the test accuracy above, which comes from the training data's own divers,
-/// cameras and noise: the new bundle on synthetic families it has not seen, beside it.
-fn family_check(args: &Args) -> anyhow::Result<()> {
+/// How far to trust the test (or validation) accuracy above, which comes from the training data's own
+/// divers, cameras and noise: the new bundle on synthetic families it has not seen, beside it.
+fn family_check(args: &Args, tested: bool) -> anyhow::Result<()> {
     let bundle = Bundle::load(&args.out).with_context(|| format!("loading {}", args.out.display()))?;
     let config = Config::for_bundle_dir(&args.out)?;
     match check::maybe_run(&bundle, &config, args.seed, Some(&args.data))? {
         Some(c) => {
+            let figure = if tested {
+                "the test accuracy above is"
+            } else {
+                "the validation accuracy above (whose divers also chose the epoch) is"
+            };
             println!(
-                "how far to trust it: the test accuracy above is in-family (the cameras, noise and ways of \
-                 signing of the training data); the new bundle on"
+                "how far to trust it: {figure} in-family (the cameras, noise and ways of signing of the \
+                 training data); the new bundle on"
             );
             for line in c.lines() {
                 println!("  {line}");

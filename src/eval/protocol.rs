@@ -15,7 +15,7 @@
 mod bundle_eval;
 mod train_runs;
 
-pub(crate) use train_runs::train_options;
+pub(crate) use train_runs::{averaged, train_options};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -73,6 +73,8 @@ pub struct EvalOptions {
     /// Epochs of the sequence models and of the MLP in the training protocol.
     pub epochs: usize,
     pub mlp_epochs: usize,
+    /// Weight average of the models trained per run (`train --ema-epochs`).
+    pub ema_epochs: Option<f64>,
     pub preset: SttrPreset,
     /// Coordinate frame of the normaliser trained per run (training protocol).
     pub coords: Coords,
@@ -104,6 +106,7 @@ impl EvalOptions {
             test_frac: 0.2,
             epochs: 40,
             mlp_epochs: 15,
+            ema_epochs: Some(5.0),
             preset: SttrPreset::Paper,
             coords: Coords::Body,
             augment: Augment::transfer(),

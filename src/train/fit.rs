@@ -77,6 +77,9 @@ pub struct FitOptions {
     pub patience: Option<usize>,
     /// Clip the global gradient norm to this value.
     pub grad_clip: Option<f64>,
+    /// Keep an exponential moving average of the weights over about this many epochs of steps, and
+    /// validate, select and return the average instead of the raw weights (`None`: the raw weights).
+    pub ema_epochs: Option<f64>,
     pub seed: u64,
     /// Where the epochs are reported (one task per model, named after it).
     pub progress: Progress,
@@ -230,6 +233,31 @@ fn snapshot(vars: &[(String, Var)]) -> candle_core::Result<Vec<Tensor>> {
     vars.iter().map(|(_, v)| v.as_tensor().copy()).collect()
 }
 
+fn restore(vars: &[(String, Var)], values: &[Tensor]) -> candle_core::Result<()> {
+    for ((_, v), t) in vars.iter().zip(values) {
+        v.set(t)?;
+    }
+    Ok(())
+}
+
+/// Decay of the weight average at optimiser step `step` (0-based) for a horizon of `epochs` epochs of
+/// `steps_per_epoch` steps. Early steps average over fewer steps (`(1 + t) / (10 + t)`), so that the
+/// average forgets the random initialisation within its first few dozen steps instead of dragging it
+/// through the whole horizon.
+pub fn ema_decay(epochs: f64, steps_per_epoch: usize, step: usize) -> f64 {
+    let horizon = (epochs * steps_per_epoch as f64).max(1.0);
+    let warm = (1.0 + step as f64) / (10.0 + step as f64);
+    (1.0 - 1.0 / horizon).min(warm).max(0.0)
+}
+
+/// `avg <- d * avg + (1 - d) * v`, detached: the average is no part of any gradient graph.
+fn ema_update(avg: &mut [Tensor], vars: &[(String, Var)], d: f64) -> candle_core::Result<()> {
+    for (a, (_, v)) in avg.iter_mut().zip(vars) {
+        *a = (a.affine(d, 0.0)? + v.as_tensor().detach().affine(1.0 - d, 0.0)?)?.detach();
+    }
+    Ok(())
+}
+
 /// Train `model` (whose variables live in `varmap`) for up to `opts.epochs` epochs. `train` is called
 /// once per epoch to produce that epoch's (augmented) samples.
 pub fn fit(
@@ -266,6 +294,7 @@ pub fn fit(
     let start = Instant::now();
     let (mut best_acc, mut best_loss, mut best_epoch) = (-1.0f64, f64::INFINITY, 0usize);
     let mut best = snapshot(&vars)?;
+    let mut avg = opts.ema_epochs.map(|_| snapshot(&vars)).transpose()?;
     let mut log = Vec::new();
     let mut step = 0usize;
     for epoch in 1..=opts.epochs {
@@ -302,6 +331,9 @@ pub fn fit(
                 }
             }
             opt.step(&grads)?;
+            if let (Some(avg), Some(epochs)) = (avg.as_mut(), opts.ema_epochs) {
+                ema_update(avg, &vars, ema_decay(epochs, steps, step))?;
+            }
             loss_sum += loss.to_scalar::<f32>()? as f64 * chunk.len() as f64;
             let pred = logits.argmax(D::Minus1)?.to_vec1::<u32>()?;
             correct += pred
@@ -314,6 +346,15 @@ pub fn fit(
         }
         let step_seconds = t_steps.elapsed().as_secs_f64();
         let t_val = Instant::now();
+        // The average is what is validated and kept; the raw weights go on training.
+        let raw = avg
+            .as_ref()
+            .map(|a| {
+                let raw = snapshot(&vars)?;
+                restore(&vars, a)?;
+                Ok::<_, candle_core::Error>(raw)
+            })
+            .transpose()?;
         let (val_acc, val_loss) = if val.n() > 0 {
             let logits = predict_all(model, val, 256, &dev)?;
             score(&logits, &val.y, 1.0)
@@ -339,6 +380,9 @@ pub fn fit(
             best_epoch = epoch;
             best = snapshot(&vars)?;
         }
+        if let Some(raw) = raw {
+            restore(&vars, &raw)?;
+        }
         pb.message(&format!(
             "loss {:.3} val acc {:.3} (best {:.3} @{})",
             entry.train_loss, val_acc, best_acc, best_epoch
@@ -352,9 +396,7 @@ pub fn fit(
         }
     }
     drop(pb);
-    for ((_, v), t) in vars.iter().zip(&best) {
-        v.set(t)?;
-    }
+    restore(&vars, &best)?;
     Ok(FitResult {
         log,
         best_epoch,

@@ -493,6 +493,7 @@ pub fn train(ds: &Dataset, opts: &TrainOptions, out: &Path) -> Result<Trained, T
                 )
                 .to_lowercase(),
                 label_smoothing: fit_opts.label_smoothing,
+                ema_epochs: fit_opts.ema_epochs,
                 augment: opts.augment.describe(),
                 seconds: result.seconds,
                 log: Some(log),

@@ -46,6 +46,7 @@ fn options() -> FitOptions {
         schedule: Schedule::Constant,
         warmup_epochs: 0,
         label_smoothing: 0.0,
+        ema_epochs: None,
         patience: None,
         grad_clip: None,
         seed: 11,
@@ -60,6 +61,10 @@ type Build = Box<dyn Fn(VarBuilder) -> Box<dyn Trainable>>;
 type Outcome = (Vec<(f64, f64, f64, f64)>, Vec<(String, Vec<u32>)>);
 
 fn run(kind: ModelKind, threads: usize) -> Outcome {
+    run_with(kind, threads, &options())
+}
+
+fn run_with(kind: ModelKind, threads: usize, opts: &FitOptions) -> Outcome {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -106,7 +111,7 @@ fn run(kind: ModelKind, threads: usize) -> Outcome {
         };
         let varmap = seeded_varmap(&params, 5).unwrap();
         let m = model(VarBuilder::from_varmap(&varmap, DType::F32, &dev));
-        let result = fit::fit(m.as_ref(), &varmap, |_| train.clone(), &val, &options(), "test").unwrap();
+        let result = fit::fit(m.as_ref(), &varmap, |_| train.clone(), &val, opts, "test").unwrap();
         let log = result
             .log
             .iter()
@@ -140,6 +145,69 @@ fn training_is_bitwise_reproducible_across_runs_and_thread_counts() {
             "{kind}: training loss did not fall ({first} -> {last})"
         );
     }
+}
+
+#[test]
+fn the_weight_average_is_what_is_validated_and_kept_while_the_raw_weights_train_on() {
+    // 150 samples in batches of 64: 3 steps an epoch.
+    let steps = 3.0;
+    for kind in [ModelKind::Sttr, ModelKind::Mlp] {
+        let raw = run(kind, 1);
+        // A horizon of one step is no average at all: the same log and the same weights, bit for bit
+        // (the swap to the average and back for validation loses nothing).
+        let one_step = run_with(
+            kind,
+            1,
+            &FitOptions {
+                ema_epochs: Some(1.0 / steps),
+                ..options()
+            },
+        );
+        assert_eq!(raw, one_step, "{kind}: a one-step average changed the run");
+        let avg = run_with(
+            kind,
+            1,
+            &FitOptions {
+                ema_epochs: Some(2.0),
+                ..options()
+            },
+        );
+        let train_side = |o: &Outcome| o.0.iter().map(|e| (e.0, e.1)).collect::<Vec<_>>();
+        assert_eq!(
+            train_side(&raw),
+            train_side(&avg),
+            "{kind}: the average changed the raw weights' training"
+        );
+        let val_side = |o: &Outcome| o.0.iter().map(|e| (e.2, e.3)).collect::<Vec<_>>();
+        assert_ne!(
+            val_side(&raw),
+            val_side(&avg),
+            "{kind}: the average was not validated"
+        );
+        assert_ne!(raw.1, avg.1, "{kind}: the raw weights were kept, not the average");
+        assert_eq!(
+            avg,
+            run_with(
+                kind,
+                2,
+                &FitOptions {
+                    ema_epochs: Some(2.0),
+                    ..options()
+                }
+            )
+        );
+    }
+}
+
+#[test]
+fn the_weight_average_forgets_its_start_and_then_holds_its_horizon() {
+    // Early steps average over a few steps only, whatever the horizon.
+    assert_eq!(fit::ema_decay(5.0, 100, 0), 0.1);
+    assert!((fit::ema_decay(5.0, 100, 10) - 11.0 / 20.0).abs() < 1e-12);
+    // Then 1 - 1 / (epochs * steps per epoch).
+    assert!((fit::ema_decay(5.0, 100, 100_000) - (1.0 - 1.0 / 500.0)).abs() < 1e-12);
+    // A horizon under one step is no average.
+    assert_eq!(fit::ema_decay(0.001, 10, 100_000), 0.0);
 }
 
 /// Clips alone (no recordings, no NONE clips), as SDG11 gives them.

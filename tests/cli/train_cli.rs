@@ -60,15 +60,19 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
     assert!(run.status.success(), "{said}");
     assert!(
         said.contains(
-            "validation grouped by diver (4 divers in manifest.csv: 2 train, 1 validation, 1 held-out test)"
+            "validation grouped by diver (4 divers in manifest.csv: 3 train, 1 validation, 0 held-out test)"
         ),
         "{said}"
     );
+    // Every diver but the validation one trains: no test split unless asked for.
+    assert!(said.contains("no test split"), "{said}");
     assert!(said.contains("warning: few clips per class (ASCEND 8"), "{said}");
-    // Beside the in-family test accuracy, the new bundle on families its data did not have; the data's
-    // families.json (classic families) shares none with them.
+    // Beside the in-family validation accuracy, the new bundle on families its data did not have; the
+    // data's families.json (classic families) shares none with them.
     assert!(
-        said.contains("how far to trust it") && said.contains("synthetic held-out families (perf=b/"),
+        said.contains(
+            "how far to trust it: the validation accuracy above (whose divers also chose the epoch)"
+        ) && said.contains("synthetic held-out families (perf=b/"),
         "{said}"
     );
     assert!(
@@ -85,6 +89,14 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
         "{}",
         meta["data"]["split"]
     );
+    // The weights kept are their moving average, and the bundle says so.
+    for model in ["sttr", "mlp"] {
+        assert_eq!(
+            meta[model]["training"]["ema_epochs"], 5.0,
+            "{}",
+            meta[model]["training"]
+        );
+    }
     let augment = meta["sttr"]["training"]["augment"].as_str().unwrap();
     assert!(
         augment.contains("mirror_prob: 0.5") && augment.contains("max_roll_deg: 20.0"),
@@ -105,6 +117,33 @@ fn defaults_train_body_coordinates_with_the_transfer_recipe_and_diver_grouped_va
         "{negatives}"
     );
     assert!(said.contains("clip-built None:"), "{said}");
+}
+
+#[test]
+fn a_test_split_of_whole_divers_is_one_flag_away() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, out) = train_on_synth(
+        &tmp,
+        5,
+        8,
+        4,
+        &[&QUICK[..], &["--holdout", "0.25", "--quiet"]].concat(),
+    );
+    let said = text(&run);
+    assert!(run.status.success(), "{said}");
+    assert!(
+        said.contains(
+            "validation grouped by diver (4 divers in manifest.csv: 2 train, 1 validation, 1 held-out test)"
+        ),
+        "{said}"
+    );
+    assert!(
+        said.contains("test acc")
+            && said.contains("how far to trust it: the test accuracy above is in-family"),
+        "{said}"
+    );
+    let meta: Value = serde_json::from_slice(&std::fs::read(out.join("bundle.json")).unwrap()).unwrap();
+    assert!(meta["sttr"]["test"]["accuracy"].is_number(), "{}", meta["sttr"]);
 }
 
 #[test]

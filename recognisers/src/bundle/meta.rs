@@ -50,6 +50,9 @@ pub struct Training {
     pub batch: usize,
     pub schedule: String,
     pub label_smoothing: f64,
+    /// Horizon of the weight average that was validated and kept, in epochs; absent: the raw weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema_epochs: Option<f64>,
     pub augment: String,
     pub seconds: f64,
     /// Per-epoch log file inside the bundle (CSV), if kept.

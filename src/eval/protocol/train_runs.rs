@@ -32,6 +32,14 @@ fn split_recordings(n: usize, test_frac: f64, seed: u64) -> (Vec<usize>, Vec<usi
     (train, test)
 }
 
+/// How a report names the weights kept: their moving average, or the raw weights of the best epoch.
+pub(crate) fn averaged(ema_epochs: Option<f64>) -> String {
+    match ema_epochs {
+        Some(e) => format!(", keeping the weights' moving average over {e} epochs"),
+        None => ", keeping the raw weights of the best epoch".into(),
+    }
+}
+
 /// The training options of one run (also the transfer protocol's, so both train alike).
 pub(crate) fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> TrainOptions {
     TrainOptions {
@@ -48,6 +56,7 @@ pub(crate) fn train_options(opts: &EvalOptions, seed: u64, source: &str) -> Trai
             label_smoothing: 0.0,
             patience: None,
             grad_clip: None,
+            ema_epochs: opts.ema_epochs,
             seed,
             progress: opts.progress.clone(),
         },
@@ -178,11 +187,12 @@ pub(super) fn run_training(opts: &EvalOptions, started: Instant) -> Result<Evalu
     );
     config_hashes.dedup();
     notes.push(format!(
-        "each run trains ST-TR ({} preset, {} epochs), MLP ({} epochs) and LSTM ({} epochs) from scratch",
+        "each run trains ST-TR ({} preset, {} epochs), MLP ({} epochs) and LSTM ({} epochs) from scratch{}",
         opts.preset.name(),
         opts.epochs,
         opts.mlp_epochs,
-        opts.epochs
+        opts.epochs,
+        averaged(opts.ema_epochs)
     ));
     if opts.sweep {
         notes.push("the robustness sweep uses the first run's models and test split".into());

@@ -23,7 +23,7 @@ pub use self::report::{AxisSplit, FormRow, IdleRow, SetReport, TransferReport, a
 
 use super::EvalError;
 use super::clips::evaluate_parallel;
-use super::protocol::{EvalOptions, load_config, train_options};
+use super::protocol::{EvalOptions, averaged, load_config, train_options};
 use super::report::{BundleInfo, ModelReport, StreamsReport};
 use super::streams::{self, Step, StreamMetrics, StreamOptions};
 use crate::config::Config;
@@ -362,10 +362,11 @@ pub fn run(eval: &EvalOptions, t: &TransferOptions) -> Result<TransferReport, Ev
     match training_seconds {
         Some(_) => notes.push(format!(
             "trained from scratch on the training families with the training protocol's options: ST-TR ({} \
-             preset, {} epochs) and MLP ({} epochs), {} coordinates, seed {}",
+             preset, {} epochs) and MLP ({} epochs){}, {} coordinates, seed {}",
             eval.preset.name(),
             eval.epochs,
             eval.mlp_epochs,
+            averaged(eval.ema_epochs),
             match eval.coords {
                 crate::keypoints::Coords::Image => "image",
                 crate::keypoints::Coords::Body => "body",
