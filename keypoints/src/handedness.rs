@@ -115,8 +115,8 @@ mod tests {
 
     #[test]
     fn hands_together_or_without_a_pose_are_left_alone() {
-        // BUDDY_UP: both hands side by side in front of the chest, each a little nearer the other wrist
-        // than its own is not evidence enough (both are far from both pose wrists' sides alike).
+        // BUDDY_UP: both hands side by side in front of the chest, about as far from either pose wrist:
+        // no evidence either way.
         let mid = [Some([0.49, 0.45]), Some([0.51, 0.45])];
         assert!(hands_by_pose(&frame(mid)).is_none());
         let mut no_pose = frame([Some(AT_RIGHT), Some(AT_LEFT)]);
