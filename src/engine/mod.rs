@@ -10,6 +10,7 @@
 
 pub mod bench;
 pub mod hold;
+mod mirror;
 pub mod motion;
 pub mod trace;
 mod window;
@@ -25,6 +26,7 @@ use crate::recognisers::{Bundle, FrameClassifier, ModelKind, RecogniserError, Se
 
 pub use crate::arbiter::{ClipLogits, ClipScores, Decider, Decision, StepInput};
 use hold::HoldRing;
+use mirror::MirrorView;
 use motion::MotionRing;
 use window::{FrameRing, Presence};
 
@@ -101,53 +103,6 @@ impl Models {
                 bundle.temperature(ModelKind::Mlp),
             ),
         }
-    }
-}
-
-/// The MLP's second look at a frame, in its mirror image (`fusion.mlp_mirror`): the buffers, kept so
-/// that no frame allocates.
-struct MirrorView {
-    frame: Frame,
-    features: Vec<f32>,
-    logits: Vec<f32>,
-}
-
-impl MirrorView {
-    fn new(layout: Layout, features: usize, classes: usize) -> MirrorView {
-        MirrorView {
-            frame: Frame::empty(layout),
-            features: vec![0.0; features],
-            logits: vec![0.0; classes],
-        }
-    }
-
-    /// Average into `logits` (the MLP's for `frame`) its logits for the mirror image of `frame`, LEFT
-    /// and RIGHT exchanged back: a sign made with the other hand is the same sign, and the mirror turns
-    /// a direction round (`sdg11::augment`'s mirror, which the training saw on half of the clips).
-    fn blend(
-        &mut self,
-        mlp: &mut dyn FrameClassifier,
-        layout: Layout,
-        normaliser: Option<&Normaliser>,
-        frame: &Frame,
-        logits: &mut [f32],
-    ) -> Result<(), RecogniserError> {
-        frame.mirror_into(&mut self.frame);
-        let mut non_finite = 0;
-        Engine::convert(
-            layout,
-            normaliser,
-            &self.frame,
-            &mut self.features,
-            &mut non_finite,
-        );
-        mlp.logits_into(&self.features, &mut self.logits)?;
-        // Every MLP has LEFT and RIGHT: the engine takes 11 or 12 classes (`Engine::from_models`).
-        self.logits.swap(Gesture::Left.index(), Gesture::Right.index());
-        for (a, b) in logits.iter_mut().zip(&self.logits) {
-            *a = 0.5 * (*a + b);
-        }
-        Ok(())
     }
 }
 

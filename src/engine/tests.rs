@@ -42,9 +42,9 @@ impl SequenceClassifier for MeanSeq {
     }
 }
 
-/// Votes for the class whose index is the frame's left-hand value.
-struct ValueFrame;
-impl FrameClassifier for ValueFrame {
+/// A frame classifier over the Hands layout whose logits (zeroed first) `fill` writes from the frame.
+struct FrameFn(fn(&[f32], &mut [f32]));
+impl FrameClassifier for FrameFn {
     fn layout(&self) -> Layout {
         Layout::Hands
     }
@@ -53,9 +53,14 @@ impl FrameClassifier for ValueFrame {
     }
     fn logits_into(&mut self, frame: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
         out.fill(0.0);
-        out[(frame[0].round() as usize).min(Gesture::COUNT - 1)] = 8.0;
+        (self.0)(frame, out);
         Ok(())
     }
+}
+
+/// Votes for the class whose index is the frame's left-hand value.
+fn value_vote(frame: &[f32], out: &mut [f32]) {
+    out[(frame[0].round() as usize).min(Gesture::COUNT - 1)] = 8.0;
 }
 
 fn config() -> Config {
@@ -71,7 +76,7 @@ fn config() -> Config {
 }
 
 fn engine(c: Config) -> Engine {
-    engine_with_mlp(c, Box::new(ValueFrame))
+    engine_with_mlp(c, Box::new(FrameFn(value_vote)))
 }
 
 fn engine_with_mlp(c: Config, mlp: Box<dyn FrameClassifier>) -> Engine {
@@ -454,20 +459,9 @@ fn stop_is_not_slower_while_the_window_fills() {
 }
 
 /// LEFT's logit is the left hand's wrist x, RIGHT's the right hand's (Hands layout, raw values).
-struct WristX;
-impl FrameClassifier for WristX {
-    fn layout(&self) -> Layout {
-        Layout::Hands
-    }
-    fn num_classes(&self) -> usize {
-        Gesture::COUNT
-    }
-    fn logits_into(&mut self, frame: &[f32], out: &mut [f32]) -> Result<(), RecogniserError> {
-        out.fill(0.0);
-        out[Gesture::Left.index()] = frame[0];
-        out[Gesture::Right.index()] = frame[63];
-        Ok(())
-    }
+fn wrist_x(frame: &[f32], out: &mut [f32]) {
+    out[Gesture::Left.index()] = frame[0];
+    out[Gesture::Right.index()] = frame[63];
 }
 
 /// The left hand alone, its wrist at x 0.2.
@@ -482,7 +476,7 @@ fn left_wrist_at_0_2() -> Frame {
 #[test]
 fn the_mirror_look_comes_back_with_left_and_right_exchanged_and_is_averaged_in() {
     let f = left_wrist_at_0_2();
-    let mut mlp = WristX;
+    let mut mlp = FrameFn(wrist_x);
     let mut features = vec![0.0; Layout::Hands.len()];
     let mut junk = 0;
     Engine::convert(Layout::Hands, None, &f, &mut features, &mut junk);
@@ -507,7 +501,7 @@ fn the_engine_takes_the_mirror_look_only_when_configured() {
     let run = |mirror: bool| {
         let mut c = config();
         c.fusion.mlp_mirror = mirror;
-        let mut e = engine_with_mlp(c, Box::new(WristX));
+        let mut e = engine_with_mlp(c, Box::new(FrameFn(wrist_x)));
         e.clip_logits(&[left_wrist_at_0_2()]).unwrap().mlp
     };
     assert_eq!(run(false)[Gesture::Left.index()], 0.2);
@@ -540,7 +534,7 @@ fn a_hand_named_for_the_wrong_side_is_read_on_the_side_the_pose_puts_it() {
     let run = |by_pose: bool| {
         let mut c = config();
         c.stream.hands_by_pose = by_pose;
-        let mut e = engine_with_mlp(c, Box::new(WristX));
+        let mut e = engine_with_mlp(c, Box::new(FrameFn(wrist_x)));
         e.clip_logits(&[misnamed_hand()]).unwrap().mlp
     };
     let (named, placed) = (run(false), run(true));

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 pub use self::dropout::HandDropout;
 use self::dropout::hand_dropout;
-use self::geometry::{BuildRange, ViewRange, mirror, mirror_label};
+use self::geometry::{BuildRange, ViewRange, mirror_label};
 pub use self::time::{Tempo, duplicate_15fps, retime, time_warp};
 pub use self::turn::TurnRange;
 use crate::gesture::Gesture;
@@ -232,7 +232,7 @@ impl Augment {
             && let Some(mirrored) = label.and_then(mirror_label)
             && rng.random_bool(self.mirror_prob.min(1.0))
         {
-            out = out.iter().map(mirror).collect();
+            out = out.iter().map(Frame::mirrored).collect();
             label = Some(mirrored);
         }
         if let Some(range) = self.build {

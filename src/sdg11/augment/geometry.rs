@@ -30,12 +30,6 @@ pub fn mirror_label(g: Gesture) -> Option<Gesture> {
     })
 }
 
-/// The frame as a mirror would show it ([`Frame::mirrored`]: x -> 1 - x, the body's left and right
-/// landmarks and the two hand slots exchanged).
-pub fn mirror(f: &Frame) -> Frame {
-    f.mirrored()
-}
-
 /// A point in isotropic coordinates: x, y in image widths, z as MediaPipe gives it (on the scale of x).
 pub(super) type P3 = [f32; 3];
 

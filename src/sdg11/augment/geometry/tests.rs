@@ -37,7 +37,7 @@ fn dist(f: &Frame, (pa, a): (Part, usize), (pb, b): (Part, usize)) -> f32 {
 #[test]
 fn mirror_exchanges_sides_and_labels() {
     let f = diver();
-    let m = mirror(&f);
+    let m = f.mirrored();
     let (l, r) = (
         f.landmark(Part::Pose, pose::LEFT_SHOULDER).unwrap(),
         f.landmark(Part::Pose, pose::RIGHT_SHOULDER).unwrap(),
@@ -54,7 +54,7 @@ fn mirror_exchanges_sides_and_labels() {
         m.landmark(Part::Pose, pose::LEFT_WRIST).map(|p| p[0])
     );
     // Twice is the identity; the nose stays the nose.
-    let back = mirror(&m);
+    let back = m.mirrored();
     assert!(
         back.values()
             .iter()
@@ -70,7 +70,7 @@ fn mirror_exchanges_sides_and_labels() {
     // A missing hand stays missing, in the other slot.
     let mut one = f.clone();
     one.clear_part(Part::LeftHand);
-    let m1 = mirror(&one);
+    let m1 = one.mirrored();
     assert!(!m1.is_present(Part::RightHand) && m1.is_present(Part::LeftHand));
     assert_eq!(mirror_label(Gesture::Left), Some(Gesture::Right));
     assert_eq!(mirror_label(Gesture::Right), Some(Gesture::Left));
